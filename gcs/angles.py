@@ -1,0 +1,26 @@
+"""Angle helpers in the paper's notation (ENU plane, ψ counter-clockwise from East, radians)."""
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def wrap_2pi(angle):
+    """[·]₀^{2π} of the paper: wrap to [0, 2π)."""
+    return np.mod(angle, TWO_PI)
+
+
+def wrap_pi(angle):
+    """[·]_{−π}^{π} of the paper: wrap to [−π, π)."""
+    return np.mod(angle + np.pi, TWO_PI) - np.pi
+
+
+def bearing(origin, point):
+    """[atan2(y_p − y_o, x_p − x_o)]₀^{2π}; origin and point (..., 2) → (...)."""
+    d = point - origin
+    return wrap_2pi(np.arctan2(d[..., 1], d[..., 0]))
+
+
+def unit(vectors):
+    """Unit vectors along (..., 2); zero vectors stay zero."""
+    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 0.0)

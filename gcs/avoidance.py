@@ -1,0 +1,68 @@
+"""Collision Avoidance Algorithm (Sec. 4.3, Eq. 10–13): fixed circular obstacles and the other vehicles.
+
+Shapes: positions (..., N, 2), per-vehicle values (..., N), obstacles (M, 2) and (M,).
+"""
+from typing import NamedTuple
+
+import numpy as np
+
+from .angles import bearing, wrap_2pi, wrap_pi
+
+
+class Threat(NamedTuple):
+    """The nearest colliding obstacle C_j* of each vehicle (Eq. 10–11)."""
+
+    active: np.ndarray        # (..., N) bool: some obstacle or vehicle is colliding
+    center_m: np.ndarray      # (..., N, 2) its centre
+    clearance_m: np.ndarray   # (..., N) |P_i − C_j*| − R_j*
+    is_vehicle: np.ndarray    # (..., N) bool: C_j* is another vehicle (Ō_i), not a fixed obstacle (O_i)
+
+
+def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obstacle_radius_m,
+                   vehicle_radius_m, d_safety_m: float) -> Threat:
+    """O_i (Eq. 10): fixed obstacles with centre in T_i (the half-plane toward P^f) and
+    |P_i − C_j| − R_j ≤ d_safety; Ō_i (Eq. 11): vehicles with |P_i − P_j| − R̄_j ≤ d_safety, in any
+    direction. The nearest of both (by clearance) is the one acted on.
+
+    to_target_m (..., N, 2) = P^f − P_i; distance_m (..., N, N) between vehicles; vehicle_radius_m
+    R̄_j (..., N).
+    """
+    n = position_m.shape[-2]
+    obstacle_offset = obstacle_center_m - position_m[..., :, None, :]                 # (..., N, M, 2)
+    obstacle_clear = np.linalg.norm(obstacle_offset, axis=-1) - obstacle_radius_m
+    in_half_plane = np.einsum("...imc,...ic->...im", obstacle_offset, to_target_m) >= 0.0
+    obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
+
+    vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
+    vehicle_clear = np.where(np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m), np.inf, vehicle_clear)
+
+    clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
+    nearest = np.argmin(clear, axis=-1)
+    clearance = np.take_along_axis(clear, nearest[..., None], axis=-1)[..., 0]
+    is_vehicle = nearest >= obstacle_center_m.shape[0]
+    centres = np.concatenate((np.broadcast_to(obstacle_center_m, position_m.shape[:-2] + obstacle_center_m.shape),
+                              position_m), axis=-2)
+    center = np.take_along_axis(centres, nearest[..., None], axis=-2)
+    return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle)
+
+
+def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threat, *,
+          d_safety_m: float, speed_min_m_s: float, speed_max_m_s: float):
+    """Tracking references ψ^TTA, V^TTA (Eq. 12–13). → two (..., N).
+
+    With θ_j*i the bearing from C_j* to P_i and α¹,² = θ_j*i ± (π/2)·(|P_i − C_j*| − R_j*)/d_safety:
+    ψ^TTA = ψ̃ if |ψ̃ − θ_j*i| < π/2, else the one of {θ_j*i, α¹, α²} closest to θ_i,f      (12)
+    V^TTA = Ṽ for a fixed obstacle; for a vehicle V_min if |ψ^TTA − ψ| > π/2, else V_max      (13)
+    Without a threat, ψ^TTA = ψ̃ and V^TTA = Ṽ.
+    """
+    theta = bearing(threat.center_m, position_m)
+    spread = 0.5 * np.pi * threat.clearance_m / d_safety_m
+    candidates = wrap_2pi(np.stack((theta, theta + spread, theta - spread), axis=-1))
+    best = np.argmin(np.abs(wrap_pi(candidates - target_bearing[..., None])), axis=-1)
+    escape = np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0]
+    keep = ~threat.active | (np.abs(wrap_pi(psi_ref - theta)) < 0.5 * np.pi)
+    psi_tta = np.where(keep, psi_ref, escape)                                              # Eq. 12
+    turn_back = np.abs(wrap_pi(psi_tta - heading_rad)) > 0.5 * np.pi
+    v_vehicle = np.where(turn_back, speed_min_m_s, speed_max_m_s)
+    v_tta = np.where(threat.active & threat.is_vehicle, v_vehicle, v_ref)                  # Eq. 13
+    return psi_tta, v_tta

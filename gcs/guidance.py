@@ -1,0 +1,113 @@
+"""One guidance step for the whole swarm (Fig. 2): SAA → TFA → SCA → CAA, vectorised over vehicles.
+
+Arrays in, arrays out: the same step serves the offline simulator and the MAVLink bridge. Leading
+axes beyond the vehicle axis are runs flown side by side (same scenario, same scheme).
+"""
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from . import avoidance, awareness, control, tfa
+from .angles import bearing
+from .config import field
+from .control import Scheme
+from .model import Limits, State
+
+
+@dataclass(frozen=True)
+class Params:
+    """Table 1 and the constants the paper leaves open (defaults: Table 1 and paper-notes)."""
+
+    d_desired_m: float = field(50.0, minimum=0)            # d̄
+    d_safety_m: float = field(10.0, minimum=0)             # d_safety
+    speed_ref_m_s: float = field(5.0, minimum=0)           # V_c = V_r
+    speed_min_m_s: float = field(2.0, minimum=0, exclusive=False)  # V_min
+    speed_max_m_s: float = field(12.0, minimum=0)          # V_max
+    turn_rate_max_deg_s: float = field(60.0, minimum=0)    # ψ̇_max
+    dt_s: float = field(0.1, minimum=0, maximum=10)        # Δt of Eq. 9
+    k_tfa: float = field(1.0, minimum=0, exclusive=False)  # Eq. 6, followers and no-leader
+    k_target: float = field(1.0, minimum=0, exclusive=False)  # Eq. 6, leaders and no-leader
+    k_psi_1_s: float = field(2.0, minimum=0)               # Eq. 14
+    k_v_1_s: float = field(1.0, minimum=0)                 # Eq. 15
+    vehicle_radius_m: float = field(5.0, minimum=0, exclusive=False)  # R̄_j of Eq. 11
+
+    @property
+    def turn_rate_max_rad_s(self) -> float:
+        return float(np.radians(self.turn_rate_max_deg_s))
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s)
+
+
+class Obstacles(NamedTuple):
+    """Fixed circular obstacles: centres (M, 2) and radii (M,) in m."""
+
+    center_m: np.ndarray
+    radius_m: np.ndarray
+
+
+class Setpoints(NamedTuple):
+    """What the guidance asks of each vehicle, and why."""
+
+    heading_rad: np.ndarray   # ψ^TTA (..., N), [0, 2π)
+    speed_m_s: np.ndarray     # V^TTA (..., N)
+    neighbors: np.ndarray     # N_i (..., N, 2), indices nearer first, awareness.NONE when empty
+    leader: np.ndarray        # (..., N) bool
+
+
+def fixed_topology(position_m) -> np.ndarray:
+    """Default preassigned graph of Sec. 5.1 (paper-notes): vehicle 1 leads, vehicle 2 follows 1 alone,
+    vehicle i ≥ 3 follows its two nearest among 1..i−1 at t = 0. position_m (..., N, 2) → (..., N, 2)."""
+    n = position_m.shape[-2]
+    distance = np.linalg.norm(position_m[..., None, :, :] - position_m[..., :, None, :], axis=-1)
+    return awareness.two_nearest(distance, np.tri(n, k=-1, dtype=bool))
+
+
+def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: Scheme,
+         topology=None, vehicle_radius_m=None) -> Setpoints:
+    """Heading and speed references ψ^TTA, V^TTA for every vehicle (Sec. 4, 5).
+
+    target_m (..., 2) is P^f now; topology (..., N, 2) is the preassigned graph of the fixed scheme
+    (required for it; see ``fixed_topology``); vehicle_radius_m overrides R̄_j per vehicle (..., N),
+    e.g. to grow the keep-out circle of a vehicle whose position is uncertain.
+    """
+    p, psi = state.position_m, state.heading_rad
+    offsets = p[..., None, :, :] - p[..., :, None, :]                # [i, j] = P_j − P_i
+    distance = np.linalg.norm(offsets, axis=-1)
+    to_target = target_m[..., None, :] - p
+
+    if scheme is Scheme.FIXED_LEADER:
+        if topology is None:
+            raise ValueError("the fixed leader-follower scheme needs its preassigned topology")
+        nb = np.broadcast_to(topology, p.shape[:-1] + (2,))
+        d_nb = np.take_along_axis(distance, np.maximum(nb, 0), axis=-1)
+        swap = (nb[..., 1] != awareness.NONE) & (d_nb[..., 1] < d_nb[..., 0])
+        nb = np.where(swap[..., None], nb[..., ::-1], nb)             # P_j is the nearer (Sec. 3)
+    elif scheme is Scheme.FREE_LEADER:
+        nb = awareness.two_nearest(distance, awareness.visible(offsets, to_target))
+    else:                                                            # Sec. 7: ahead and behind
+        nb = awareness.two_nearest(distance, ~np.eye(p.shape[-2], dtype=bool))
+
+    count = np.sum(nb != awareness.NONE, axis=-1)
+    p_j = np.take_along_axis(p, np.maximum(nb[..., :1], 0), axis=-2)
+    p_k = np.take_along_axis(p, np.maximum(nb[..., 1:], 0), axis=-2)
+    p_k = np.where((count == 1)[..., None], tfa.fictitious_point(p, p_j, psi), p_k)
+    desired = np.where((count == 0)[..., None], p, tfa.desired_position(p, p_j, p_k, params.d_desired_m))
+
+    has_nb = count > 0
+    k_tfa, k_target = control.gains(scheme, has_nb, params.k_tfa, params.k_target)
+    speeds = dict(speed_min_m_s=params.speed_min_m_s, speed_max_m_s=params.speed_max_m_s)
+    psi_ref, v_ref = control.reference(p, psi, desired, has_nb, target_m[..., None, :], k_tfa, k_target,
+                                       speed_ref_m_s=params.speed_ref_m_s, dt_s=params.dt_s, **speeds)
+
+    radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
+                             psi.shape)
+    threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
+                                      radius, params.d_safety_m)
+    target_bearing = bearing(p, np.broadcast_to(target_m[..., None, :], p.shape))
+    psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
+                                     d_safety_m=params.d_safety_m, **speeds)
+    leader = ~has_nb if scheme is not Scheme.NO_LEADER else np.zeros_like(has_nb)
+    return Setpoints(psi_tta, v_tta, nb, leader)
