@@ -1,11 +1,11 @@
 name: scenario4
 description: "A moving target starting at [0, 1500] m at 5 m/s, heading -pi/6, with some static obstacles (Sec. 6.4)."
-start: {center_m: [900.0, 150.0], spacing_m: 40.0, min_separation_m: 20.0, heading_spread_deg: 30.0}
+start: {center_m: [900.0, 650.0], spacing_m: 40.0, min_separation_m: 20.0, heading_spread_deg: 30.0}
 target: {position_m: [0.0, 1500.0], speed_m_s: 5.0, heading_enu_deg: -30.0}
 obstacles:
-  - {center_m: [820.0, 450.0], radius_m: 60.0}
-  - {center_m: [640.0, 760.0], radius_m: 50.0}
-  - {center_m: [960.0, 700.0], radius_m: 40.0}
+  - {center_m: [760.0, 850.0], radius_m: 50.0}
+  - {center_m: [590.0, 1040.0], radius_m: 40.0}
+  - {center_m: [880.0, 1030.0], radius_m: 45.0}
 parameters:                 # Table 1, then the constants the paper leaves open
   speed_ref_m_s: 5.0        # cruise / reference speed V_c = V_r
   speed_min_m_s: 2.0        # V_min
@@ -18,7 +18,7 @@ parameters:                 # Table 1, then the constants the paper leaves open
   k_target: 1.0             # Eq. 6 target gain (leaders; no-leader)
   k_psi_1_s: 2.0            # Eq. 14 heading gain
   k_v_1_s: 1.0              # Eq. 15 speed gain
-  vehicle_radius_m: 5.0     # R̄ of Eq. 11
+  vehicle_radius_m: 20.0    # R̄ of Eq. 11
 arrival:                    # not defined by the paper: swarm centroid within radius_m of the target
   radius_m: 50.0
   time_limit_s: 600.0

@@ -19,10 +19,14 @@ class Threat(NamedTuple):
 
 
 def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obstacle_radius_m,
-                   vehicle_radius_m, d_safety_m: float) -> Threat:
+                   vehicle_radius_m, d_safety_m: float, *, all_around: bool = False,
+                   obstacles_first: bool = False) -> Threat:
     """O_i (Eq. 10): fixed obstacles with centre in T_i (the half-plane toward P^f) and
     |P_i − C_j| − R_j ≤ d_safety; Ō_i (Eq. 11): vehicles with |P_i − P_j| − R̄_j ≤ d_safety, in any
     direction. The nearest of both (by clearance) is the one acted on.
+
+    Options (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10;
+    ``obstacles_first`` acts on a colliding fixed obstacle even when a vehicle is nearer.
 
     to_target_m (..., N, 2) = P^f − P_i; distance_m (..., N, N) between vehicles; vehicle_radius_m
     R̄_j (..., N).
@@ -30,11 +34,13 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
     n = position_m.shape[-2]
     obstacle_offset = obstacle_center_m - position_m[..., :, None, :]                 # (..., N, M, 2)
     obstacle_clear = np.linalg.norm(obstacle_offset, axis=-1) - obstacle_radius_m
-    in_half_plane = np.einsum("...imc,...ic->...im", obstacle_offset, to_target_m) >= 0.0
+    in_half_plane = all_around | (np.einsum("...imc,...ic->...im", obstacle_offset, to_target_m) >= 0.0)
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
 
     vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
     vehicle_clear = np.where(np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m), np.inf, vehicle_clear)
+    if obstacles_first:
+        vehicle_clear = np.where(np.isfinite(obstacle_clear).any(axis=-1, keepdims=True), np.inf, vehicle_clear)
 
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
     nearest = np.argmin(clear, axis=-1)
@@ -47,13 +53,14 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
 
 
 def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threat, *,
-          d_safety_m: float, speed_min_m_s: float, speed_max_m_s: float):
+          d_safety_m: float, speed_min_m_s: float, speed_max_m_s: float, obstacle_slowdown: bool = False):
     """Tracking references ψ^TTA, V^TTA (Eq. 12–13). → two (..., N).
 
     With θ_j*i the bearing from C_j* to P_i and α¹,² = θ_j*i ± (π/2)·(|P_i − C_j*| − R_j*)/d_safety:
     ψ^TTA = ψ̃ if |ψ̃ − θ_j*i| < π/2, else the one of {θ_j*i, α¹, α²} closest to θ_i,f      (12)
     V^TTA = Ṽ for a fixed obstacle; for a vehicle V_min if |ψ^TTA − ψ| > π/2, else V_max      (13)
-    Without a threat, ψ^TTA = ψ̃ and V^TTA = Ṽ.
+    Without a threat, ψ^TTA = ψ̃ and V^TTA = Ṽ. Option ``obstacle_slowdown`` (off = as written): a
+    fixed obstacle also gets V_min when |ψ^TTA − ψ| > π/2, so the turn fits inside d_safety.
     """
     theta = bearing(threat.center_m, position_m)
     spread = 0.5 * np.pi * threat.clearance_m / d_safety_m
@@ -64,5 +71,6 @@ def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threa
     psi_tta = np.where(keep, psi_ref, escape)                                              # Eq. 12
     turn_back = np.abs(wrap_pi(psi_tta - heading_rad)) > 0.5 * np.pi
     v_vehicle = np.where(turn_back, speed_min_m_s, speed_max_m_s)
-    v_tta = np.where(threat.active & threat.is_vehicle, v_vehicle, v_ref)                  # Eq. 13
+    v_obstacle = np.where(turn_back, speed_min_m_s, v_ref) if obstacle_slowdown else v_ref
+    v_tta = np.where(threat.active, np.where(threat.is_vehicle, v_vehicle, v_obstacle), v_ref)  # Eq. 13
     return psi_tta, v_tta

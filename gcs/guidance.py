@@ -31,6 +31,12 @@ class Params:
     k_psi_1_s: float = field(2.0, minimum=0)               # Eq. 14
     k_v_1_s: float = field(1.0, minimum=0)                 # Eq. 15
     vehicle_radius_m: float = field(5.0, minimum=0, exclusive=False)  # R̄_j of Eq. 11
+    # Named departures from the literal paper (false = as written); docs/results.md says why.
+    topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle
+    avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
+    obstacles_all_around: bool = False     # Eq. 10 without the half-plane T_i
+    obstacles_first: bool = False          # Eq. 10–11: a fixed obstacle outranks a nearer vehicle
+    obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
 
     @property
     def turn_rate_max_rad_s(self) -> float:
@@ -57,12 +63,19 @@ class Setpoints(NamedTuple):
     leader: np.ndarray        # (..., N) bool
 
 
-def fixed_topology(position_m) -> np.ndarray:
-    """Default preassigned graph of Sec. 5.1 (paper-notes): vehicle 1 leads, vehicle 2 follows 1 alone,
-    vehicle i ≥ 3 follows its two nearest among 1..i−1 at t = 0. position_m (..., N, 2) → (..., N, 2)."""
+def fixed_topology(position_m, two_neighbours: bool = False) -> np.ndarray:
+    """Preassigned graph of Sec. 5.1 from the positions at t = 0: vehicle 1 leads, vehicle i ≥ 3 follows
+    its two nearest among 1..i−1. Vehicle 2 follows vehicle 1 alone (paper-notes' reading), or, with
+    ``two_neighbours``, vehicle 1 and its nearest other vehicle ("followers are connected with two
+    vehicles of the fleet"). position_m (..., N, 2) → (..., N, 2) indices."""
     n = position_m.shape[-2]
     distance = np.linalg.norm(position_m[..., None, :, :] - position_m[..., :, None, :], axis=-1)
-    return awareness.two_nearest(distance, np.tri(n, k=-1, dtype=bool))
+    allowed = np.tri(n, k=-1, dtype=bool)
+    if two_neighbours and n > 2:
+        allowed[1, 2:] = True
+        distance = distance.copy()
+        distance[..., 1, 0] = -1.0                                   # vehicle 1 is always kept
+    return awareness.two_nearest(distance, allowed)
 
 
 def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: Scheme,
@@ -104,10 +117,13 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
 
     radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
                              psi.shape)
+    sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
     threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
-                                      radius, params.d_safety_m)
+                                      radius, sense, all_around=params.obstacles_all_around,
+                                      obstacles_first=params.obstacles_first)
     target_bearing = bearing(p, np.broadcast_to(target_m[..., None, :], p.shape))
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
-                                     d_safety_m=params.d_safety_m, **speeds)
+                                     d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
+                                     **speeds)
     leader = ~has_nb if scheme is not Scheme.NO_LEADER else np.zeros_like(has_nb)
     return Setpoints(psi_tta, v_tta, nb, leader)

@@ -41,7 +41,8 @@ def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
     topology = None
     if scheme is Scheme.FIXED_LEADER:
         given = scenario.topology_indices(s, n)
-        topology = guidance.fixed_topology(state.position_m) if given is None else np.broadcast_to(given, (b, n, 2))
+        topology = (guidance.fixed_topology(state.position_m, p.topology_two_neighbours) if given is None
+                    else np.broadcast_to(given, (b, n, 2)))
     obstacles = s.obstacle_arrays
     steps = int(round(s.arrival.time_limit_s / dt)) + 1
     rec = {k: np.empty((steps, b) + shape, dtype)

@@ -1,0 +1,104 @@
+"""Performance indices of Sec. 6 (Eq. 16–19), packing density, and the measures of the paper's claims."""
+import math
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError
+
+_CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
+
+
+def _pairwise(position_m):
+    """Yield (slice, distances (t, N, N)) over the time axis in bounded chunks."""
+    t, n = position_m.shape[:2]
+    step = max(1, _CHUNK_ELEMENTS // max(1, n * n))
+    for a in range(0, t, step):
+        p = position_m[a:a + step]
+        yield slice(a, a + step), np.linalg.norm(p[:, None, :, :] - p[:, :, None, :], axis=-1)
+
+
+def pair_extremes(position_m):
+    """d_min(t), d_max(t) over all pairs (Eq. 17–19). position_m (T, N, 2) → two (T,); NaN if N < 2."""
+    t, n = position_m.shape[:2]
+    d_min, d_max = np.full(t, np.nan), np.full(t, np.nan)
+    if n < 2:
+        return d_min, d_max
+    iu = np.triu_indices(n, 1)
+    for sl, d in _pairwise(position_m):
+        pairs = d[:, iu[0], iu[1]]
+        d_min[sl], d_max[sl] = pairs.min(axis=1), pairs.max(axis=1)
+    return d_min, d_max
+
+
+def d_mean(position_m, neighbors):
+    """d_mean(t) of Eq. 16: mean length of the arcs (i, j ∈ N_i(t)). neighbors (T, N, 2), −1 empty → (T,)."""
+    valid = neighbors >= 0
+    j = np.maximum(neighbors, 0)
+    other = position_m[np.arange(position_m.shape[0])[:, None, None], j]     # (T, N, 2, 2)
+    length = np.linalg.norm(other - position_m[:, :, None, :], axis=-1)
+    arcs = valid.sum(axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(arcs > 0, np.where(valid, length, 0.0).sum(axis=(1, 2)) / arcs, np.nan)
+
+
+def _hull_area_perimeter(points):
+    try:
+        hull = ConvexHull(points)
+        return hull.volume, hull.area          # in 2-D: area, perimeter
+    except (QhullError, ValueError):           # fewer than 3 points, or collinear: a segment
+        centred = points - points.mean(axis=0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0] if len(points) > 1 else np.zeros(2)
+        extent = centred @ axis
+        return 0.0, 2.0 * float(extent.max() - extent.min())
+
+
+def packing_density(position_m, d_desired_m: float):
+    """density(t) = N·π(d̄/2)² / area(convex hull of the circles of radius d̄/2)   (paper-notes' reading)
+    = N·π r² / (A_hull + P_hull·r + π r²), r = d̄/2. position_m (T, N, 2) → (T,)."""
+    r = 0.5 * d_desired_m
+    n = position_m.shape[1]
+    ap = np.array([_hull_area_perimeter(p) for p in position_m])
+    return n * math.pi * r * r / (ap[:, 0] + ap[:, 1] * r + math.pi * r * r)
+
+
+def obstacle_clearance(position_m, center_m, radius_m):
+    """Smallest distance from any vehicle to any obstacle surface, per step (T,); +inf without obstacles."""
+    if len(radius_m) == 0:
+        return np.full(position_m.shape[0], np.inf)
+    d = np.linalg.norm(position_m[:, :, None, :] - center_m, axis=-1) - radius_m
+    return d.min(axis=(1, 2))
+
+
+def subswarms(position_m, link_m: float) -> int:
+    """Connected components of the graph of pairs closer than link_m (2d̄ in the claims). (N, 2) → int."""
+    d = np.linalg.norm(position_m[None, :, :] - position_m[:, None, :], axis=-1)
+    return int(connected_components(d < link_m, directed=False)[0])
+
+
+def summary(flight, s, scheme, seed: int) -> dict:
+    """metrics.json of a flight: the paper's indices over the whole flight and the claim measures."""
+    p = s.parameters
+    pos = flight.position_m
+    d_min_t, d_max_t = pair_extremes(pos)
+    density = packing_density(pos, p.d_desired_m)
+    obstacles = s.obstacle_arrays
+    clear = obstacle_clearance(pos, obstacles.center_m, obstacles.radius_m)
+    dm = d_mean(pos, flight.neighbors)
+
+    def num(x):
+        return None if x is None or not np.isfinite(x) else round(float(x), 6)
+
+    return {
+        "scenario": s.name, "scheme": getattr(scheme, "value", scheme), "vehicles": int(pos.shape[1]),
+        "seed": int(seed),
+        "d_min": num(np.nanmin(d_min_t)) if np.isfinite(d_min_t).any() else None,
+        "d_max": num(np.nanmax(d_max_t)) if np.isfinite(d_max_t).any() else None,
+        "d_mean": num(np.nanmean(dm)) if np.isfinite(dm).any() else None,
+        "d_desired_m": p.d_desired_m, "d_safety_m": p.d_safety_m,
+        "packing_density": {"min": num(density.min()), "mean": num(density.mean()), "max": num(density.max())},
+        "min_obstacle_clearance_m": num(clear.min()),
+        "arrived": bool(flight.arrived), "t_arrival_s": num(flight.t_arrival_s),
+        "duration_s": num(flight.t_s[-1]),
+        "mean_abs_turn_rate_deg_s": num(np.degrees(np.abs(flight.turn_rate_rad_s).mean())),
+        "subswarms_final": subswarms(pos[-1], 2.0 * p.d_desired_m),
+    }

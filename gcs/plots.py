@@ -1,0 +1,45 @@
+"""Figures in the style of the paper: trajectories with the mesh at intervals (Fig. 7)."""
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+
+from .scenario import Scenario  # noqa: E402
+
+
+def trajectories(flight, s: Scenario, path, title: str = "", marker_every_s: float = 20.0) -> None:
+    """Obstacles in red, one path per vehicle, markers every ``marker_every_s`` (squares for leaders,
+    circles for followers) and the neighbour links at those instants in green (paper Fig. 7)."""
+    fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
+    for o in s.obstacles:
+        ax.add_patch(plt.Circle(o.center_m, o.radius_m, color="tab:red", alpha=0.55, lw=0))
+    n = flight.position_m.shape[1]
+    colors = plt.get_cmap("tab10" if n <= 10 else "tab20")(np.arange(n) % (10 if n <= 10 else 20))
+    for i in range(n):
+        ax.plot(*flight.position_m[:, i].T, color=colors[i], lw=0.8)
+    dt = flight.t_s[1] - flight.t_s[0] if len(flight.t_s) > 1 else 1.0
+    marks = np.arange(0, len(flight.t_s), max(1, int(round(marker_every_s / dt))))
+    marks = np.unique(np.append(marks, len(flight.t_s) - 1))
+    links = []
+    for k in marks:
+        p, nb = flight.position_m[k], flight.neighbors[k]
+        rows, slots = np.nonzero(nb >= 0)
+        links.extend(zip(p[rows], p[nb[rows, slots]]))
+        lead = flight.leader[k]
+        ax.scatter(*p[~lead].T, s=14, c=colors[~lead], marker="o", zorder=3)
+        ax.scatter(*p[lead].T, s=30, c=colors[lead], marker="s", edgecolors="k", linewidths=0.6, zorder=4)
+    ax.add_collection(LineCollection(links, colors="tab:green", linewidths=0.6, zorder=2))
+    ax.plot(*flight.target_m[0], marker="*", ms=14, color="gold", mec="k", zorder=5)
+    if flight.target_m[-1].tolist() != flight.target_m[0].tolist():
+        ax.plot(*flight.target_m.T, ls=":", color="goldenrod")
+        ax.plot(*flight.target_m[-1], marker="*", ms=14, color="gold", mec="k", zorder=5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x East (m)")
+    ax.set_ylabel("y North (m)")
+    ax.set_title(title or s.name)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
