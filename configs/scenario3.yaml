@@ -24,7 +24,7 @@ parameters:                 # Table 1, then the constants the paper leaves open
   k_target: 1.0             # Eq. 6 target gain (leaders; no-leader)
   k_psi_1_s: 2.0            # Eq. 14 heading gain
   k_v_1_s: 1.0              # Eq. 15 speed gain
-  vehicle_radius_m: 20.0    # R̄ of Eq. 11
+  vehicle_radius_m: 15.0    # R̄ of Eq. 11
 arrival:                    # not defined by the paper: swarm centroid within radius_m of the target
   radius_m: 50.0
   time_limit_s: 600.0

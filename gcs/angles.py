@@ -20,7 +20,12 @@ def bearing(origin, point):
     return wrap_2pi(np.arctan2(d[..., 1], d[..., 0]))
 
 
+def norm(vectors):
+    """Euclidean length of (..., 2) → (...)."""
+    return np.hypot(vectors[..., 0], vectors[..., 1])
+
+
 def unit(vectors):
     """Unit vectors along (..., 2); zero vectors stay zero."""
-    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
-    return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 0.0)
+    length = norm(vectors)[..., None]
+    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0.0)

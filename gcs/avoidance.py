@@ -6,7 +6,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .angles import bearing, wrap_2pi, wrap_pi
+from . import awareness
+from .angles import bearing, norm, wrap_2pi, wrap_pi
 
 
 class Threat(NamedTuple):
@@ -33,8 +34,9 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
     """
     n = position_m.shape[-2]
     obstacle_offset = obstacle_center_m - position_m[..., :, None, :]                 # (..., N, M, 2)
-    obstacle_clear = np.linalg.norm(obstacle_offset, axis=-1) - obstacle_radius_m
-    in_half_plane = all_around | (np.einsum("...imc,...ic->...im", obstacle_offset, to_target_m) >= 0.0)
+    obstacle_clear = norm(obstacle_offset) - obstacle_radius_m
+    in_half_plane = all_around | ((obstacle_offset[..., 0] * to_target_m[..., None, 0]
+                                   + obstacle_offset[..., 1] * to_target_m[..., None, 1]) >= 0.0)
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
 
     vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
@@ -44,11 +46,11 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
 
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
     nearest = np.argmin(clear, axis=-1)
-    clearance = np.take_along_axis(clear, nearest[..., None], axis=-1)[..., 0]
+    clearance = awareness.take(clear, nearest[..., None])[..., 0]
     is_vehicle = nearest >= obstacle_center_m.shape[0]
     centres = np.concatenate((np.broadcast_to(obstacle_center_m, position_m.shape[:-2] + obstacle_center_m.shape),
                               position_m), axis=-2)
-    center = np.take_along_axis(centres, nearest[..., None], axis=-2)
+    center = awareness.gather(centres, nearest[..., None])[..., 0, :]
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle)
 
 
@@ -66,7 +68,7 @@ def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threa
     spread = 0.5 * np.pi * threat.clearance_m / d_safety_m
     candidates = wrap_2pi(np.stack((theta, theta + spread, theta - spread), axis=-1))
     best = np.argmin(np.abs(wrap_pi(candidates - target_bearing[..., None])), axis=-1)
-    escape = np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0]
+    escape = awareness.take(candidates, best[..., None])[..., 0]
     keep = ~threat.active | (np.abs(wrap_pi(psi_ref - theta)) < 0.5 * np.pi)
     psi_tta = np.where(keep, psi_ref, escape)                                              # Eq. 12
     turn_back = np.abs(wrap_pi(psi_tta - heading_rad)) > 0.5 * np.pi

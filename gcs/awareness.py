@@ -14,9 +14,24 @@ def visible(offsets, to_target):
     The angle test is evaluated as its exact equivalent, LOS_ij · (P^f − P_i) ≥ 0. → bool (..., N, N),
     the diagonal False.
     """
-    seen = np.einsum("...ijc,...ic->...ij", offsets, to_target) >= 0.0
-    n = offsets.shape[-2]
-    return seen & ~np.eye(n, dtype=bool)
+    seen = (offsets[..., 0] * to_target[..., :, None, 0] + offsets[..., 1] * to_target[..., :, None, 1]) >= 0.0
+    return seen & ~np.eye(offsets.shape[-2], dtype=bool)
+
+
+def take(values, index):
+    """values (..., M) indexed along the last axis by index (..., K) of the same leading shape → (..., K)."""
+    flat = values.reshape(-1, values.shape[-1])
+    rows = np.arange(flat.shape[0])[:, None]
+    return flat[rows, index.reshape(flat.shape[0], -1)].reshape(index.shape)
+
+
+def gather(points, index):
+    """points (..., N, 2) picked by vehicle index (..., N, K) → (..., N, K, 2); NONE slots give point 0."""
+    lead = points.shape[:-2]
+    flat = points.reshape((-1,) + points.shape[-2:])
+    rows = np.arange(flat.shape[0])[:, None]
+    picked = flat[rows, np.maximum(index, 0).reshape(flat.shape[0], -1)]
+    return picked.reshape(lead + index.shape[-2:] + (2,))
 
 
 def two_nearest(distance_m, allowed):
@@ -26,12 +41,12 @@ def two_nearest(distance_m, allowed):
     than two are allowed.
     """
     n = distance_m.shape[-1]
-    d = np.where(allowed, distance_m, np.inf)
     if n < 2:
-        return np.full(d.shape[:-1] + (2,), NONE)
+        return np.full(distance_m.shape[:-1] + (2,), NONE)
+    d = np.where(allowed, distance_m, np.inf)
     pair = np.argpartition(d, 1, axis=-1)[..., :2]
-    pair_d = np.take_along_axis(d, pair, axis=-1)
-    order = np.argsort(pair_d, axis=-1, kind="stable")
-    pair = np.take_along_axis(pair, order, axis=-1)
-    pair_d = np.take_along_axis(pair_d, order, axis=-1)
+    pair_d = take(d, pair)
+    swap = pair_d[..., 1] < pair_d[..., 0]
+    pair = np.where(swap[..., None], pair[..., ::-1], pair)
+    pair_d = np.where(swap[..., None], pair_d[..., ::-1], pair_d)
     return np.where(np.isfinite(pair_d), pair, NONE)

@@ -6,7 +6,7 @@ from enum import Enum
 
 import numpy as np
 
-from .angles import bearing, unit, wrap_pi
+from .angles import norm, unit, wrap_2pi, wrap_pi
 
 
 class Scheme(str, Enum):
@@ -29,10 +29,11 @@ def gains(scheme: Scheme, has_neighbors, k_tfa: float, k_target: float):
     return np.where(has_neighbors, k_tfa, 0.0), np.where(has_neighbors, 0.0, k_target)
 
 
-def reference(position_m, heading_rad, desired_m, has_neighbors, target_m, k_tfa, k_target, *,
-              speed_ref_m_s: float, speed_min_m_s: float, speed_max_m_s: float, dt_s: float):
+def reference(position_m, heading_rad, desired_m, has_neighbors, to_target_m, target_bearing, k_tfa, k_target,
+              *, speed_ref_m_s: float, speed_min_m_s: float, speed_max_m_s: float, dt_s: float):
     """Reference heading ψ̃ and speed Ṽ of the SCA (Eq. 6–9). → psi_ref (..., N) in [0, 2π), v_ref (..., N).
 
+    to_target_m (..., N, 2) = P^f − P_i and target_bearing (..., N) = θ_i,f are shared with the CAA.
     Γ_i = k_TFA·(P̂_i − P_i)/|P̂_i − P_i| + k_Target·(P^f − P_i)/|P^f − P_i|               (6)
     P̂_i counts as inside the half-plane T_i when |ψ̂_i − ψ_i| ≤ π/2, ψ̂_i the bearing to P̂_i (7);
     ψ̃_i = ∠Γ_i if N_i ≠ ∅ and P̂_i ∈ T_i, else the bearing to P^f                             (8)
@@ -40,14 +41,12 @@ def reference(position_m, heading_rad, desired_m, has_neighbors, target_m, k_tfa
     A desired point on the vehicle itself counts as ahead; a zero Γ keeps the current heading.
     """
     to_desired = desired_m - position_m
-    gap_m = np.linalg.norm(to_desired, axis=-1)
-    target_bearing = bearing(position_m, np.broadcast_to(target_m, position_m.shape))
-    psi_hat = bearing(position_m, desired_m)
+    gap_m = norm(to_desired)
+    psi_hat = np.arctan2(to_desired[..., 1], to_desired[..., 0])
     ahead = (np.abs(wrap_pi(psi_hat - heading_rad)) <= 0.5 * np.pi) | (gap_m == 0.0)        # Eq. 7
-    gamma = (k_tfa[..., None] * unit(to_desired)
-             + k_target[..., None] * unit(target_m - position_m))                          # Eq. 6
-    gamma_bearing = np.where(np.any(gamma != 0.0, axis=-1),
-                             bearing(np.zeros_like(gamma), gamma), heading_rad)
+    gamma = k_tfa[..., None] * unit(to_desired) + k_target[..., None] * unit(to_target_m)  # Eq. 6
+    gamma_bearing = np.where((gamma[..., 0] != 0.0) | (gamma[..., 1] != 0.0),
+                             wrap_2pi(np.arctan2(gamma[..., 1], gamma[..., 0])), heading_rad)
     follow = has_neighbors & ahead
     psi_ref = np.where(follow, gamma_bearing, target_bearing)                              # Eq. 8
     v_ref = np.where(~has_neighbors, speed_ref_m_s,

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import avoidance, awareness, control, tfa
-from .angles import bearing
+from .angles import norm, wrap_2pi
 from .config import field
 from .control import Scheme
 from .model import Limits, State
@@ -88,14 +88,15 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     """
     p, psi = state.position_m, state.heading_rad
     offsets = p[..., None, :, :] - p[..., :, None, :]                # [i, j] = P_j − P_i
-    distance = np.linalg.norm(offsets, axis=-1)
+    distance = norm(offsets)
     to_target = target_m[..., None, :] - p
+    target_bearing = wrap_2pi(np.arctan2(to_target[..., 1], to_target[..., 0]))
 
     if scheme is Scheme.FIXED_LEADER:
         if topology is None:
             raise ValueError("the fixed leader-follower scheme needs its preassigned topology")
         nb = np.broadcast_to(topology, p.shape[:-1] + (2,))
-        d_nb = np.take_along_axis(distance, np.maximum(nb, 0), axis=-1)
+        d_nb = awareness.take(distance, np.maximum(nb, 0))
         swap = (nb[..., 1] != awareness.NONE) & (d_nb[..., 1] < d_nb[..., 0])
         nb = np.where(swap[..., None], nb[..., ::-1], nb)             # P_j is the nearer (Sec. 3)
     elif scheme is Scheme.FREE_LEADER:
@@ -104,15 +105,15 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
         nb = awareness.two_nearest(distance, ~np.eye(p.shape[-2], dtype=bool))
 
     count = np.sum(nb != awareness.NONE, axis=-1)
-    p_j = np.take_along_axis(p, np.maximum(nb[..., :1], 0), axis=-2)
-    p_k = np.take_along_axis(p, np.maximum(nb[..., 1:], 0), axis=-2)
+    pair = awareness.gather(p, nb)
+    p_j, p_k = pair[..., 0, :], pair[..., 1, :]
     p_k = np.where((count == 1)[..., None], tfa.fictitious_point(p, p_j, psi), p_k)
     desired = np.where((count == 0)[..., None], p, tfa.desired_position(p, p_j, p_k, params.d_desired_m))
 
     has_nb = count > 0
     k_tfa, k_target = control.gains(scheme, has_nb, params.k_tfa, params.k_target)
     speeds = dict(speed_min_m_s=params.speed_min_m_s, speed_max_m_s=params.speed_max_m_s)
-    psi_ref, v_ref = control.reference(p, psi, desired, has_nb, target_m[..., None, :], k_tfa, k_target,
+    psi_ref, v_ref = control.reference(p, psi, desired, has_nb, to_target, target_bearing, k_tfa, k_target,
                                        speed_ref_m_s=params.speed_ref_m_s, dt_s=params.dt_s, **speeds)
 
     radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
@@ -121,7 +122,6 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
                                       radius, sense, all_around=params.obstacles_all_around,
                                       obstacles_first=params.obstacles_first)
-    target_bearing = bearing(p, np.broadcast_to(target_m[..., None, :], p.shape))
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
                                      d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
                                      **speeds)

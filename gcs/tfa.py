@@ -4,7 +4,7 @@ Every function is vectorised: positions are (..., 2) arrays, any leading shape (
 """
 import numpy as np
 
-from .angles import bearing, wrap_2pi
+from .angles import bearing, norm, wrap_2pi
 
 
 def fictitious_point(p_i, p_j, psi_i):
@@ -13,7 +13,7 @@ def fictitious_point(p_i, p_j, psi_i):
     P_k = [x_i − |P_i − P_j| sin ψ_i,  y_i + |P_i − P_j| cos ψ_i]: at the neighbour's distance, to the
     left of the current heading. p_i, p_j (..., 2); psi_i (...) → (..., 2).
     """
-    d_ij = np.linalg.norm(p_i - p_j, axis=-1)
+    d_ij = norm(p_i - p_j)
     return p_i + d_ij[..., None] * np.stack((-np.sin(psi_i), np.cos(psi_i)), axis=-1)
 
 
@@ -24,17 +24,13 @@ def desired_position(p_i, p_j, p_k, d_bar_m: float):
     p_i, p_j, p_k (..., 2) → (..., 2). Δθ = [θ_jk − θ_i,M]₀^{2π} in [0, π) puts the apex at
     (x_M − h sin θ_jk, y_M + h cos θ_jk), otherwise at (x_M + h sin θ_jk, y_M − h cos θ_jk).
     """
-    edge_max = np.maximum.reduce([
-        np.linalg.norm(p_j - p_k, axis=-1),
-        np.linalg.norm(p_i - p_k, axis=-1),
-        np.linalg.norm(p_i - p_j, axis=-1),
-    ])
+    edge_max = np.maximum(np.maximum(norm(p_j - p_k), norm(p_i - p_k)), norm(p_i - p_j))
     centroid = (p_i + p_j + p_k) / 3.0                                       # Eq. 3
     p_m = 0.5 * (p_j + p_k)
     theta_jk = bearing(p_k, p_j)
     theta_im = bearing(p_i, p_m)
     delta = wrap_2pi(theta_jk - theta_im)
-    half_base_sq = np.sum((p_m - p_j) ** 2, axis=-1)
+    half_base_sq = 0.25 * ((p_j - p_k) ** 2).sum(axis=-1)
     h = np.sqrt(np.maximum(d_bar_m ** 2 - half_base_sq, 0.0))
     side = np.where(delta < np.pi, 1.0, -1.0)                                 # Eq. 2, two cases
     apex = p_m + (side * h)[..., None] * np.stack((-np.sin(theta_jk), np.cos(theta_jk)), axis=-1)
