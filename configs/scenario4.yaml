@@ -19,6 +19,11 @@ parameters:                 # Table 1, then the constants the paper leaves open
   k_psi_1_s: 2.0            # Eq. 14 heading gain
   k_v_1_s: 1.0              # Eq. 15 speed gain
   vehicle_radius_m: 15.0    # R̄ of Eq. 11
+  # Named departures from the paper as written (docs/results.md shows why each is needed):
+  topology_two_neighbours: true  # fixed scheme: vehicle 2 follows two vehicles, not vehicle 1 alone
+  avoid_distance_m: 30.0         # Eq. 10-12 sense at 30 m instead of d_safety (turn radius at V_max is 11.5 m)
+  obstacles_all_around: true     # Eq. 10 without the half-plane T_i
+  obstacle_slowdown: true        # Eq. 13: V_min while turning more than 90 deg away from a fixed obstacle
 arrival:                    # not defined by the paper: swarm centroid within radius_m of the target
   radius_m: 50.0
   time_limit_s: 600.0

@@ -20,14 +20,12 @@ class Threat(NamedTuple):
 
 
 def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obstacle_radius_m,
-                   vehicle_radius_m, d_safety_m: float, *, all_around: bool = False,
-                   obstacles_first: bool = False) -> Threat:
+                   vehicle_radius_m, d_safety_m: float, *, all_around: bool = False) -> Threat:
     """O_i (Eq. 10): fixed obstacles with centre in T_i (the half-plane toward P^f) and
     |P_i − C_j| − R_j ≤ d_safety; Ō_i (Eq. 11): vehicles with |P_i − P_j| − R̄_j ≤ d_safety, in any
     direction. The nearest of both (by clearance) is the one acted on.
 
-    Options (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10;
-    ``obstacles_first`` acts on a colliding fixed obstacle even when a vehicle is nearer.
+    Option (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10.
 
     to_target_m (..., N, 2) = P^f − P_i; distance_m (..., N, N) between vehicles; vehicle_radius_m
     R̄_j (..., N).
@@ -41,8 +39,6 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
 
     vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
     vehicle_clear = np.where(np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m), np.inf, vehicle_clear)
-    if obstacles_first:
-        vehicle_clear = np.where(np.isfinite(obstacle_clear).any(axis=-1, keepdims=True), np.inf, vehicle_clear)
 
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
     nearest = np.argmin(clear, axis=-1)

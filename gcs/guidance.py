@@ -35,7 +35,6 @@ class Params:
     topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle
     avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
     obstacles_all_around: bool = False     # Eq. 10 without the half-plane T_i
-    obstacles_first: bool = False          # Eq. 10–11: a fixed obstacle outranks a nearer vehicle
     obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
 
     @property
@@ -120,8 +119,7 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
                              psi.shape)
     sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
     threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
-                                      radius, sense, all_around=params.obstacles_all_around,
-                                      obstacles_first=params.obstacles_first)
+                                      radius, sense, all_around=params.obstacles_all_around)
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
                                      d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
                                      **speeds)

@@ -1,0 +1,81 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS
+from gcs import cli, scenario, simulate
+from gcs.control import Scheme
+
+
+def read_trajectory(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["t"]) for r in rows])
+    ids = np.array([int(r["id"]) for r in rows])
+    n = ids.max()
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in rows]).reshape(-1, n, 2)
+    return rows, t.reshape(-1, n)[:, 0], xy
+
+
+@pytest.mark.parametrize("scheme", [s.value for s in Scheme])
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_seven_vehicles_arrive_apart_and_outside_obstacles(tmp_path, path, scheme):
+    """Issue gate: each scenario × scheme, 7 vehicles, seed 0, judged from trajectory.csv."""
+    out = tmp_path / "run"
+    assert cli.main(["simulate", "--config", str(path), "--scheme", scheme, "--vehicles", "7", "--seed", "0",
+                     "--out", str(out), "--no-figure"]) == 0
+    s = scenario.load(out / "scenario.yaml")
+    metrics = json.loads((out / "metrics.json").read_text())
+    _, t, xy = read_trajectory(out / "trajectory.csv")
+    assert metrics["arrived"] and t[-1] <= s.arrival.time_limit_s
+    centroid = xy[-1].mean(axis=0)
+    assert np.linalg.norm(centroid - s.target.position_at(t[-1])) <= s.arrival.radius_m
+    d = np.linalg.norm(xy[:, :, None] - xy[:, None], axis=-1)
+    d[:, np.arange(7), np.arange(7)] = np.inf
+    assert d.min() > s.parameters.d_safety_m
+    for o in s.obstacles:
+        assert np.linalg.norm(xy - o.center_m, axis=-1).min() > o.radius_m
+
+
+def test_run_directory_contract_and_same_seed_same_files(tmp_path, scenario1_path):
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        assert cli.main(["simulate", "--config", str(scenario1_path), "--scheme", "fixed-leader",
+                         "--vehicles", "5", "--seed", "3", "--out", str(out)]) == 0
+        runs.append(out)
+    for f in ("trajectory.csv", "metrics.json", "scenario.yaml"):
+        assert (runs[0] / f).read_bytes() == (runs[1] / f).read_bytes()
+    assert (runs[0] / "trajectories.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows, t, xy = read_trajectory(runs[0] / "trajectory.csv")
+    assert list(rows[0]) == ["t", "id", "x", "y", "psi", "v", "role", "neighbors"]
+    assert [r["role"] for r in rows[:5]] == ["leader"] + ["follower"] * 4   # vehicle 1 leads
+    assert rows[0]["neighbors"] == "" and rows[1]["neighbors"] != ""
+    assert all(0 <= float(r["psi"]) < 2 * np.pi for r in rows)
+    m = json.loads((runs[0] / "metrics.json").read_text())
+    for key in ("scenario", "scheme", "vehicles", "seed", "d_min", "d_max", "d_mean", "packing_density",
+                "min_obstacle_clearance_m", "arrived", "t_arrival_s"):
+        assert key in m
+    assert set(m["packing_density"]) == {"min", "mean", "max"}
+    assert (m["vehicles"], m["seed"], m["scheme"]) == (5, 3, "fixed-leader")
+
+
+def test_resolved_scenario_repeats_the_run(tmp_path, scenario1_path):
+    first = tmp_path / "first"
+    cli.main(["simulate", "--config", str(scenario1_path), "--vehicles", "4", "--seed", "2", "--out", str(first),
+              "--no-figure"])
+    again = tmp_path / "again"
+    cli.main(["simulate", "--config", str(first / "scenario.yaml"), "--vehicles", "4", "--seed", "2",
+              "--out", str(again), "--no-figure"])
+    assert (first / "trajectory.csv").read_bytes() == (again / "trajectory.csv").read_bytes()
+
+
+def test_batched_runs_match_single_runs(scenario1_path):
+    s = scenario.load(scenario1_path)
+    batch = simulate.fly_batch(s, Scheme.NO_LEADER, 5, [0, 1, 2])
+    for seed, flight in zip([0, 1, 2], batch):
+        single = simulate.fly(s, Scheme.NO_LEADER, 5, seed)
+        np.testing.assert_allclose(flight.position_m, single.position_m, atol=1e-9)
+        assert flight.t_arrival_s == single.t_arrival_s
