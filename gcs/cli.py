@@ -3,7 +3,9 @@ import argparse
 import json
 import sys
 
-from . import runlog, scenario, simulate
+from pathlib import Path
+
+from . import runlog, scenario, simulate, sweep
 from .config import ConfigError
 from .control import Scheme
 
@@ -19,6 +21,21 @@ def _simulate(args) -> int:
     return 0
 
 
+def _ints(text: str) -> list[int]:
+    return [int(x) for x in text.split(",") if x]
+
+
+def _sweep(args) -> int:
+    configs = [Path(c) for c in args.configs] if args.configs else sorted(Path(args.configs_dir).glob("scenario*.yaml"))
+    if args.scenarios:
+        names = set(args.scenarios.split(","))
+        configs = [c for c in configs if c.stem in names]
+    summary = sweep.sweep(args.out, configs, [Scheme(s) for s in args.schemes.split(",")], _ints(args.sizes),
+                          range(args.seeds), jobs=args.jobs, figures=args.figures)
+    print(summary)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -30,6 +47,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
     sim.set_defaults(run=_simulate)
+
+    sw = sub.add_parser("sweep", help="the paper's study: scenarios x sizes x schemes x seeds (resumable)")
+    sw.add_argument("--out", required=True, help="sweep directory (runs/, summary.csv)")
+    sw.add_argument("--configs-dir", default="configs", help="where scenario*.yaml live")
+    sw.add_argument("--configs", nargs="*", help="explicit scenario files instead of --configs-dir")
+    sw.add_argument("--scenarios", default="", help="names to keep, e.g. scenario1,scenario3")
+    sw.add_argument("--schemes", default=",".join(s.value for s in Scheme))
+    sw.add_argument("--sizes", default=",".join(map(str, sweep.SIZES)))
+    sw.add_argument("--seeds", type=int, default=sweep.SEEDS, help="seeds 0..K-1")
+    sw.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    sw.add_argument("--figures", action="store_true", help="also draw each run's trajectories.png")
+    sw.set_defaults(run=_sweep)
     return parser
 
 

@@ -1,0 +1,95 @@
+"""The paper's study (Sec. 6): scenarios × sizes × schemes × seeds, in parallel, resumable.
+
+Runs of one (scenario, scheme, size) fly as one batch across seeds; batches spread over processes.
+Each run is a directory in the contract of ``gcs-swarm simulate``; ``summary.csv`` gathers them.
+"""
+import csv
+import json
+import multiprocessing
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from . import runlog, scenario, simulate
+from .control import Scheme
+
+SIZES = (3, 4, 5, 7, 10, 20)
+SEEDS = 10
+SUMMARY_FIELDS = ("scenario", "scheme", "vehicles", "seed", "arrived", "t_arrival_s", "duration_s",
+                  "d_min", "d_max", "d_mean", "packing_density_min", "packing_density_mean",
+                  "packing_density_max", "min_obstacle_clearance_m", "mean_abs_turn_rate_deg_s", "subswarms_final")
+
+
+@dataclass(frozen=True)
+class Batch:
+    config: str
+    scheme: Scheme
+    vehicles: int
+    seeds: tuple[int, ...]
+
+
+def run_dir(out: Path, name: str, scheme: Scheme, vehicles: int, seed: int) -> Path:
+    return out / "runs" / f"{name}-{scheme.value}-n{vehicles:02d}-s{seed:02d}"
+
+
+def plan(out: Path, configs, schemes, sizes, seeds) -> list[Batch]:
+    """The batches still to fly: a run whose metrics.json exists is done (resume)."""
+    batches = []
+    for config in configs:
+        name = scenario.load(config).name
+        for scheme in schemes:
+            for n in sizes:
+                todo = tuple(k for k in seeds if not (run_dir(out, name, scheme, n, k) / "metrics.json").exists())
+                if todo:
+                    batches.append(Batch(str(config), scheme, n, todo))
+    return sorted(batches, key=lambda b: -b.vehicles * len(b.seeds))   # longest first, for balance
+
+
+def fly(job: tuple[Path, Batch, bool]) -> int:
+    out, batch, figure = job
+    s = scenario.load(batch.config)
+    for seed, flight in zip(batch.seeds, simulate.fly_batch(s, batch.scheme, batch.vehicles, list(batch.seeds))):
+        final = run_dir(out, s.name, batch.scheme, batch.vehicles, seed)
+        partial = final.with_name(final.name + ".partial")
+        runlog.write_run(partial, flight, s, batch.scheme, seed, figure=figure)
+        os.replace(partial, final) if not final.exists() else None
+    return len(batch.seeds)
+
+
+def summarize(out: Path) -> Path:
+    """summary.csv: one row per finished run, sorted, every metric; the same runs give the same bytes."""
+    rows = []
+    for metrics_file in sorted((out / "runs").glob("*/metrics.json")):
+        m = json.loads(metrics_file.read_text())
+        density = m.pop("packing_density")
+        m.update({f"packing_density_{k}": v for k, v in density.items()})
+        rows.append({k: m.get(k) for k in SUMMARY_FIELDS})
+    rows.sort(key=lambda r: (r["scenario"], r["scheme"], r["vehicles"], r["seed"]))
+    path = out / "summary.csv"
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, SUMMARY_FIELDS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows({k: ("" if v is None else v) for k, v in r.items()} for r in rows)
+    return path
+
+
+def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), jobs=None,
+          figures: bool = False, progress: bool = True) -> Path:
+    """Fly every missing run, then write summary.csv; returns its path."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    batches = plan(out, configs, schemes, sizes, list(seeds))
+    total = sum(len(b.seeds) for b in batches)
+    jobs = jobs or os.cpu_count() or 1
+    with tqdm(total=total, unit="run", disable=not progress or total == 0, desc="sweep") as bar:
+        work = [(out, b, figures) for b in batches]
+        if jobs == 1:
+            for item in work:
+                bar.update(fly(item))
+        else:
+            with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+                for done in pool.imap_unordered(fly, work):
+                    bar.update(done)
+    return summarize(out)
