@@ -5,8 +5,9 @@ TWO_PI = 2.0 * np.pi
 
 
 def wrap_2pi(angle):
-    """[·]₀^{2π} of the paper: wrap to [0, 2π)."""
-    return np.mod(angle, TWO_PI)
+    """[·]₀^{2π} of the paper: wrap to [0, 2π) (np.mod alone can round a tiny negative up to 2π)."""
+    wrapped = np.mod(angle, TWO_PI)
+    return np.where(wrapped >= TWO_PI, 0.0, wrapped)
 
 
 def wrap_pi(angle):

@@ -95,9 +95,8 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
         if topology is None:
             raise ValueError("the fixed leader-follower scheme needs its preassigned topology")
         nb = np.broadcast_to(topology, p.shape[:-1] + (2,))
-        d_nb = awareness.take(distance, np.maximum(nb, 0))
-        swap = (nb[..., 1] != awareness.NONE) & (d_nb[..., 1] < d_nb[..., 0])
-        nb = np.where(swap[..., None], nb[..., ::-1], nb)             # P_j is the nearer (Sec. 3)
+        d_nb = np.where(nb == awareness.NONE, np.inf, awareness.take(distance, np.maximum(nb, 0)))
+        nb = np.where((d_nb[..., 1] < d_nb[..., 0])[..., None], nb[..., ::-1], nb)  # P_j the nearer (Sec. 3)
     elif scheme is Scheme.FREE_LEADER:
         nb = awareness.two_nearest(distance, awareness.visible(offsets, to_target))
     else:                                                            # Sec. 7: ahead and behind

@@ -84,6 +84,11 @@ def summary(flight, s, scheme, seed: int) -> dict:
     obstacles = s.obstacle_arrays
     clear = obstacle_clearance(pos, obstacles.center_m, obstacles.radius_m)
     dm = d_mean(pos, flight.neighbors)
+    near = clear < p.d_desired_m            # some vehicle within d̄ of an obstacle surface
+
+    def mean_where(mask):
+        values = dm[mask & np.isfinite(dm)]
+        return float(values.mean()) if values.size else None
 
     def num(x):
         return None if x is None or not np.isfinite(x) else round(float(x), 6)
@@ -94,6 +99,7 @@ def summary(flight, s, scheme, seed: int) -> dict:
         "d_min": num(np.nanmin(d_min_t)) if np.isfinite(d_min_t).any() else None,
         "d_max": num(np.nanmax(d_max_t)) if np.isfinite(d_max_t).any() else None,
         "d_mean": num(np.nanmean(dm)) if np.isfinite(dm).any() else None,
+        "d_mean_near_obstacles": num(mean_where(near)), "d_mean_clear_of_obstacles": num(mean_where(~near)),
         "d_desired_m": p.d_desired_m, "d_safety_m": p.d_safety_m,
         "packing_density": {"min": num(density.min()), "mean": num(density.mean()), "max": num(density.max())},
         "min_obstacle_clearance_m": num(clear.min()),

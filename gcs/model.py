@@ -9,6 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .angles import wrap_2pi
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -40,5 +42,5 @@ def step(state: State, u_psi, u_v, dt_s: float, limits: Limits) -> State:
     chord = 0.5 * (state.speed_m_s + speed) * dt_s * np.sinc(half_turn / np.pi)
     course = state.heading_rad + half_turn
     position = state.position_m + chord[..., None] * np.stack((np.cos(course), np.sin(course)), axis=-1)
-    heading = np.mod(state.heading_rad + 2.0 * half_turn, 2.0 * np.pi)
+    heading = wrap_2pi(state.heading_rad + 2.0 * half_turn)
     return State(position, heading, speed)

@@ -12,13 +12,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from . import runlog, scenario, simulate
+from . import report, runlog, scenario, simulate
 from .control import Scheme
 
 SIZES = (3, 4, 5, 7, 10, 20)
 SEEDS = 10
 SUMMARY_FIELDS = ("scenario", "scheme", "vehicles", "seed", "arrived", "t_arrival_s", "duration_s",
-                  "d_min", "d_max", "d_mean", "packing_density_min", "packing_density_mean",
+                  "d_min", "d_max", "d_mean", "d_mean_near_obstacles", "d_mean_clear_of_obstacles",
+                  "packing_density_min", "packing_density_mean",
                   "packing_density_max", "min_obstacle_clearance_m", "mean_abs_turn_rate_deg_s", "subswarms_final")
 
 
@@ -77,7 +78,7 @@ def summarize(out: Path) -> Path:
 
 def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), jobs=None,
           figures: bool = False, progress: bool = True) -> Path:
-    """Fly every missing run, then write summary.csv; returns its path."""
+    """Fly every missing run, then write summary.csv and the report (figures/, tables.md, claims.json)."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     batches = plan(out, configs, schemes, sizes, list(seeds))
@@ -92,4 +93,7 @@ def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), 
             with multiprocessing.get_context("spawn").Pool(jobs) as pool:
                 for done in pool.imap_unordered(fly, work):
                     bar.update(done)
-    return summarize(out)
+    summary = summarize(out)
+    p = scenario.load(configs[0]).parameters
+    report.write(out, p.d_desired_m, p.d_safety_m)
+    return summary

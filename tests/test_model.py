@@ -1,0 +1,80 @@
+"""Vehicle model (Eq. 1): unicycle, exact arc under constant turn rate, commands clipped to the airframe."""
+import numpy as np
+import pytest
+
+from gcs import model
+from gcs.model import Limits, State
+
+LIMITS = Limits(speed_min_m_s=2.0, speed_max_m_s=12.0, turn_rate_max_rad_s=np.radians(60.0))
+
+
+def one(x, y, heading, speed):
+    return State(np.array([[x, y]], float), np.array([heading], float), np.array([speed], float))
+
+
+def test_straight_flight_moves_v_dt_along_the_heading():
+    s = model.step(one(1.0, 2.0, 0.7, 5.0), np.zeros(1), np.zeros(1), 0.5, LIMITS)
+    np.testing.assert_allclose(s.position_m[0], [1.0 + 2.5 * np.cos(0.7), 2.0 + 2.5 * np.sin(0.7)], atol=1e-12)
+    assert s.heading_rad[0] == 0.7 and s.speed_m_s[0] == 5.0
+
+
+@pytest.mark.parametrize("omega", [0.5, -0.8])
+def test_constant_turn_rate_flies_the_analytic_circle(omega):
+    v, psi0, p0, dt = 6.0, 0.3, np.array([10.0, -4.0]), 0.1
+    radius = v / omega
+    centre = p0 + radius * np.array([-np.sin(psi0), np.cos(psi0)])
+    s = one(*p0, psi0, v)
+    for k in range(1, 301):
+        s = model.step(s, np.array([omega]), np.zeros(1), dt, LIMITS)
+        psi = psi0 + omega * k * dt
+        np.testing.assert_allclose(s.position_m[0], centre + radius * np.array([np.sin(psi), -np.cos(psi)]),
+                                   rtol=0, atol=1e-9)
+        assert np.angle(np.exp(1j * (s.heading_rad[0] - psi))) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_one_long_step_is_the_same_exact_arc():
+    s = model.step(one(0.0, 0.0, 0.0, 5.0), np.array([0.5]), np.zeros(1), 2.0, LIMITS)   # 1 rad of a 10 m circle
+    np.testing.assert_allclose(s.position_m[0], [10 * np.sin(1.0), 10 - 10 * np.cos(1.0)], atol=1e-12)
+
+
+@pytest.mark.parametrize("u_psi", [5.0, -5.0])
+def test_turn_rate_is_clipped_to_the_limit(u_psi):
+    s = model.step(one(0.0, 0.0, np.pi, 5.0), np.array([u_psi]), np.zeros(1), 0.5, LIMITS)
+    assert s.heading_rad[0] == pytest.approx(np.pi + np.sign(u_psi) * np.radians(30.0), abs=1e-12)
+
+
+@pytest.mark.parametrize("u_v, expected", [(100.0, 12.0), (-100.0, 2.0), (2.0, 6.0)])
+def test_speed_is_clipped_to_the_speed_band(u_v, expected):
+    s = model.step(one(0.0, 0.0, 0.0, 5.0), np.zeros(1), np.array([u_v]), 0.5, LIMITS)
+    assert s.speed_m_s[0] == pytest.approx(expected)
+
+
+def test_position_uses_the_mean_of_old_and_new_speed():
+    s = model.step(one(0.0, 0.0, 0.0, 5.0), np.zeros(1), np.array([2.0]), 0.5, LIMITS)   # 5 → 6 m/s
+    np.testing.assert_allclose(s.position_m[0], [2.75, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("heading_deg, rate_deg, expected_deg", [(350, 20, 10), (10, -20, 350), (359, 1, 0)])
+def test_heading_wraps_to_zero_two_pi(heading_deg, rate_deg, expected_deg):
+    s = model.step(one(0.0, 0.0, np.radians(heading_deg), 5.0), np.array([np.radians(rate_deg)]), np.zeros(1), 1.0,
+                   LIMITS)
+    h = s.heading_rad[0]
+    assert 0.0 <= h < 2 * np.pi
+    assert np.angle(np.exp(1j * (h - np.radians(expected_deg)))) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_heading_just_below_zero_wraps_below_two_pi():
+    s = model.step(one(0.0, 0.0, 0.0, 5.0), np.array([-1e-16]), np.zeros(1), 0.1, LIMITS)
+    assert 0.0 <= s.heading_rad[0] < 2 * np.pi
+
+
+def test_model_steps_a_batch_elementwise():
+    rng = np.random.default_rng(9)
+    state = State(rng.uniform(-50, 50, (3, 4, 2)), rng.uniform(0, 2 * np.pi, (3, 4)), rng.uniform(2, 12, (3, 4)))
+    u_psi, u_v = rng.uniform(-2, 2, (2, 3, 4))
+    batch = model.step(state, u_psi, u_v, 0.1, LIMITS)
+    for idx in np.ndindex(3, 4):
+        single = model.step(State(state.position_m[idx][None], state.heading_rad[idx][None],
+                                  state.speed_m_s[idx][None]), u_psi[idx][None], u_v[idx][None], 0.1, LIMITS)
+        for b, s in zip(batch, single):
+            np.testing.assert_array_equal(b[idx], s[0])
