@@ -1,0 +1,74 @@
+"""``vehicle-sim``: N MAVLink vehicles of one autopilot flavour, from a scenario's seeded start."""
+import argparse
+import logging
+import sys
+
+from gcs.config import ConfigError
+
+from .faults import Faults, parse_event
+from .flavours import FLAVOURS
+from .simulator import Options, Simulator
+
+
+def _param(text):
+    name, _, value = text.partition("=")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from None
+
+
+def _event(text):
+    try:
+        return parse_event(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vehicle-sim", description=__doc__)
+    p.add_argument("--config", required=True, help="scenario YAML (start area, origin, speeds, gains)")
+    p.add_argument("--vehicles", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0, help="start positions (as gcs-swarm simulate) and faults")
+    p.add_argument("--flavour", choices=sorted(FLAVOURS), default="arducopter")
+    links = p.add_mutually_exclusive_group(required=True)
+    links.add_argument("--connect", metavar="URL", help="all vehicles on one link: udpout:H:P, udpin:H:P, tcpin:H:P")
+    links.add_argument("--listen", choices=("udp", "tcp"), help="one link per vehicle, like SITL instances")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind with --listen")
+    p.add_argument("--base-port", type=int, default=5760, help="vehicle k listens on base + step·(k−1); 0 = free")
+    p.add_argument("--port-step", type=int, default=10)
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--ready-after", type=float, default=5.0, metavar="S",
+                   help="simulated seconds until the position estimate is ready (pre-arm checks pass)")
+    p.add_argument("--wind", type=float, nargs=2, default=(0.0, 0.0), metavar=("EAST_M_S", "NORTH_M_S"))
+    p.add_argument("--gps-noise", type=float, default=0.0, metavar="SIGMA_M")
+    p.add_argument("--loss", type=float, default=0.0, help="packet loss probability, each direction")
+    p.add_argument("--latency", type=float, default=0.0, metavar="S")
+    p.add_argument("--jitter", type=float, default=0.0, metavar="S")
+    p.add_argument("--silent", type=_event, action="append", default=[], metavar="SYSID@S",
+                   help="vehicle falls silent (sends and hears nothing) at simulated time S")
+    p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
+                   help="vehicle's telemetry values freeze at S (heartbeats go on)")
+    p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
+                   help="boot value of a parameter")
+    p.add_argument("--log", metavar="CSV", help="ground truth in trajectory.csv columns")
+    p.add_argument("--duration", type=float, default=float("inf"), metavar="S", help="exit after S simulated s")
+    p.add_argument("--verbose", "-v", action="count", default=0)
+    return p
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING - 10 * a.verbose, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        faults = Faults(a.loss, a.latency, a.jitter, dict(a.silent), dict(a.freeze))
+        options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
+                          a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),
+                          gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=dict(a.param),
+                          duration_s=a.duration)
+        sim = Simulator(options)
+    except (ConfigError, ValueError, OSError) as e:
+        print(f"vehicle-sim: {e}", file=sys.stderr)
+        return 2
+    return sim.run()

@@ -1,0 +1,64 @@
+"""Faults, deterministic from the seed: packet loss and delay per direction, vehicles that fall silent,
+vehicles whose telemetry freezes. Times are simulated seconds."""
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Faults:
+    loss: float = 0.0                      # probability a packet is lost, each direction
+    latency_s: float = 0.0
+    jitter_s: float = 0.0                  # extra delay uniform in [0, jitter_s], order kept
+    silent_at_s: dict = field(default_factory=dict)   # sysid → time it stops sending and hearing
+    freeze_at_s: dict = field(default_factory=dict)   # sysid → time its telemetry values freeze
+
+    def __post_init__(self):
+        if not 0.0 <= self.loss <= 1.0:
+            raise ValueError(f"loss must be within [0, 1], got {self.loss}")
+        if self.latency_s < 0 or self.jitter_s < 0:
+            raise ValueError("latency and jitter must be >= 0")
+
+
+def parse_event(text: str) -> tuple[int, float]:
+    """``"3@120"`` → (sysid 3, at 120 s)."""
+    sysid, _, at = text.partition("@")
+    try:
+        return int(sysid), float(at)
+    except ValueError:
+        raise ValueError(f"expected SYSID@SECONDS, got {text!r}") from None
+
+
+class Channel:
+    """One direction of one link: drops packets with probability ``loss`` and delays the rest in order."""
+
+    def __init__(self, faults: Faults, rng: np.random.Generator):
+        self.faults, self.rng = faults, rng
+        self.queue = deque()         # (due sim time, payload, extra)
+        self._last_due_s = 0.0
+        self.dropped = 0
+
+    @property
+    def passthrough(self) -> bool:
+        f = self.faults
+        return f.loss == 0 and f.latency_s == 0 and f.jitter_s == 0
+
+    def push(self, t_s: float, payload, extra=None) -> bool:
+        """Queue payload sent at t_s; False if it was lost."""
+        f = self.faults
+        if f.loss > 0 and self.rng.random() < f.loss:
+            self.dropped += 1
+            return False
+        delay = f.latency_s + (self.rng.uniform(0.0, f.jitter_s) if f.jitter_s > 0 else 0.0)
+        self._last_due_s = max(self._last_due_s, t_s + delay)
+        self.queue.append((self._last_due_s, payload, extra))
+        return True
+
+    def pop_due(self, t_s: float):
+        while self.queue and self.queue[0][0] <= t_s:
+            yield self.queue.popleft()[1:]
+
+    @property
+    def next_due_s(self) -> float:
+        return self.queue[0][0] if self.queue else float("inf")

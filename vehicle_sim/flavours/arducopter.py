@@ -1,0 +1,115 @@
+"""ArduCopter: GUIDED setpoints with GUID_TIMEOUT, NAV_TAKEOFF, RTL/LAND/BRAKE, DISARM_DELAY, FS_GCS_ENABLE."""
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..params import INT8, INT16, INT32, Spec
+from ..vehicle import ACCEPTED, DENIED, FAILED, CRITICAL
+from .ardupilot import ArduPilot
+from .multirotor import Multirotor
+
+NEEDS_POSITION = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "SMART_RTL"}
+NOT_ARMABLE = {"RTL", "LAND", "BRAKE", "AUTO", "CIRCLE", "SMART_RTL"}
+TAKEOFF_MODES = {"GUIDED", "LOITER", "POSHOLD"}
+FS_GCS_LANDS = {4, 5, 7}        # SmartRTL→Land, Land, Brake→Land; the rest return
+
+
+class ArduCopter(Multirotor, ArduPilot):
+    name = "arducopter"
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    firmware_version = (4, 6, 2)
+    modes = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+             "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
+    boot_mode = "STABILIZE"
+    guided_modes = ("AUTO", "RTL", "LOITER", "GUIDED", "CIRCLE", "POSHOLD", "BRAKE", "SMART_RTL")
+    default_stream_hz = {}                  # SRn_* all 0: nothing but HEARTBEAT until asked
+    auto_disarm_param = "DISARM_DELAY"
+    rtl_mode, land_mode = "RTL", "LAND"
+    gcs_failsafe_params = ("FS_GCS_ENABLE", "FS_GCS_TIMEOUT")
+    COMMANDS = {**ArduPilot.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff",
+                mavlink.MAV_CMD_DO_CHANGE_SPEED: "cmd_change_speed"}
+
+    @classmethod
+    def make_param_specs(cls, scenario):
+        return (Spec("SYSID_THISMAV", 1, INT16, 1, 255), Spec("SYSID_MYGCS", 255, INT16, 1, 255),
+                Spec("GUID_TIMEOUT", 3.0, minimum=0.1, maximum=5.0), Spec("DISARM_DELAY", 10, INT8, 0, 127),
+                Spec("FS_GCS_ENABLE", 0, INT8, 0, 7), Spec("FS_GCS_TIMEOUT", 5.0, minimum=2, maximum=120),
+                Spec("RTL_ALT", 1500, INT32, 30, 300000), Spec("LAND_SPEED", 50, INT16, 30, 200),
+                Spec("WPNAV_SPEED", round(scenario.parameters.speed_ref_m_s * 100), minimum=20, maximum=2000))
+
+    def rtl_alt_m(self):
+        return self.params["RTL_ALT"] / 100.0
+
+    def land_speed_m_s(self):
+        return self.params["LAND_SPEED"] / 100.0
+
+    def cruise_m_s(self):
+        return self.params["WPNAV_SPEED"] / 100.0
+
+    def mode_allows_arming(self):
+        return self.mode_name not in NOT_ARMABLE
+
+    def set_mode(self, custom_mode, t_s):
+        name = next((k for k, v in self.modes.items() if v == custom_mode), None)
+        if name in NEEDS_POSITION and not self.position_ready(t_s):
+            self.statustext("Mode change failed: requires position", CRITICAL)
+            return FAILED
+        return super().set_mode(custom_mode, t_s)
+
+    # modes: without RC sticks every manual mode holds a hover
+    def _enter_hover(self, t_s):
+        self.hover()
+        return ACCEPTED
+
+    enter_stabilize = enter_alt_hold = enter_loiter = enter_poshold = enter_brake = enter_guided = _enter_hover
+
+    def enter_rtl(self, t_s):
+        self.start_rtl(t_s)
+        return ACCEPTED
+
+    enter_smart_rtl = enter_rtl
+
+    def enter_land(self, t_s):
+        self.start_land(t_s)
+        return ACCEPTED
+
+    def gcs_failsafe_action(self, t_s):
+        action = int(self.params["FS_GCS_ENABLE"])
+        self.set_mode(self.modes["LAND" if action in FS_GCS_LANDS else "RTL"], t_s)
+
+    def update_flavour(self, t_s):
+        if self.mode_name in ("RTL", "SMART_RTL"):
+            self.update_rtl(t_s)
+        if (self.mode_name == "GUIDED" and self.setpoint_kind == "velocity"
+                and t_s - self.velocity_sent_s > self.params["GUID_TIMEOUT"]):
+            self.hover()                      # targets to zero: brake to a hover, stay in GUIDED
+
+    def on_setpoint(self, msg, t_s):
+        if self.mode_name == "GUIDED":          # otherwise silently dropped
+            self.apply_setpoint(msg, t_s)
+
+    def cmd_takeoff(self, c, t_s):
+        """param7 m above home; as COMMAND_INT only frame 3 (else DENIED); FAILED unless armed, landed,
+        in a takeoff mode and the target above the current altitude."""
+        if c.is_int and c.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+            return DENIED
+        alt_m = float(c.p[6])
+        if not math.isfinite(alt_m):
+            return DENIED
+        if not self.armed or self.airborne or self.mode_name not in TAKEOFF_MODES or alt_m <= 0:
+            return FAILED
+        self.hover()
+        self.swarm.take_off(self.i, alt_m)
+        return ACCEPTED
+
+    def cmd_change_speed(self, c, t_s):
+        if not (math.isfinite(c.p[1]) and c.p[1] > 0):
+            return FAILED
+        self.params.set("WPNAV_SPEED", c.p[1] * 100)
+        return ACCEPTED
+
+    def reposition(self, target_m, alt_m, radius_m, t_s):
+        self.hover()
+        self.swarm.go_to(self.i, target_m, self.cruise_m_s())
+        self.swarm.hold_altitude(self.i, alt_m)
+        self.setpoint_kind = "position"

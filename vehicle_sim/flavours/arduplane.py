@@ -1,0 +1,170 @@
+"""ArduPlane: TAKEOFF mode, GUIDED heading/speed/altitude targets that hold, DO_REPOSITION, loiter circles.
+
+A plane never flies below AIRSPEED_MIN once in the air; with no RC the manual modes fly straight and level.
+"""
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .. import setpoints
+from ..params import INT8, INT16, Spec
+from ..vehicle import ACCEPTED, CRITICAL, DENIED, FAILED
+from .ardupilot import ArduPilot
+
+NEEDS_POSITION = {"GUIDED", "LOITER", "RTL", "TAKEOFF", "CIRCLE"}
+STRAIGHT_AND_LEVEL = ("MANUAL", "STABILIZE", "FBWA", "FBWB", "CRUISE", "ACRO", "TRAINING")
+AMSL_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
+
+
+class ArduPlane(ArduPilot):
+    name = "arduplane"
+    mav_type = mavlink.MAV_TYPE_FIXED_WING
+    firmware_version = (4, 6, 2)
+    modes = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5, "FBWB": 6,
+             "CRUISE": 7, "AUTOTUNE": 8, "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15}
+    boot_mode = "MANUAL"
+    guided_modes = ("AUTO", "RTL", "LOITER", "GUIDED", "CIRCLE", "TAKEOFF")
+    default_stream_hz = {m: 1.0 for group in ArduPilot.stream_groups.values() for m in group}   # SRn_* = 1
+    rtl_mode = "RTL"
+    gcs_failsafe_params = ("FS_GCS_ENABL", "FS_LONG_TIMEOUT")
+    disarm_refused_text = "Disarm: vehicle is flying"
+    COMMANDS = {**ArduPilot.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_nav_takeoff",
+                mavlink.MAV_CMD_GUIDED_CHANGE_SPEED: "cmd_guided_change_speed",
+                mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "cmd_guided_change_altitude",
+                mavlink.MAV_CMD_GUIDED_CHANGE_HEADING: "cmd_guided_change_heading"}
+    guided_course_rad = guided_speed_m_s = None
+    takeoff_climbing = False
+
+    @classmethod
+    def make_param_specs(cls, scenario):
+        p = scenario.parameters
+        return (Spec("SYSID_THISMAV", 1, INT16, 1, 255), Spec("SYSID_MYGCS", 255, INT16, 1, 255),
+                Spec("FS_GCS_ENABL", 0, INT8, 0, 2), Spec("FS_LONG_TIMEOUT", 5.0, minimum=1, maximum=300),
+                Spec("FS_LONG_ACTN", 0, INT8, 0, 3),
+                Spec("AIRSPEED_MIN", math.ceil(p.speed_min_m_s), INT16, 0, 100),
+                Spec("AIRSPEED_MAX", math.floor(p.speed_max_m_s), INT16, 0, 100),
+                Spec("AIRSPEED_CRUISE", p.speed_ref_m_s, minimum=0, maximum=100),
+                Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("WP_LOITER_RAD", 60, INT16, -32767, 32767),
+                Spec("RTL_ALTITUDE", 100.0, minimum=-1, maximum=32000))
+
+    def cruise_m_s(self):
+        return self.guided_speed_m_s or self.params["AIRSPEED_CRUISE"]
+
+    def loiter_here(self, center_m=None, radius_m=None):
+        s, i = self.swarm, self.i
+        r = radius_m if radius_m and radius_m > 0 else self.params["WP_LOITER_RAD"]
+        s.orbit(i, s.position_m[i] if center_m is None else center_m, abs(r), self.cruise_m_s(),
+                -1.0 if r > 0 else 1.0)
+
+    def set_mode(self, custom_mode, t_s):
+        name = next((k for k, v in self.modes.items() if v == custom_mode), None)
+        if name in NEEDS_POSITION and not self.position_ready(t_s):
+            self.statustext("Mode change failed: requires position", CRITICAL)
+            return FAILED
+        if name != "GUIDED":
+            self.guided_course_rad = self.guided_speed_m_s = None
+        return super().set_mode(custom_mode, t_s)
+
+    def _enter_straight(self, t_s):
+        s, i = self.swarm, self.i
+        s.fly_velocity(i, float(s.heading_rad[i]), self.params["AIRSPEED_CRUISE"])
+        s.hold_altitude(i, float(s.alt_m[i]))
+        return ACCEPTED
+
+    enter_manual = enter_stabilize = enter_fbwa = enter_fbwb = enter_cruise = enter_acro = enter_training = \
+        _enter_straight
+
+    def _enter_loiter(self, t_s):
+        self.loiter_here()
+        self.swarm.hold_altitude(self.i, float(self.swarm.alt_m[self.i]))
+        return ACCEPTED
+
+    enter_loiter = enter_circle = enter_guided = _enter_loiter
+
+    def enter_rtl(self, t_s):
+        self.loiter_here(self.home.position_m)
+        self.swarm.hold_altitude(self.i, self.params["RTL_ALTITUDE"])
+        return ACCEPTED
+
+    def enter_takeoff(self, t_s):
+        if self.airborne:
+            self.loiter_here()
+            self.swarm.hold_altitude(self.i, max(self.params["TKOFF_ALT"], float(self.swarm.alt_m[self.i])))
+        return ACCEPTED
+
+    def update_flavour(self, t_s):
+        s, i = self.swarm, self.i
+        if self.mode_name != "TAKEOFF":
+            self.takeoff_climbing = False
+            return
+        if self.armed and not self.airborne:        # launched on its initial heading
+            s.take_off(i, self.params["TKOFF_ALT"], self.params["AIRSPEED_CRUISE"])
+            s.fly_velocity(i, float(s.heading_rad[i]), self.params["AIRSPEED_CRUISE"])
+            self.takeoff_climbing = True
+        elif self.takeoff_climbing and s.alt_m[i] >= self.params["TKOFF_ALT"] - 1.0:
+            self.takeoff_climbing = False
+            self.loiter_here()
+
+    def gcs_failsafe_action(self, t_s):
+        glide = int(self.params["FS_LONG_ACTN"]) == 2
+        self.set_mode(self.modes["FBWA" if glide else "RTL"], t_s)
+
+    def on_setpoint(self, msg, t_s):
+        """Plane takes only the altitude of SET_POSITION_TARGET_GLOBAL_INT, in GUIDED; LOCAL_NED is ignored."""
+        if self.mode_name != "GUIDED" or msg.get_type() != "SET_POSITION_TARGET_GLOBAL_INT":
+            return
+        if msg.type_mask & setpoints.POS != setpoints.POS and math.isfinite(msg.alt):
+            amsl = msg.coordinate_frame in setpoints.GLOBAL_AMSL
+            self.swarm.hold_altitude(self.i, msg.alt - self.home.alt_amsl_m if amsl else msg.alt)
+
+    def cmd_nav_takeoff(self, c, t_s):
+        return FAILED                             # NAV_TAKEOFF is for QuadPlane; use TAKEOFF mode
+
+    def _apply_guided(self):
+        s, i = self.swarm, self.i
+        if self.guided_course_rad is not None:
+            s.fly_velocity(i, self.guided_course_rad, self.cruise_m_s())
+        else:
+            s.speed_cmd_m_s[i] = self.cruise_m_s()
+
+    def cmd_guided_change_speed(self, c, t_s):
+        if self.mode_name != "GUIDED":
+            return FAILED
+        if int(c.p[0]) != 0:                      # airspeed only
+            return DENIED
+        if not self.params["AIRSPEED_MIN"] <= c.p[1] <= self.params["AIRSPEED_MAX"]:
+            return FAILED
+        self.guided_speed_m_s = float(c.p[1])
+        self._apply_guided()
+        return ACCEPTED
+
+    def cmd_guided_change_heading(self, c, t_s):
+        if self.mode_name != "GUIDED":
+            return FAILED
+        kind = int(c.p[0])
+        if kind == mavlink.HEADING_TYPE_DEFAULT:  # cancel: back to loitering here
+            self.guided_course_rad = None
+            self.loiter_here()
+            return ACCEPTED
+        if kind not in (mavlink.HEADING_TYPE_COURSE_OVER_GROUND, mavlink.HEADING_TYPE_HEADING):
+            return DENIED
+        if not 0.0 <= c.p[1] < 360.0:
+            return DENIED
+        self.guided_course_rad = math.radians(90.0 - c.p[1])
+        self._apply_guided()
+        return ACCEPTED
+
+    def cmd_guided_change_altitude(self, c, t_s):
+        if self.mode_name != "GUIDED":
+            return FAILED
+        alt = float(c.p[6])
+        if not math.isfinite(alt) or alt in (0.0, -1.0):
+            return DENIED
+        self.swarm.hold_altitude(self.i, alt - self.home.alt_amsl_m if c.is_int and c.frame in AMSL_FRAMES
+                                 else alt)
+        return ACCEPTED
+
+    def reposition(self, target_m, alt_m, radius_m, t_s):
+        self.guided_course_rad = None
+        self.loiter_here(target_m, radius_m)
+        self.swarm.hold_altitude(self.i, alt_m)

@@ -1,0 +1,156 @@
+"""PX4 multicopter: main/sub custom modes, offboard with proof of life and its loss failsafe, AUTO.TAKEOFF,
+bytewise int parameters, its own geodesy (azimuthal equidistant) and default stream table."""
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .. import telemetry as tm
+from ..params import INT32, Spec
+from ..vehicle import ACCEPTED, CRITICAL, TEMP_REJECTED, Vehicle
+from .multirotor import Multirotor
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+MANUAL_INPUT = {"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED"}     # need RC, which the sim lacks
+NOT_ARMABLE = {"AUTO.RTL", "AUTO.LAND", "AUTO.MISSION"}
+OFFBOARD_LOSS = {3: "AUTO.RTL", 4: "AUTO.LAND"}                          # else Hold (no RC for Position)
+DATALINK_LOSS = {2: "AUTO.RTL", 3: "AUTO.LAND", 5: "AUTO.LAND", 6: "AUTO.LAND"}   # 1 and the rest: Hold
+
+
+class PX4(Multirotor, Vehicle):
+    name = "px4"
+    mav_type = mavlink.MAV_TYPE_QUADROTOR
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    projection = "px4"
+    firmware_version = (1, 15, 0)
+    extra_capabilities = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    bytewise_params = True
+    sysid_param = "MAV_SYS_ID"
+    modes = {"MANUAL": px4_mode(1), "ALTCTL": px4_mode(2), "POSCTL": px4_mode(3), "AUTO.TAKEOFF": px4_mode(4, 2),
+             "AUTO.LOITER": px4_mode(4, 3), "AUTO.MISSION": px4_mode(4, 4), "AUTO.RTL": px4_mode(4, 5),
+             "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5), "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7)}
+    boot_mode = "AUTO.LOITER"
+    default_stream_hz = {tm.SYS_STATUS: 1.0, tm.EXTENDED_SYS_STATE: 1.0, tm.GPS_RAW_INT: 1.0,
+                         tm.GLOBAL_POSITION_INT: 5.0, tm.LOCAL_POSITION_NED: 1.0, tm.ATTITUDE: 10.0,
+                         tm.VFR_HUD: 4.0, tm.SYSTEM_TIME: 1.0, tm.HOME_POSITION: 0.5}
+    set_mode_ack_command = mavlink.MAV_CMD_DO_SET_MODE
+    prearm_text = "Preflight Fail: No valid position estimate"
+    mode_not_armable_text = "Arming denied: mode not armable"
+    disarm_refused_text = "Disarming denied: not landed"
+    arm_failed_result = TEMP_REJECTED
+    auto_disarm_param = "COM_DISARM_PRFLT"
+    rtl_mode, land_mode = "AUTO.RTL", "AUTO.LAND"
+    COMMANDS = {**Vehicle.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff"}
+    setpoint_heard_s = -math.inf
+    takeoff_alt_m = None
+
+    @classmethod
+    def make_param_specs(cls, scenario):
+        return (Spec("MAV_SYS_ID", 1, INT32, 1, 250), Spec("COM_OF_LOSS_T", 1.0, minimum=0, maximum=60),
+                Spec("COM_OBL_RC_ACT", 0, INT32, 0, 7), Spec("COM_DISARM_PRFLT", 10.0, minimum=-1, maximum=20),
+                Spec("MIS_TAKEOFF_ALT", 2.5, minimum=0, maximum=1000), Spec("NAV_DLL_ACT", 0, INT32, 0, 6),
+                Spec("COM_DL_LOSS_T", 10, INT32, 5, 300), Spec("RTL_RETURN_ALT", 60.0, minimum=0, maximum=1000),
+                Spec("MPC_XY_CRUISE", scenario.parameters.speed_ref_m_s, minimum=3, maximum=20),
+                Spec("MPC_LAND_SPEED", 0.7, minimum=0.6, maximum=3))
+
+    def rtl_alt_m(self):
+        return self.params["RTL_RETURN_ALT"]
+
+    def land_speed_m_s(self):
+        return self.params["MPC_LAND_SPEED"]
+
+    def cruise_m_s(self):
+        return self.params["MPC_XY_CRUISE"]
+
+    def base_mode(self):
+        flags = super().base_mode() | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode_name.startswith("AUTO"):
+            flags |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif self.mode_name == "OFFBOARD":
+            flags |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        return flags
+
+    def mode_from_do_set_mode(self, c):
+        if not int(c.p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        return px4_mode(int(c.p[1]), int(c.p[2]))
+
+    def gcs_failsafe_settings(self):
+        return self.params["NAV_DLL_ACT"] != 0, self.params["COM_DL_LOSS_T"], None
+
+    def gcs_failsafe_action(self, t_s):
+        self.set_mode(self.modes[DATALINK_LOSS.get(int(self.params["NAV_DLL_ACT"]), "AUTO.LOITER")], t_s)
+
+    def offboard_signal(self, t_s) -> bool:
+        return t_s - self.setpoint_heard_s <= self.params["COM_OF_LOSS_T"]
+
+    def mode_allows_arming(self):
+        return self.mode_name not in NOT_ARMABLE
+
+    def set_mode(self, custom_mode, t_s):
+        name = next((k for k, v in self.modes.items() if v == custom_mode), None)
+        if name is None:
+            return mavlink.MAV_RESULT_DENIED
+        if name in MANUAL_INPUT or name == "AUTO.MISSION":
+            self.statustext(f"Switching to {name} is currently not available", CRITICAL)
+            return TEMP_REJECTED
+        if not self.position_ready(t_s) or (name == "OFFBOARD" and not self.offboard_signal(t_s)):
+            self.statustext(f"Switching to {name} is currently not available", CRITICAL)
+            return TEMP_REJECTED
+        return super().set_mode(custom_mode, t_s)
+
+    def enter_auto_loiter(self, t_s):
+        self.hover()
+        return ACCEPTED
+
+    def enter_offboard(self, t_s):
+        self.hover()
+        if self.last_setpoint is not None:
+            self.apply_setpoint(self.last_setpoint, t_s)
+        return ACCEPTED
+
+    def enter_auto_rtl(self, t_s):
+        self.start_rtl(t_s)
+        return ACCEPTED
+
+    def enter_auto_land(self, t_s):
+        self.start_land(t_s)
+        return ACCEPTED
+
+    def enter_auto_takeoff(self, t_s):
+        self.hover()
+        if self.takeoff_alt_m is None:
+            self.takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
+        return ACCEPTED
+
+    last_setpoint = None
+
+    def on_setpoint(self, msg, t_s):
+        self.setpoint_heard_s, self.last_setpoint = t_s, msg      # proof of life, in any mode
+        if self.mode_name == "OFFBOARD":
+            self.apply_setpoint(msg, t_s)
+
+    def cmd_takeoff(self, c, t_s):
+        """Switch to AUTO.TAKEOFF; param7 is AMSL (NaN or below home: MIS_TAKEOFF_ALT)."""
+        alt_amsl = c.p[6]
+        self.takeoff_alt_m = (alt_amsl - self.home.alt_amsl_m if math.isfinite(alt_amsl)
+                              and alt_amsl > self.home.alt_amsl_m else self.params["MIS_TAKEOFF_ALT"])
+        return self.set_mode(self.modes["AUTO.TAKEOFF"], t_s)
+
+    def update_flavour(self, t_s):
+        s, i, mode = self.swarm, self.i, self.mode_name
+        if mode == "AUTO.RTL":
+            self.update_rtl(t_s)
+        elif mode == "AUTO.TAKEOFF" and self.armed:
+            if not self.airborne and self.takeoff_alt_m is not None:
+                s.take_off(i, self.takeoff_alt_m)
+            elif self.airborne and s.alt_m[i] >= self.takeoff_alt_m - 0.3:
+                self.takeoff_alt_m = None
+                self.set_mode(self.modes["AUTO.LOITER"], t_s)
+        elif mode == "OFFBOARD" and not self.offboard_signal(t_s):
+            self.statustext("Failsafe: offboard control lost", CRITICAL)
+            action = OFFBOARD_LOSS.get(int(self.params["COM_OBL_RC_ACT"]), "AUTO.LOITER")
+            self.set_mode(self.modes[action], t_s)

@@ -1,0 +1,195 @@
+"""MAVLink connections: one place opens sockets, parses incoming bytes per connection and routes each
+message to the vehicles on that link by target_system (0 = all). Garbage is dropped and logged.
+
+Kinds: ``udpout:HOST:PORT`` (send to a ground station or router), ``udpin:HOST:PORT`` (bind; answer every
+peer heard from), ``tcpin:HOST:PORT`` (listen; every accepted client hears everything). Port 0 binds a free
+port; ``address`` tells which.
+"""
+import logging
+import socket
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .faults import Channel
+
+log = logging.getLogger(__name__)
+MAX_DATAGRAM = 65535
+
+
+def _parser():
+    p = mavlink.MAVLink(None)
+    p.robust_parsing = True
+    return p
+
+
+class Link:
+    """Base: vehicles, fault channels both ways, parsing and routing. Subclasses move bytes."""
+
+    def __init__(self, url: str, channel_out: Channel, channel_in: Channel):
+        self.url, self.out, self.inb = url, channel_out, channel_in
+        self.vehicles = []
+        self.now_s = 0.0
+        self.bad_packets = 0
+
+    def send(self, buf: bytes) -> None:
+        if self.out.passthrough:
+            self.transmit(buf)
+        else:
+            self.out.push(self.now_s, bytes(buf))
+
+    def received(self, data: bytes, parser, t_s: float) -> None:
+        if self.inb.passthrough:
+            self._dispatch(data, parser, t_s)
+        else:
+            self.inb.push(t_s, data, parser)
+
+    def deliver_due(self, t_s: float) -> None:
+        self.now_s = t_s
+        for buf, _ in self.out.pop_due(t_s):
+            self.transmit(buf)
+        for data, parser in self.inb.pop_due(t_s):
+            self._dispatch(data, parser, t_s)
+
+    def _dispatch(self, data, parser, t_s):
+        try:
+            messages = parser.parse_buffer(data) or []
+        except Exception as e:                 # pymavlink raises on some malformed frames
+            self.bad_packets += 1
+            log.warning("%s: dropped unparseable bytes (%s)", self.url, e)
+            return
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_packets += 1
+                log.debug("%s: dropped bad data: %s", self.url, getattr(msg, "reason", ""))
+                continue
+            target = getattr(msg, "target_system", 0)
+            for v in self.vehicles:
+                if target in (0, v.sysid) and not (msg.get_srcSystem() == v.sysid and msg.get_srcComponent() == 1):
+                    try:
+                        v.handle(msg, t_s)
+                    except Exception:                # a bug must not take down the other vehicles
+                        log.exception("vehicle %d: failed handling %s", v.sysid, msg.get_type())
+
+    # subclasses
+    def transmit(self, buf: bytes) -> None:
+        raise NotImplementedError
+
+    def register(self, selector) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class UdpLink(Link):
+    """udpout (fixed peer) or udpin (bind, reply to every peer heard from)."""
+
+    def __init__(self, url, host, port, bind: bool, channel_out, channel_in):
+        super().__init__(url, channel_out, channel_in)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.parser = _parser()
+        if bind:
+            self.sock.bind((host, port))
+            self.peers = []
+        else:
+            self.sock.bind(("127.0.0.1" if host in ("127.0.0.1", "localhost") else "", 0))
+            self.peers = [(host, port)]
+        self.address = self.sock.getsockname()
+
+    def register(self, selector):
+        selector.register(self.sock, 1, self._readable)
+
+    def _readable(self, t_s):
+        while True:
+            try:
+                data, peer = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as e:                 # ICMP port unreachable from a peer not yet listening
+                log.debug("%s: %s", self.url, e)
+                return
+            if peer not in self.peers:
+                self.peers.append(peer)
+            self.received(data, self.parser, t_s)
+
+    def transmit(self, buf):
+        for peer in self.peers:
+            try:
+                self.sock.sendto(buf, peer)
+            except OSError as e:
+                log.debug("%s: send to %s failed: %s", self.url, peer, e)
+
+    def close(self):
+        self.sock.close()
+
+
+class TcpServerLink(Link):
+    def __init__(self, url, host, port, channel_out, channel_in):
+        super().__init__(url, channel_out, channel_in)
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind((host, port))
+        self.server.listen(8)
+        self.server.setblocking(False)
+        self.address = self.server.getsockname()
+        self.clients = {}                        # socket → parser
+        self.selector = None
+
+    def register(self, selector):
+        self.selector = selector
+        selector.register(self.server, 1, self._accept)
+
+    def _accept(self, t_s):
+        try:
+            client, peer = self.server.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        client.setblocking(False)
+        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.clients[client] = _parser()
+        self.selector.register(client, 1, lambda t, c=client: self._readable(c, t))
+        log.info("%s: client %s connected", self.url, peer)
+
+    def _readable(self, client, t_s):
+        try:
+            data = client.recv(MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop(client)
+            return
+        self.received(data, self.clients[client], t_s)
+
+    def _drop(self, client):
+        self.selector.unregister(client)
+        self.clients.pop(client, None)
+        client.close()
+
+    def transmit(self, buf):
+        for client in list(self.clients):
+            try:
+                client.send(buf)             # a slow client loses data rather than stalling the sim
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
+                self._drop(client)
+
+    def close(self):
+        for client in list(self.clients):
+            client.close()
+        self.server.close()
+
+
+def open_link(url: str, channel_out: Channel, channel_in: Channel) -> Link:
+    kind, _, rest = url.partition(":")
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"expected udpout:HOST:PORT, udpin:HOST:PORT or tcpin:HOST:PORT, got {url!r}")
+    if kind in ("udpout", "udpin", "udp"):
+        return UdpLink(url, host, int(port), kind != "udpout", channel_out, channel_in)
+    if kind == "tcpin":
+        return TcpServerLink(url, host, int(port), channel_out, channel_in)
+    raise ValueError(f"unknown link kind {kind!r} in {url!r}")

@@ -1,0 +1,66 @@
+"""A small, honest parameter set per flavour, served by the MAVLink parameter protocol."""
+import math
+import struct
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+INT_TYPES = {mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT32,
+             mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_UINT32}
+INT8, INT16, INT32 = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT32
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    default: float
+    type: int = REAL32
+    minimum: float = -math.inf
+    maximum: float = math.inf
+
+
+class Params:
+    """Name → value, in a fixed order (PARAM_VALUE index). ``bytewise``: PX4's int encoding in the float."""
+
+    def __init__(self, specs, bytewise: bool = False, overrides=None):
+        self.specs = {s.name: s for s in specs}
+        self.names = [s.name for s in specs]
+        self.values = {s.name: float(s.default) for s in specs}
+        self.values.update({k: float(v) for k, v in (overrides or {}).items() if k in self.values})
+        self.bytewise = bytewise
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.values
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def encode(self, name: str) -> float:
+        """The float that goes in PARAM_VALUE.param_value."""
+        value, spec = self.values[name], self.specs[name]
+        if self.bytewise and spec.type in INT_TYPES:
+            return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        return value
+
+    def decode(self, name: str, raw: float) -> float:
+        spec = self.specs[name]
+        if self.bytewise and spec.type in INT_TYPES:
+            return float(struct.unpack("<i", struct.pack("<f", raw))[0])
+        return float(raw)
+
+    def set(self, name: str, raw: float) -> bool:
+        """Apply a PARAM_SET; False (and no change) for an unknown name or a non-finite value."""
+        if name not in self.values:
+            return False
+        value = self.decode(name, raw)
+        if not math.isfinite(value):
+            return False
+        spec = self.specs[name]
+        if spec.type in INT_TYPES:
+            value = float(round(value))
+        self.values[name] = min(max(value, spec.minimum), spec.maximum)
+        return True

@@ -1,0 +1,148 @@
+"""The simulated aircraft: every vehicle's flight controller inner loop and Eq. 1, one numpy step for all.
+
+Each vehicle is told *what* to fly (``nav``: hold a course and speed, go to a point and stop, orbit a
+point) and *how high* (a target altitude, or a climb rate). The inner loop turns that into a heading and
+speed setpoint, the tracking law of ``gcs.tracking`` (Eq. 14–15) into u_ψ, u_V, and ``gcs.model.step``
+(Eq. 1) moves the aircraft: turn rate within ±ψ̇_max, speed within [V_min, V_max], where V_min is the
+stall limit of a plane in the air and 0 for a copter (it can hover) or anything on the ground.
+
+No clocks, sockets or MAVLink here: the I/O loop calls :meth:`Swarm.step` from outside.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs import model, tracking
+from gcs.angles import wrap_2pi
+
+VELOCITY, GOTO, ORBIT = 0, 1, 2      # nav kinds
+ORBIT_GAIN = 1.0                     # how hard an orbit converges on its circle (dimensionless)
+GOTO_GAIN_1_S = 0.5                  # approach speed = gain · distance, capped at the commanded speed
+ALT_GAIN_1_S = 1.0                   # climb rate = gain · altitude error, within the climb limits
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """What the airframe can do, SI units; the speeds are airspeeds."""
+
+    speed_min_m_s: float        # in the air (0 for a copter)
+    speed_max_m_s: float
+    turn_rate_max_rad_s: float
+    climb_max_m_s: float
+    sink_max_m_s: float
+    k_psi_1_s: float
+    k_v_1_s: float
+    wind_drifts: bool           # a plane flies in the air mass; a copter's position loop cancels the wind
+
+
+class Swarm:
+    """State and setpoints of N vehicles as arrays; positions ENU in m from the origin, altitude above it."""
+
+    def __init__(self, airframe: Airframe, position_m, heading_rad, wind_m_s=(0.0, 0.0)):
+        n = len(heading_rad)
+        self.airframe = airframe
+        self.t_s = 0.0
+        self.position_m = np.array(position_m, dtype=float).reshape(n, 2)
+        self.heading_rad = np.array(heading_rad, dtype=float)
+        self.speed_m_s = np.zeros(n)
+        self.alt_m = np.zeros(n)
+        self.climb_m_s = np.zeros(n)
+        self.turn_rate_rad_s = np.zeros(n)
+        self.airborne = np.zeros(n, dtype=bool)
+        self.wind_m_s = np.asarray(wind_m_s, dtype=float)
+        # setpoints
+        self.nav = np.full(n, VELOCITY)
+        self.course_cmd_rad = self.heading_rad.copy()
+        self.speed_cmd_m_s = np.zeros(n)
+        self.target_m = self.position_m.copy()
+        self.radius_m = np.full(n, 50.0)
+        self.orbit_direction = np.full(n, -1.0)     # −1 clockwise (ArduPilot's default), +1 anticlockwise
+        self.alt_target_m = np.zeros(n)
+        self.climb_cmd_m_s = np.full(n, np.nan)     # NaN: hold alt_target_m
+
+    @property
+    def n(self) -> int:
+        return len(self.heading_rad)
+
+    def ground_velocity_m_s(self):
+        """(N, 2) ENU velocity over the ground, wind included."""
+        v = self.speed_m_s[:, None] * np.stack((np.cos(self.heading_rad), np.sin(self.heading_rad)), axis=-1)
+        if self.airframe.wind_drifts:
+            v = v + np.where(self.airborne[:, None], self.wind_m_s, 0.0)
+        return v
+
+    # --- setpoints (vehicle by vehicle, from the MAVLink side) ---
+    def fly_velocity(self, i, course_rad, speed_m_s):
+        self.nav[i], self.course_cmd_rad[i], self.speed_cmd_m_s[i] = VELOCITY, course_rad, speed_m_s
+
+    def stop(self, i):
+        """Brake to a hover (a plane cannot: it orbits where it is)."""
+        if self.airframe.speed_min_m_s > 0:
+            self.orbit(i, self.position_m[i], self.radius_m[i], self.speed_m_s[i])
+        else:
+            self.fly_velocity(i, self.heading_rad[i], 0.0)
+
+    def go_to(self, i, target_m, speed_m_s):
+        self.nav[i], self.target_m[i], self.speed_cmd_m_s[i] = GOTO, target_m, speed_m_s
+
+    def orbit(self, i, center_m, radius_m, speed_m_s, direction=-1.0):
+        self.nav[i], self.target_m[i], self.radius_m[i] = ORBIT, center_m, max(radius_m, 1.0)
+        self.speed_cmd_m_s[i], self.orbit_direction[i] = speed_m_s, direction
+
+    def hold_altitude(self, i, alt_m):
+        self.alt_target_m[i], self.climb_cmd_m_s[i] = alt_m, np.nan
+
+    def climb_at(self, i, climb_m_s):
+        self.climb_cmd_m_s[i] = climb_m_s
+
+    # --- the inner loop and Eq. 1 ---
+    def _course_and_speed(self):
+        a = self.airframe
+        course, speed = self.course_cmd_rad.copy(), self.speed_cmd_m_s.copy()
+        d = self.target_m - self.position_m
+        dist = np.hypot(d[:, 0], d[:, 1])
+        goto = self.nav == GOTO
+        far = goto & (dist > 0.5)
+        course[far] = np.arctan2(d[far, 1], d[far, 0])
+        speed[goto] = np.minimum(speed[goto], GOTO_GAIN_1_S * dist[goto])
+        orbit = self.nav == ORBIT
+        if orbit.any():
+            out = np.arctan2(-d[orbit, 1], -d[orbit, 0])
+            r = self.radius_m[orbit]
+            course[orbit] = out + self.orbit_direction[orbit] * (
+                0.5 * np.pi + np.arctan(ORBIT_GAIN * (dist[orbit] - r) / r))
+        speed_min = np.where(self.airborne, a.speed_min_m_s, 0.0)
+        return course, np.clip(speed, speed_min, a.speed_max_m_s), speed_min
+
+    def step(self, dt_s: float) -> None:
+        """Advance every vehicle by dt_s of simulated time."""
+        a, air = self.airframe, self.airborne
+        course, speed_cmd, speed_min = self._course_and_speed()
+        u_psi, u_v = tracking.commands(self.heading_rad, self.speed_m_s, course, speed_cmd, k_psi=a.k_psi_1_s,
+                                       k_v=a.k_v_1_s, turn_rate_max_rad_s=a.turn_rate_max_rad_s)
+        limits = model.Limits(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
+        new = model.step(model.State(self.position_m, self.heading_rad, self.speed_m_s), u_psi, u_v, dt_s, limits)
+        position = np.where(air[:, None], new.position_m, self.position_m)
+        if a.wind_drifts:
+            position = position + np.where(air[:, None], self.wind_m_s * dt_s, 0.0)
+        self.turn_rate_rad_s = np.where(air, np.clip(u_psi, -a.turn_rate_max_rad_s, a.turn_rate_max_rad_s), 0.0)
+        self.heading_rad = np.where(air, new.heading_rad, self.heading_rad)
+        self.speed_m_s = np.where(air, new.speed_m_s, 0.0)
+        self.position_m = position
+        climb = np.where(np.isnan(self.climb_cmd_m_s), ALT_GAIN_1_S * (self.alt_target_m - self.alt_m),
+                         self.climb_cmd_m_s)
+        self.climb_m_s = np.where(air, np.clip(climb, -a.sink_max_m_s, a.climb_max_m_s), 0.0)
+        self.alt_m = np.where(air, self.alt_m + self.climb_m_s * dt_s, 0.0)
+        touchdown = air & (self.alt_m <= 0.0) & (self.climb_m_s < 0.0)
+        self.airborne = air & ~touchdown
+        self.alt_m[touchdown] = 0.0
+        self.speed_m_s[touchdown] = 0.0
+        self.climb_m_s[touchdown] = 0.0
+        self.heading_rad = wrap_2pi(self.heading_rad)
+        self.t_s += dt_s
+
+    def take_off(self, i, alt_m, speed_m_s=0.0):
+        """Leave the ground climbing to alt_m (a plane is launched at speed_m_s)."""
+        self.airborne[i] = True
+        self.speed_m_s[i] = max(speed_m_s, 0.0)
+        self.hold_altitude(i, alt_m)

@@ -1,0 +1,150 @@
+"""The I/O loop: one selector over every link, driving the synchronous physics step from outside."""
+import json
+import logging
+import math
+import selectors
+import signal
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs import scenario as scenario_mod
+
+from .clock import SimClock
+from .faults import Channel, Faults
+from .flavours import FLAVOURS
+from .links import open_link
+from .physics import Airframe, Swarm
+from .sensors import Sensors
+from .truth_log import TruthLog
+
+log = logging.getLogger(__name__)
+CLIMB = {"arducopter": (2.5, 1.5), "arduplane": (5.0, 5.0), "px4": (3.0, 1.0)}   # up, down m/s
+
+
+@dataclass
+class Options:
+    config: str
+    vehicles: int = 1
+    seed: int = 0
+    flavour: str = "arducopter"
+    connect: str | None = None            # one link for all vehicles
+    listen: str | None = None             # "udp" or "tcp": one link per vehicle
+    host: str = "127.0.0.1"
+    base_port: int = 5760                 # 0: free ports, printed on the READY line
+    port_step: int = 10
+    speedup: float = 1.0
+    dt_s: float = 0.05
+    ready_after_s: float = 5.0
+    wind_m_s: tuple = (0.0, 0.0)
+    gps_noise_m: float = 0.0
+    faults: Faults = field(default_factory=Faults)
+    log_path: str | None = None
+    params: dict = field(default_factory=dict)
+    duration_s: float = math.inf          # simulated seconds, then exit
+
+
+class Simulator:
+    def __init__(self, o: Options):
+        self.o = o
+        sc = scenario_mod.load(o.config)
+        start = scenario_mod.start_state(sc, o.vehicles, o.seed)
+        cls = FLAVOURS[o.flavour]
+        p = sc.parameters
+        up, down = CLIMB[o.flavour]
+        airframe = Airframe(p.speed_min_m_s if cls.mav_type == 1 else 0.0, p.speed_max_m_s, p.turn_rate_max_rad_s,
+                            up, down, p.k_psi_1_s, p.k_v_1_s, wind_drifts=cls.mav_type == 1)
+        self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s)
+        rngs = [np.random.default_rng([o.seed, k]) for k in range(3)]
+        self.sensors = Sensors(self.swarm, sc.origin, cls.projection, o.gps_noise_m, rngs[0], start.position_m)
+        specs = cls.make_param_specs(sc)
+        self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, o.ready_after_s, specs, o.params)
+                         for i in range(o.vehicles)]
+        self.links = self._open_links(rngs[1])
+        self.clock = SimClock(o.speedup)
+        self.log_every = max(1, round(p.dt_s / o.dt_s))
+        self.truth = TruthLog(o.log_path) if o.log_path else None
+        self.running = True
+        self.steps = 0
+
+    def _open_links(self, rng):
+        o = self.o
+
+        def channels():
+            return Channel(o.faults, rng), Channel(o.faults, rng)
+
+        if o.connect:
+            link = open_link(o.connect, *channels())
+            link.vehicles = list(self.vehicles)
+            links = [link]
+        else:
+            kind = {"udp": "udpin", "tcp": "tcpin"}[o.listen]
+            links = []
+            for v in self.vehicles:
+                port = 0 if o.base_port == 0 else o.base_port + o.port_step * v.i
+                link = open_link(f"{kind}:{o.host}:{port}", *channels())
+                link.vehicles = [v]
+                links.append(link)
+        for link in links:
+            for v in link.vehicles:
+                v.link = link
+        return links
+
+    def stop(self, *_):
+        self.running = False
+
+    def _apply_scheduled_faults(self, t_s):
+        f = self.o.faults
+        for v in self.vehicles:
+            if not v.silent and f.silent_at_s.get(v.i + 1, math.inf) <= t_s:
+                log.info("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
+                v.fall_silent()
+            if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t_s:
+                log.info("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
+                v.freeze(t_s)
+
+    def tick(self, t_s):
+        """Step the physics up to t_s, then let every vehicle react and talk."""
+        dt = self.o.dt_s
+        stepped = False
+        while self.swarm.t_s + dt <= t_s + 1e-9:
+            self.swarm.step(dt)
+            self.steps += 1
+            stepped = True
+            if self.truth and self.steps % self.log_every == 0:
+                self.truth.write(self.swarm)
+        now = self.swarm.t_s
+        for link in self.links:
+            link.deliver_due(now)
+        if stepped:
+            self._apply_scheduled_faults(now)
+            for v in self.vehicles:
+                v.update(now)
+        for v in self.vehicles:
+            v.send_due(now)
+
+    def run(self) -> int:
+        sel = selectors.DefaultSelector()
+        for link in self.links:
+            link.register(sel)
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self.stop)
+        ready = {"ready": True, "links": [[v.sysid for v in l.vehicles] + [list(l.address)] for l in self.links]}
+        print(json.dumps(ready), flush=True)
+        if self.truth:
+            self.truth.write(self.swarm)
+        try:
+            while self.running and self.swarm.t_s < self.o.duration_s:
+                self.tick(self.clock.now_s())
+                next_s = min([self.swarm.t_s + self.o.dt_s] + [l.out.next_due_s for l in self.links]
+                             + [l.inb.next_due_s for l in self.links])
+                for key, _ in sel.select(self.clock.wall_s_until(next_s)):
+                    key.data(self.swarm.t_s)
+        finally:
+            for link in self.links:
+                link.close()
+            if self.truth:
+                self.truth.close()
+            sys.stdout.flush()
+        return 0

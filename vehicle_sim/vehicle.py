@@ -1,0 +1,392 @@
+"""One simulated vehicle's MAVLink side: the services every autopilot offers, and the hooks a flavour fills.
+
+The base class answers HEARTBEAT, the parameter protocol, stream-rate requests, REQUEST_MESSAGE, arming
+and mode commands; a flavour (``vehicle_sim.flavours``) subclasses it with its autopilot's numbers, modes
+and quirks. Every COMMAND_LONG/COMMAND_INT gets one COMMAND_ACK (UNSUPPORTED for what is not simulated).
+"""
+import logging
+import math
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from . import telemetry
+from .params import Params
+from .setpoints import Pose
+
+log = logging.getLogger(__name__)
+
+ACCEPTED, TEMP_REJECTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, \
+    mavlink.MAV_RESULT_DENIED
+UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
+FORCE_ARM, FORCE_DISARM = 2989, 21196
+CRITICAL, WARNING, INFO = mavlink.MAV_SEVERITY_CRITICAL, mavlink.MAV_SEVERITY_WARNING, mavlink.MAV_SEVERITY_INFO
+
+
+class Command(NamedTuple):
+    id: int
+    p: tuple             # param1..param7 (for COMMAND_INT, 5 and 6 are x, y as sent, 7 is z)
+    frame: int
+    is_int: bool
+    src_system: int
+    src_component: int
+
+
+class Home(NamedTuple):
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    north_m: float
+    east_m: float
+    position_m: tuple
+
+
+class _LinkWriter:
+    """File-like sink for the pymavlink encoder: hands packed bytes to the vehicle's link."""
+
+    def __init__(self, vehicle):
+        self.vehicle = vehicle
+
+    def write(self, buf):
+        v = self.vehicle
+        if not v.silent and v.link is not None:
+            v.link.send(buf)
+
+
+class Vehicle:
+    # --- what a flavour sets ---
+    name = "base"
+    mav_type = mavlink.MAV_TYPE_GENERIC
+    autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+    projection = "ardupilot"
+    firmware_version = (0, 0, 0)
+    extra_capabilities = 0
+    bytewise_params = False
+    sysid_param = "SYSID_THISMAV"
+    modes: dict = {}                     # name → custom_mode
+    boot_mode = ""
+    default_stream_hz: dict = {}
+    stream_groups: dict = {}
+    set_mode_ack_command = mavlink.MAVLINK_MSG_ID_SET_MODE
+    prearm_text = "PreArm: Need Position Estimate"
+    auto_disarm_param = None             # seconds on the ground armed without taking off
+    arm_failed_result = FAILED
+    rtl_mode = land_mode = None
+
+    def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
+        self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
+        self.params = Params(param_specs, self.bytewise_params,
+                             {self.sysid_param: sysid, **(params_overrides or {})})
+        self.link = None
+        self.mav = mavlink.MAVLink(_LinkWriter(self), srcSystem=sysid, srcComponent=1)
+        self.ready_after_s = ready_after_s
+        self.streams = telemetry.Streams(self.default_stream_hz, self.stream_groups)
+        self.mode = self.modes[self.boot_mode] if self.modes else 0
+        self.armed = False
+        self.armed_at_s = self.grounded_since_s = 0.0
+        self.failsafe = False
+        self.silent = False
+        self.frozen = None                   # Kinematics held since the freeze
+        self.last_gcs_heartbeat_s = None
+        self.next_heartbeat_s = 0.0
+        self.next_prearm_text_s = 1.0
+        self.was_airborne = False
+        self.home = self._home_here()
+
+    # --- identity and state ---
+    @property
+    def sysid(self) -> int:
+        return int(self.params[self.sysid_param])
+
+    @property
+    def airborne(self) -> bool:
+        return bool(self.swarm.airborne[self.i])
+
+    @property
+    def mode_name(self) -> str:
+        return next((k for k, v in self.modes.items() if v == self.mode), str(self.mode))
+
+    def position_ready(self, t_s: float) -> bool:
+        return t_s >= self.ready_after_s
+
+    def landed_state(self) -> int:
+        if not self.airborne:
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        climb = float(self.swarm.climb_m_s[self.i])
+        return (mavlink.MAV_LANDED_STATE_TAKEOFF if climb > 0.3 else
+                mavlink.MAV_LANDED_STATE_LANDING if climb < -0.3 else mavlink.MAV_LANDED_STATE_IN_AIR)
+
+    def kinematics(self, t_s):
+        return self.frozen if self.frozen is not None else self.sensors.kinematics(self.i)
+
+    def pose(self) -> Pose:
+        s, i = self.swarm, self.i
+        return Pose(tuple(s.position_m[i]), tuple(self.sensors.ekf_origin_m[i]), float(s.alt_m[i]),
+                    0.5 * math.pi - float(s.heading_rad[i]), self.home.alt_amsl_m)
+
+    def _home_here(self) -> Home:
+        p = self.swarm.position_m[self.i]
+        lat, lon = self.sensors.latlon(p)
+        local = p - self.sensors.ekf_origin_m[self.i]
+        return Home(float(lat), float(lon), self.origin.alt_m + float(self.swarm.alt_m[self.i]),
+                    float(local[1]), float(local[0]), (float(p[0]), float(p[1])))
+
+    # --- flavour hooks ---
+    @classmethod
+    def make_param_specs(cls, scenario) -> tuple:
+        return ()
+
+    def base_mode(self) -> int:
+        return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+
+    def system_status(self) -> int:
+        if self.failsafe:
+            return mavlink.MAV_STATE_CRITICAL
+        return mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+
+    def set_mode(self, custom_mode: int, t_s: float) -> int:
+        name = next((k for k, v in self.modes.items() if v == custom_mode), None)
+        enter = getattr(self, "enter_" + name.lower().replace(".", "_"), None) if name else None
+        if enter is None:
+            return FAILED
+        result = enter(t_s)
+        if result == ACCEPTED:
+            self.mode = custom_mode
+        return result
+
+    def mode_from_do_set_mode(self, c: Command):
+        return int(c.p[1]) if int(c.p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+
+    def mode_allows_arming(self) -> bool:
+        return True
+
+    def gcs_failsafe_action(self, t_s):
+        """Called once when the GCS heartbeat is lost (and the failsafe is enabled)."""
+
+    def gcs_failsafe_settings(self):
+        """(enabled, timeout_s, gcs_sysid or None for any GCS)."""
+        return False, math.inf, None
+
+    def on_armed(self, t_s):
+        pass
+
+    def update_flavour(self, t_s):
+        pass
+
+    def on_setpoint(self, msg, t_s):
+        pass
+
+    def on_request_data_stream(self, msg, t_s):
+        pass
+
+    # --- per tick ---
+    def update(self, t_s: float) -> None:
+        if not self.armed and not self.position_ready(t_s) and t_s >= self.next_prearm_text_s:
+            self.statustext(self.prearm_text, CRITICAL)
+            self.next_prearm_text_s = t_s + 30.0
+        airborne = self.airborne
+        if self.was_airborne and not airborne:
+            self.grounded_since_s = t_s
+            self.on_touchdown(t_s)
+        self.was_airborne = airborne
+        if self.armed and not airborne and self.auto_disarm_param and self._auto_disarm_due(t_s):
+            self.disarm(t_s, "Auto disarmed")
+        enabled, timeout_s, _ = self.gcs_failsafe_settings()
+        lost = (self.last_gcs_heartbeat_s is not None and t_s - self.last_gcs_heartbeat_s > timeout_s)
+        if enabled and lost and not self.failsafe and self.armed and airborne:
+            self.failsafe = True
+            self.statustext("GCS Failsafe On", CRITICAL)
+            self.gcs_failsafe_action(t_s)
+        elif self.failsafe and not lost:
+            self.failsafe = False
+            self.statustext("GCS Failsafe Cleared", INFO)
+        self.update_flavour(t_s)
+
+    def _auto_disarm_due(self, t_s) -> bool:
+        delay_s = self.params[self.auto_disarm_param]
+        return delay_s > 0 and t_s - max(self.armed_at_s, self.grounded_since_s) > delay_s
+
+    def on_touchdown(self, t_s):
+        if self.armed and self.mode in (self.modes.get(self.land_mode), self.modes.get(self.rtl_mode)):
+            self.disarm(t_s, "Disarming: landed")
+
+    def send_due(self, t_s: float) -> None:
+        if self.silent:
+            return
+        if t_s >= self.next_heartbeat_s:
+            self.next_heartbeat_s = max(self.next_heartbeat_s + 1.0, t_s)
+            self.mav.heartbeat_send(self.mav_type, self.autopilot, self.base_mode(), self.mode,
+                                    self.system_status())
+        for msg_id in self.streams.due(t_s):
+            self.send_message(msg_id, t_s)
+
+    def send_message(self, msg_id: int, t_s: float) -> bool:
+        msg = telemetry.build(self, msg_id, t_s, self.kinematics(t_s))
+        if msg is not None:
+            self.mav.send(msg)
+        return msg is not None
+
+    def statustext(self, text: str, severity=INFO):
+        log.info("vehicle %d: %s", self.sysid, text)
+        self.mav.statustext_send(severity, text.encode()[:50])
+
+    # --- incoming ---
+    def handle(self, msg, t_s: float) -> None:
+        if self.silent:
+            return
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.sysid) or getattr(msg, "target_component", 0) not in (0, 1):
+            return
+        handler = getattr(self, "on_" + msg.get_type().lower(), None)
+        if handler is not None:
+            handler(msg, t_s)
+
+    def on_heartbeat(self, msg, t_s):
+        _, _, gcs_sysid = self.gcs_failsafe_settings()
+        if msg.type == mavlink.MAV_TYPE_GCS and gcs_sysid in (None, msg.get_srcSystem()):
+            self.last_gcs_heartbeat_s = t_s
+
+    def on_set_position_target_local_ned(self, msg, t_s):
+        self.on_setpoint(msg, t_s)
+
+    on_set_position_target_global_int = on_set_position_target_local_ned
+
+    def on_command_long(self, msg, t_s):
+        self._command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                            msg.param6, msg.param7), 0, False, msg.get_srcSystem(),
+                              msg.get_srcComponent()), t_s)
+
+    def on_command_int(self, msg, t_s):
+        self._command(Command(msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z),
+                              msg.frame, True, msg.get_srcSystem(), msg.get_srcComponent()), t_s)
+
+    def _command(self, c: Command, t_s):
+        handler = getattr(self, self.COMMANDS.get(c.id, "cmd_unsupported"))
+        try:
+            result = handler(c, t_s)
+        except (ValueError, OverflowError) as e:       # NaN or absurd parameters
+            log.warning("vehicle %d: command %d rejected: %s", self.sysid, c.id, e)
+            result = DENIED
+        self.mav.command_ack_send(c.id, result, 0, 0, c.src_system, c.src_component)
+
+    def on_set_mode(self, msg, t_s):
+        if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = self.set_mode(msg.custom_mode, t_s)
+        else:
+            result = FAILED
+        self.mav.command_ack_send(self.set_mode_ack_command, result, 0, 0, msg.get_srcSystem(),
+                                  msg.get_srcComponent())
+
+    def on_param_request_list(self, msg, t_s):
+        for name in self.params.names:
+            self._param_value(name)
+
+    def on_param_request_read(self, msg, t_s):
+        name = msg.param_id if msg.param_index < 0 else (
+            self.params.names[msg.param_index] if msg.param_index < len(self.params) else None)
+        if name in self.params:
+            self._param_value(name)
+
+    def on_param_set(self, msg, t_s):
+        if self.params.set(msg.param_id, msg.param_value):
+            self.mav.srcSystem = self.sysid
+            self._param_value(msg.param_id)
+
+    def _param_value(self, name):
+        self.mav.param_value_send(name.encode(), self.params.encode(name), self.params.specs[name].type,
+                                  len(self.params), self.params.names.index(name))
+
+    def on_mission_request_list(self, msg, t_s):
+        self.mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type)
+
+    # --- commands every flavour shares ---
+    COMMANDS = {
+        mavlink.MAV_CMD_COMPONENT_ARM_DISARM: "cmd_arm_disarm",
+        mavlink.MAV_CMD_DO_SET_MODE: "cmd_do_set_mode",
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "cmd_set_message_interval",
+        mavlink.MAV_CMD_REQUEST_MESSAGE: "cmd_request_message",
+        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: "cmd_request_autopilot_capabilities",
+        mavlink.MAV_CMD_GET_HOME_POSITION: "cmd_get_home_position",
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: "cmd_rtl",
+        mavlink.MAV_CMD_NAV_LAND: "cmd_land",
+    }
+
+    def cmd_unsupported(self, c, t_s):
+        return UNSUPPORTED
+
+    def cmd_do_set_mode(self, c, t_s):
+        custom = self.mode_from_do_set_mode(c)
+        return FAILED if custom is None else self.set_mode(custom, t_s)
+
+    def cmd_rtl(self, c, t_s):
+        return self.set_mode(self.modes[self.rtl_mode], t_s) if self.rtl_mode else UNSUPPORTED
+
+    def cmd_land(self, c, t_s):
+        return self.set_mode(self.modes[self.land_mode], t_s) if self.land_mode else UNSUPPORTED
+
+    def cmd_set_message_interval(self, c, t_s):
+        msg_id = int(c.p[0])
+        if msg_id not in telemetry.SENDABLE or msg_id in (telemetry.HOME_POSITION, telemetry.AUTOPILOT_VERSION):
+            return DENIED
+        self.streams.set_interval(msg_id, float(c.p[1]), t_s)
+        return ACCEPTED
+
+    def cmd_request_message(self, c, t_s):
+        msg_id = int(c.p[0])
+        if msg_id not in telemetry.SENDABLE:
+            return DENIED
+        self.send_message(msg_id, t_s)
+        return ACCEPTED
+
+    def cmd_request_autopilot_capabilities(self, c, t_s):
+        self.send_message(telemetry.AUTOPILOT_VERSION, t_s)
+        return ACCEPTED
+
+    def cmd_get_home_position(self, c, t_s):
+        return ACCEPTED if self.send_message(telemetry.HOME_POSITION, t_s) else FAILED
+
+    def cmd_arm_disarm(self, c, t_s):
+        force = int(c.p[1]) in (FORCE_ARM, FORCE_DISARM)
+        if int(c.p[0]) == 1:
+            return self.arm(t_s, force)
+        if int(c.p[0]) == 0:
+            if self.armed and self.airborne and not force:
+                self.statustext(self.disarm_refused_text, CRITICAL)
+                return self.arm_failed_result
+            self.disarm(t_s, "Disarming motors")
+            return ACCEPTED
+        return DENIED
+
+    disarm_refused_text = "Disarm: vehicle is flying"
+    mode_not_armable_text = "Arm: Mode not armable"
+
+    def arm(self, t_s, force=False) -> int:
+        if self.armed:
+            return ACCEPTED
+        if not force:
+            if not self.position_ready(t_s):
+                self.statustext(self.prearm_text, CRITICAL)
+                return self.arm_failed_result
+            if not self.mode_allows_arming():
+                self.statustext(self.mode_not_armable_text, CRITICAL)
+                return self.arm_failed_result
+        self.armed, self.armed_at_s = True, t_s
+        if not self.airborne:
+            self.home = self._home_here()
+        self.statustext("Arming motors")
+        self.on_armed(t_s)
+        return ACCEPTED
+
+    def disarm(self, t_s, reason: str):
+        if self.armed:
+            self.armed = False
+            self.statustext(reason)
+            if self.airborne:                  # forced disarm in the air: it falls
+                self.swarm.climb_at(self.i, -self.swarm.airframe.sink_max_m_s)
+
+    # --- faults ---
+    def fall_silent(self):
+        self.silent = True
+
+    def freeze(self, t_s):
+        self.frozen = self.sensors.kinematics(self.i)
