@@ -20,12 +20,15 @@ class Threat(NamedTuple):
 
 
 def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obstacle_radius_m,
-                   vehicle_radius_m, d_safety_m: float, *, all_around: bool = False) -> Threat:
+                   vehicle_radius_m, d_safety_m: float, *, all_around: bool = False,
+                   velocity_m_s=None) -> Threat:
     """O_i (Eq. 10): fixed obstacles with centre in T_i (the half-plane toward P^f) and
     |P_i − C_j| − R_j ≤ d_safety; Ō_i (Eq. 11): vehicles with |P_i − P_j| − R̄_j ≤ d_safety, in any
     direction. The nearest of both (by clearance) is the one acted on.
 
-    Option (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10.
+    Options (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10;
+    ``velocity_m_s`` (..., N, 2), when given, keeps in Ō_i only the vehicles whose range to i is
+    shrinking, so a vehicle already moving apart cannot mask one closing in.
 
     to_target_m (..., N, 2) = P^f − P_i; distance_m (..., N, N) between vehicles; vehicle_radius_m
     R̄_j (..., N).
@@ -38,7 +41,12 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
 
     vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
-    vehicle_clear = np.where(np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m), np.inf, vehicle_clear)
+    ignore = np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m)
+    if velocity_m_s is not None:
+        rel_p = position_m[..., None, :, :] - position_m[..., :, None, :]
+        rel_v = velocity_m_s[..., None, :, :] - velocity_m_s[..., :, None, :]
+        ignore |= (rel_p * rel_v).sum(axis=-1) >= 0.0                  # d|P_j − P_i|/dt ≥ 0
+    vehicle_clear = np.where(ignore, np.inf, vehicle_clear)
 
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
     nearest = np.argmin(clear, axis=-1)

@@ -36,6 +36,7 @@ class Params:
     avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
     obstacles_all_around: bool = False     # Eq. 10 without the half-plane T_i
     obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
+    vehicles_closing_only: bool = False    # Eq. 11: only vehicles whose range is shrinking count
 
     @property
     def turn_rate_max_rad_s(self) -> float:
@@ -60,6 +61,11 @@ class Setpoints(NamedTuple):
     speed_m_s: np.ndarray     # V^TTA (..., N)
     neighbors: np.ndarray     # N_i (..., N, 2), indices nearer first, awareness.NONE when empty
     leader: np.ndarray        # (..., N) bool
+
+
+def velocity(state: State):
+    """Ground velocity V(cos ψ, sin ψ) of each vehicle, (..., N, 2) in m/s (Eq. 1)."""
+    return state.speed_m_s[..., None] * np.stack((np.cos(state.heading_rad), np.sin(state.heading_rad)), axis=-1)
 
 
 def fixed_topology(position_m, two_neighbours: bool = False) -> np.ndarray:
@@ -118,7 +124,8 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
                              psi.shape)
     sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
     threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
-                                      radius, sense, all_around=params.obstacles_all_around)
+                                      radius, sense, all_around=params.obstacles_all_around,
+                                      velocity_m_s=velocity(state) if params.vehicles_closing_only else None)
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
                                      d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
                                      **speeds)

@@ -9,13 +9,15 @@ D_SAFETY, V_MIN, V_MAX = 10.0, 2.0, 12.0
 R_BAR = 5.0
 
 
-def threat_for(points, obstacles=(), radii=(), target=(100.0, 0.0), vehicle_radius=R_BAR, all_around=False):
+def threat_for(points, obstacles=(), radii=(), target=(100.0, 0.0), vehicle_radius=R_BAR, all_around=False,
+               velocity=None):
     p = np.asarray(points, dtype=float)
     distance = np.linalg.norm(p[None] - p[:, None], axis=-1)
     centres = np.asarray(obstacles, dtype=float).reshape(-1, 2)
     return avoidance.nearest_threat(p, np.asarray(target, float) - p, distance, centres,
                                     np.asarray(radii, dtype=float), np.broadcast_to(vehicle_radius, len(p)).astype(float),
-                                    D_SAFETY, all_around=all_around)
+                                    D_SAFETY, all_around=all_around,
+                                    velocity_m_s=None if velocity is None else np.asarray(velocity, dtype=float))
 
 
 # ---- Eq. 10: fixed obstacles ------------------------------------------------------------------------------------
@@ -60,6 +62,23 @@ def test_vehicles_collide_in_any_direction():
 def test_far_vehicles_and_self_are_not_threats():
     t = threat_for([(0.0, 0.0), (40.0, 0.0)])
     assert not t.active.any()
+
+
+def test_closing_only_ignores_a_vehicle_moving_apart_and_so_sees_the_one_closing_in():
+    # Vehicle 0 at the origin; vehicle 1 is nearer but flying away, vehicle 2 farther but closing.
+    points = [(0.0, 0.0), (-8.0, 0.0), (0.0, 13.0)]
+    velocity = [(0.0, 0.0), (-5.0, 0.0), (0.0, -5.0)]
+    assert threat_for(points)[2][0] == pytest.approx(8.0 - R_BAR)            # paper: the nearest acts
+    t = threat_for(points, velocity=velocity)
+    assert t.active[0] and t.clearance_m[0] == pytest.approx(13.0 - R_BAR)
+    np.testing.assert_array_equal(t.center_m[0], [0.0, 13.0])
+
+
+def test_closing_only_keeps_a_head_on_pair_and_drops_a_parallel_pair():
+    head_on = threat_for([(0.0, 0.0), (12.0, 0.0)], velocity=[(5.0, 0.0), (-5.0, 0.0)])
+    assert head_on.active.all()
+    parallel = threat_for([(0.0, 0.0), (12.0, 0.0)], velocity=[(5.0, 0.0), (5.0, 0.0)])
+    assert not parallel.active.any()
 
 
 def test_vehicle_clearance_uses_the_other_vehicles_radius():
