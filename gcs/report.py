@@ -57,7 +57,9 @@ def distances_figure(rows, scenario, path, d_desired_m, d_safety_m):
         ax.set_xlabel("vehicles")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("distance (m)")
-    axes[-1].legend(fontsize=8)
+    drawn = [ax for ax in axes if ax.lines]
+    if drawn:
+        drawn[-1].legend(fontsize=8)
     fig.suptitle(f"{scenario}: d_mean, d_min, d_max over all seeds")
     fig.tight_layout()
     fig.savefig(path)

@@ -1,0 +1,38 @@
+import csv
+
+import pytest
+
+from conftest import CONFIGS
+from gcs import cli, report
+
+
+def sweep(out, *extra):
+    assert cli.main(["sweep", "--out", str(out), "--configs-dir", str(CONFIGS), *extra]) == 0
+    return out / "summary.csv"
+
+
+def test_resumed_sweep_redoes_nothing_and_reproduces_a_fresh_one_byte_for_byte(tmp_path):
+    narrow = ["--scenarios", "scenario1", "--schemes", "free-leader", "--sizes", "3,4", "--jobs", "1"]
+    sweep(tmp_path / "a", *narrow, "--seeds", "1")
+    first = tmp_path / "a" / "runs" / "scenario1-free-leader-n03-s00" / "metrics.json"
+    stamp = first.stat().st_mtime_ns
+    resumed = sweep(tmp_path / "a", *narrow, "--seeds", "2")
+    assert first.stat().st_mtime_ns == stamp                       # finished runs are not flown again
+    fresh = sweep(tmp_path / "b", *narrow, "--seeds", "2", "--jobs", "2")
+    assert resumed.read_bytes() == fresh.read_bytes()
+    with open(fresh, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["vehicles"], r["seed"]) for r in rows] == [("3", "0"), ("3", "1"), ("4", "0"), ("4", "1")]
+    assert (tmp_path / "b" / "figures" / "scenario1_distances.png").exists()
+    assert not list((tmp_path / "b" / "runs").glob("*.partial"))
+
+
+@pytest.mark.slow
+def test_reduced_paper_sweep_keeps_every_requirement(tmp_path):
+    """Issue gate: 4 scenarios x 3 schemes x sizes 3 and 20 x 2 seeds, judged over summary.csv."""
+    rows = report.load_summary(sweep(tmp_path, "--sizes", "3,20", "--seeds", "2"))
+    assert len(rows) == 48
+    assert [(r["scenario"], r["scheme"], r["vehicles"], r["seed"]) for r in report.failures(rows)] == []
+    assert all(r["arrived"] for r in rows)
+    assert min(r["d_min"] for r in rows) > 10.0
+    assert min(r["min_obstacle_clearance_m"] for r in rows) > 0.0
