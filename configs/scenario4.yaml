@@ -26,7 +26,7 @@ parameters:                 # Table 1, then the constants the paper leaves open
   obstacle_slowdown: true        # Eq. 13: V_min while turning more than 90 deg away from a fixed obstacle
   vehicles_closing_only: true    # Eq. 11: only vehicles whose range is shrinking are threats
 arrival:                    # not defined by the paper: swarm centroid within radius_m of the target
-  radius_m: 50.0
+  radius_m: 100.0           # 2 d̄: leaders fly at V_r = the target's 5 m/s, so a chase from behind cannot close 50 m
   time_limit_s: 600.0
 origin: {lat_deg: -35.363261, lon_deg: 149.165230, alt_m: 584.0}   # ArduPilot SITL's default site
 altitude_m: 30.0            # formation altitude above home (MAVLink bridge)

@@ -158,6 +158,20 @@ def markdown(table) -> str:
     return head + body
 
 
+def claim_measures(rows) -> str:
+    """Per-size detail behind claims 3 (packing order) and 5 (sub-swarms with many aircraft), as markdown."""
+    lines = ["| scenario | vehicles | packing density mean: fixed / free / no leader | order | "
+             "sub-swarms at the end (mean): fixed / free / no leader |", "|---|---|---|---|---|"]
+    for (scenario, n), g in sorted(_groups(rows, "scenario", "vehicles").items()):
+        by = _groups(g, "scheme")
+        pd = [_finite(by[(s,)], "packing_density_mean").mean() if (s,) in by else np.nan for s in SCHEMES]
+        sub = [_finite(by[(s,)], "subswarms_final").mean() if (s,) in by else np.nan for s in SCHEMES]
+        order = " > ".join(SCHEMES[i].split("-")[0] for i in np.argsort(pd)[::-1])
+        lines.append(f"| {scenario} | {int(n)} | {pd[0]:.2f} / {pd[1]:.2f} / {pd[2]:.2f} | {order} | "
+                     f"{sub[0]:.1f} / {sub[1]:.1f} / {sub[2]:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 def failures(rows, d_safety_m: float = 10.0) -> list[dict]:
     return [r for r in rows if not r["arrived"] or (r["d_min"] is not None and r["d_min"] <= d_safety_m)
             or r["min_obstacle_clearance_m"] < 0]
@@ -182,7 +196,7 @@ def write(sweep_dir, d_desired_m=50.0, d_safety_m=10.0, example_vehicles=10, exa
     listing = "".join(f"| {r['scenario']} | {r['scheme']} | {int(r['vehicles'])} | {int(r['seed'])} | {r['arrived']} | "
                       f"{r['d_min']} | {r['min_obstacle_clearance_m']} |\n" for r in bad)
     (sweep_dir / "tables.md").write_text(
-        markdown(table) + f"\n{len(bad)} of {len(rows)} runs fail a requirement:\n\n"
+        markdown(table) + "\n" + claim_measures(rows) + f"\n{len(bad)} of {len(rows)} runs fail a requirement:\n\n"
         "| scenario | scheme | vehicles | seed | arrived | d_min | min_obstacle_clearance_m |\n|---|---|---|---|---|---|---|\n"
         + listing)
     return sweep_dir / "tables.md"
