@@ -21,6 +21,15 @@ def _simulate(args) -> int:
     return 0
 
 
+def _check(args) -> int:
+    s = scenario.load(args.config)
+    scenario.start_state(s, args.vehicles, args.seed)
+    if s.topology is not None:
+        scenario.topology_indices(s, args.vehicles)
+    print(f"{args.config}: ok ({s.name}, {len(s.obstacles)} obstacles, {args.vehicles} vehicles placed)")
+    return 0
+
+
 def _ints(text: str) -> list[int]:
     return [int(x) for x in text.split(",") if x]
 
@@ -47,6 +56,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
     sim.set_defaults(run=_simulate)
+
+    chk = sub.add_parser("check", help="validate a scenario file (exit 2 naming the bad key)")
+    chk.add_argument("--config", required=True)
+    chk.add_argument("--vehicles", type=int, default=7)
+    chk.add_argument("--seed", type=int, default=0)
+    chk.set_defaults(run=_check)
 
     sw = sub.add_parser("sweep", help="the paper's study: scenarios x sizes x schemes x seeds (resumable)")
     sw.add_argument("--out", required=True, help="sweep directory (runs/, summary.csv)")

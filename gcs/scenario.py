@@ -144,6 +144,13 @@ def start_state(s: Scenario, n: int, seed: int) -> State:
         check(n <= len(start.positions_m), "start.positions_m",
               f"{len(start.positions_m)} positions for {n} vehicles")
         position = np.array(start.positions_m[:n], dtype=float)
+        gap = np.linalg.norm(position[None] - position[:, None], axis=-1) + np.tri(n) * np.inf
+        i, j = np.unravel_index(np.argmin(gap), gap.shape)
+        check(n < 2 or gap[i, j] > s.parameters.d_safety_m, f"start.positions_m[{j}]",
+              f"within d_safety_m ({s.parameters.d_safety_m}) of start.positions_m[{i}]")
+        for k, o in enumerate(s.obstacles):
+            inside = np.linalg.norm(position - o.center_m, axis=1) <= o.radius_m
+            check(not inside.any(), f"start.positions_m[{int(np.argmax(inside))}]", f"inside obstacles[{k}]")
     else:
         position = _scatter(rng, n, np.array(start.center_m), start.spacing_m * math.sqrt(n / math.pi),
                             start.min_separation_m, obstacles, s.parameters.d_safety_m)

@@ -46,6 +46,8 @@ def _bad(tmp_path, mutate):
     (lambda d: d.update(colour="red"), "colour: unknown key"),
     (lambda d: d["parameters"].update(dt_s=float("nan")), "parameters.dt_s: must be finite"),
     (lambda d: d["start"].update(positions_m=[[0, 0], [100, 0]]), "start.positions_m: 2 positions for 7 vehicles"),
+    (lambda d: d["start"].update(positions_m=[[0, 0], [50, 0], [100, 0], [150, 0], [200, 0], [55, 5], [300, 0]]),
+     "start.positions_m[5]: within d_safety_m (10.0) of start.positions_m[1]"),
 ])
 def test_bad_scenario_exits_2_naming_the_key_path(tmp_path, capsys, mutate, message):
     code = cli.main(["simulate", "--config", str(_bad(tmp_path, mutate)), "--vehicles", "7",
