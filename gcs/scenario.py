@@ -144,7 +144,7 @@ def start_state(s: Scenario, n: int, seed: int) -> State:
         check(n <= len(start.positions_m), "start.positions_m",
               f"{len(start.positions_m)} positions for {n} vehicles")
         position = np.array(start.positions_m[:n], dtype=float)
-        gap = np.linalg.norm(position[None] - position[:, None], axis=-1) + np.tri(n) * np.inf
+        gap = np.where(np.tri(n, dtype=bool), np.inf, np.linalg.norm(position[None] - position[:, None], axis=-1))
         i, j = np.unravel_index(np.argmin(gap), gap.shape)
         check(n < 2 or gap[i, j] > s.parameters.d_safety_m, f"start.positions_m[{j}]",
               f"within d_safety_m ({s.parameters.d_safety_m}) of start.positions_m[{i}]")
