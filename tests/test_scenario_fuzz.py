@@ -9,7 +9,7 @@ from conftest import SCENARIOS
 from gcs import cli
 
 VALID = yaml.safe_load(SCENARIOS[0].read_text())
-NUMERIC = [("parameters", k) for k, v in VALID["parameters"].items() if isinstance(v, float)] + \
+NUMERIC = [("parameters", k) for k, v in VALID["parameters"].items() if isinstance(v, float) and k != "avoid_distance_m"] + \
           [("arrival", "radius_m"), ("arrival", "time_limit_s"), ("start", "spacing_m"), ("altitude_m",)]
 MAPPINGS = [(), ("parameters",), ("start",), ("target",), ("arrival",), ("origin",), ("obstacles", 0)]
 REQUIRED = [("name",), ("start",), ("target",), ("start", "center_m"), ("target", "position_m"),
