@@ -10,10 +10,12 @@ from .config import ConfigError
 from .control import Scheme
 
 EXIT_CONFIG = 2
+AS_WRITTEN_HELP = "switch off the scenario's named departures from the paper (docs/results.md)"
 
 
 def _simulate(args) -> int:
     s = scenario.load(args.config)
+    s = scenario.as_written(s) if args.as_written else s
     scheme = Scheme(args.scheme)
     flight = simulate.fly(s, scheme, args.vehicles, args.seed)
     summary = runlog.write_run(args.out, flight, s, scheme, args.seed, figure=not args.no_figure)
@@ -40,7 +42,7 @@ def _sweep(args) -> int:
         names = set(args.scenarios.split(","))
         configs = [c for c in configs if c.stem in names]
     summary = sweep.sweep(args.out, configs, [Scheme(s) for s in args.schemes.split(",")], _ints(args.sizes),
-                          range(args.seeds), jobs=args.jobs, figures=args.figures)
+                          range(args.seeds), jobs=args.jobs, figures=args.figures, as_written=args.as_written)
     print(summary)
     return 0
 
@@ -55,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
+    sim.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
     sim.set_defaults(run=_simulate)
 
     chk = sub.add_parser("check", help="validate a scenario file (exit 2 naming the bad key)")
@@ -73,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seeds", type=int, default=sweep.SEEDS, help="seeds 0..K-1")
     sw.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
     sw.add_argument("--figures", action="store_true", help="also draw each run's trajectories.png")
+    sw.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
     sw.set_defaults(run=_sweep)
     return parser
 

@@ -3,6 +3,7 @@
 The schema is a contract other tools read: ``obstacles: [{center_m: [x, y], radius_m: r}]`` and
 ``target: {position_m: [x, y], speed_m_s, heading_enu_deg}``; x East, y North, metres.
 """
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -106,6 +107,15 @@ def _validate(s: Scenario) -> Scenario:
         check(1 <= len(leaders) <= 2, path, "must list 1 or 2 vehicle ids")
         check(all(j >= 1 and j != follower for j in leaders), path, "ids must be >= 1 and not the follower")
     return s
+
+
+DEPARTURES = {"topology_two_neighbours": False, "avoid_distance_m": None, "obstacles_all_around": False,
+              "obstacle_slowdown": False, "vehicles_closing_only": False}
+
+
+def as_written(s: Scenario) -> Scenario:
+    """The scenario with every named departure from the paper switched off (the paper as written)."""
+    return dataclasses.replace(s, parameters=dataclasses.replace(s.parameters, **DEPARTURES))
 
 
 def from_dict(data) -> Scenario:

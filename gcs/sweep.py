@@ -29,13 +29,14 @@ class Batch:
     scheme: Scheme
     vehicles: int
     seeds: tuple[int, ...]
+    as_written: bool = False
 
 
 def run_dir(out: Path, name: str, scheme: Scheme, vehicles: int, seed: int) -> Path:
     return out / "runs" / f"{name}-{scheme.value}-n{vehicles:02d}-s{seed:02d}"
 
 
-def plan(out: Path, configs, schemes, sizes, seeds) -> list[Batch]:
+def plan(out: Path, configs, schemes, sizes, seeds, as_written: bool = False) -> list[Batch]:
     """The batches still to fly: a run whose metrics.json exists is done (resume)."""
     batches = []
     for config in configs:
@@ -44,13 +45,14 @@ def plan(out: Path, configs, schemes, sizes, seeds) -> list[Batch]:
             for n in sizes:
                 todo = tuple(k for k in seeds if not (run_dir(out, name, scheme, n, k) / "metrics.json").exists())
                 if todo:
-                    batches.append(Batch(str(config), scheme, n, todo))
+                    batches.append(Batch(str(config), scheme, n, todo, as_written))
     return sorted(batches, key=lambda b: -b.vehicles * len(b.seeds))   # longest first, for balance
 
 
 def fly(job: tuple[Path, Batch, bool]) -> int:
     out, batch, figure = job
     s = scenario.load(batch.config)
+    s = scenario.as_written(s) if batch.as_written else s
     for seed, flight in zip(batch.seeds, simulate.fly_batch(s, batch.scheme, batch.vehicles, list(batch.seeds))):
         final = run_dir(out, s.name, batch.scheme, batch.vehicles, seed)
         partial = final.with_name(final.name + ".partial")
@@ -77,11 +79,11 @@ def summarize(out: Path) -> Path:
 
 
 def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), jobs=None,
-          figures: bool = False, progress: bool = True) -> Path:
+          figures: bool = False, progress: bool = True, as_written: bool = False) -> Path:
     """Fly every missing run, then write summary.csv and the report (figures/, tables.md, claims.json)."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    batches = plan(out, configs, schemes, sizes, list(seeds))
+    batches = plan(out, configs, schemes, sizes, list(seeds), as_written)
     total = sum(len(b.seeds) for b in batches)
     jobs = jobs or os.cpu_count() or 1
     with tqdm(total=total, unit="run", disable=not progress or total == 0, desc="sweep") as bar:

@@ -79,3 +79,13 @@ def test_batched_runs_match_single_runs(scenario1_path):
         single = simulate.fly(s, Scheme.NO_LEADER, 5, seed)
         np.testing.assert_allclose(flight.position_m, single.position_m, atol=1e-9)
         assert flight.t_arrival_s == single.t_arrival_s
+
+
+def test_as_written_switches_every_departure_off_and_records_it(tmp_path, scenario1_path):
+    out = tmp_path / "literal"
+    assert cli.main(["simulate", "--config", str(scenario1_path), "--vehicles", "3", "--as-written",
+                     "--out", str(out), "--no-figure"]) == 0
+    p = scenario.load(out / "scenario.yaml").parameters
+    assert (p.topology_two_neighbours, p.avoid_distance_m, p.obstacles_all_around, p.obstacle_slowdown,
+            p.vehicles_closing_only) == (False, None, False, False, False)
+    assert scenario.load(scenario1_path).parameters.vehicles_closing_only      # the file keeps them on
