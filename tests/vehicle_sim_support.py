@@ -69,6 +69,9 @@ class Sim:
         self.mav = self.client.mav
         self.last_boot_ms = {}
         self.backlog = []          # messages that arrived while a command waited for its ACK
+        if self.client.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is None:   # learn the peer
+            self.close()
+            raise AssertionError("no heartbeat from the simulator")
 
     def close(self):
         code = stop_process(self.proc)
@@ -77,7 +80,7 @@ class Sim:
 
     # --- receiving ---
     def wall_s(self, sim_s):
-        return sim_s / self.speedup * 3.0 + 5.0          # generous: the machine may be loaded
+        return sim_s / self.speedup * 3.0 + 1.5          # generous: the machine may be loaded
 
     def recv(self, msg_type, sysid=None, cond=lambda m: True, sim_s=10.0, stash=False):
         """First message of msg_type (a name or list) from sysid satisfying cond, else None."""
@@ -109,7 +112,7 @@ class Sim:
             pass
 
     # --- commands ---
-    def command(self, sysid, cmd, *params, is_int=False, frame=0, sim_s=5.0):
+    def command(self, sysid, cmd, *params, is_int=False, frame=0, sim_s=2.0):
         """Send COMMAND_LONG (or COMMAND_INT: params are p1..p4, x, y, z) and return its ACK's result."""
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(3):

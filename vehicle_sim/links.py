@@ -22,6 +22,16 @@ def _parser():
     return p
 
 
+def _forget_partial_frame(parser) -> bool:
+    """A datagram holds whole frames: bytes left over are garbage, not the start of the next one."""
+    if parser.buf_len() == 0:
+        return False
+    parser.buf, parser.buf_index = bytearray(), 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return True
+
+
 class Link:
     """Base: vehicles, fault channels both ways, parsing and routing. Subclasses move bytes."""
 
@@ -30,6 +40,7 @@ class Link:
         self.vehicles = []
         self.now_s = 0.0
         self.bad_packets = 0
+        self.datagrams = False       # True: every read is whole frames (UDP)
 
     def send(self, buf: bytes) -> None:
         if self.out.passthrough:
@@ -69,6 +80,9 @@ class Link:
                         v.handle(msg, t_s)
                     except Exception:                # a bug must not take down the other vehicles
                         log.exception("vehicle %d: failed handling %s", v.sysid, msg.get_type())
+        if self.datagrams and _forget_partial_frame(parser):
+            self.bad_packets += 1
+            log.debug("%s: dropped a partial frame", self.url)
 
     # subclasses
     def transmit(self, buf: bytes) -> None:
@@ -89,6 +103,7 @@ class UdpLink(Link):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self.parser = _parser()
+        self.datagrams = True
         if bind:
             self.sock.bind((host, port))
             self.peers = []
