@@ -115,6 +115,7 @@ class Sim:
     def command(self, sysid, cmd, *params, is_int=False, frame=0, sim_s=2.0):
         """Send COMMAND_LONG (or COMMAND_INT: params are p1..p4, x, y, z) and return its ACK's result."""
         p = list(params) + [0.0] * (7 - len(params))
+        self.backlog = []                 # only what arrives while this command waits may be kept
         for attempt in range(3):
             if is_int:
                 self.mav.command_int_send(sysid, 1, frame, cmd, attempt, 0, *p[:4], int(p[4]), int(p[5]), p[6])

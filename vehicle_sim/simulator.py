@@ -56,23 +56,24 @@ class Simulator:
         airframe = Airframe(p.speed_min_m_s if cls.mav_type == 1 else 0.0, p.speed_max_m_s, p.turn_rate_max_rad_s,
                             up, down, p.k_psi_1_s, p.k_v_1_s, wind_drifts=cls.mav_type == 1)
         self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s)
-        rngs = [np.random.default_rng([o.seed, k]) for k in range(3)]
+        rngs = [np.random.default_rng([o.seed, k]) for k in range(2)]
         self.sensors = Sensors(self.swarm, sc.origin, cls.projection, o.gps_noise_m, rngs[0], start.position_m)
         specs = cls.make_param_specs(sc)
         self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, o.ready_after_s, specs, o.params)
                          for i in range(o.vehicles)]
-        self.links = self._open_links(rngs[1])
+        self.links = self._open_links()
         self.clock = SimClock(o.speedup)
         self.log_every = max(1, round(p.dt_s / o.dt_s))
         self.truth = TruthLog(o.log_path) if o.log_path else None
         self.running = True
         self.steps = 0
 
-    def _open_links(self, rng):
+    def _open_links(self):
         o = self.o
+        count = iter(range(10**6))
 
-        def channels():
-            return Channel(o.faults, rng), Channel(o.faults, rng)
+        def channels():           # each direction of each link its own seeded stream of fault draws
+            return tuple(Channel(o.faults, np.random.default_rng([o.seed, 2, next(count)])) for _ in range(2))
 
         if o.connect:
             link = open_link(o.connect, *channels())

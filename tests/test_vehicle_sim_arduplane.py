@@ -1,0 +1,106 @@
+"""ArduPlane conformance over real UDP (mavlink-notes §2, §8): TAKEOFF mode, GUIDED heading and speed,
+DO_REPOSITION, the rejections, 1 Hz default streams, and a plane never below its minimum speed."""
+import math
+
+import pytest
+
+from vehicle_sim_support import Sim, mavlink, speed_m_s
+
+ACCEPTED, FAILED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_DENIED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+MANUAL, RTL, LOITER, TAKEOFF, GUIDED = 0, 11, 12, 13, 15
+SPEED_MIN_M_S = 2.0          # scenario1 parameters.speed_min_m_s
+N = 4
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = Sim("arduplane", N)
+    yield s
+    assert s.close() == 0
+
+
+def launch(sim, sysid):
+    sim.stream(sysid, 33, 10)
+    sim.set_mode(sysid, TAKEOFF)
+    assert sim.heartbeat(sysid, lambda m: m.custom_mode == TAKEOFF) is not None
+    assert sim.arm(sysid) == ACCEPTED
+    up = sim.recv("GLOBAL_POSITION_INT", sysid, lambda m: m.relative_alt > 45000, sim_s=30)
+    assert up is not None
+    sim.set_mode(sysid, GUIDED)
+    assert sim.heartbeat(sysid, lambda m: m.custom_mode == GUIDED) is not None
+
+
+def course_deg(gpi):
+    return math.degrees(math.atan2(gpi.vy, gpi.vx)) % 360
+
+
+def test_heartbeat_is_an_arduplane_in_manual(sim):
+    hb = sim.heartbeat(1)
+    assert (hb.type, hb.autopilot, hb.custom_mode) == (mavlink.MAV_TYPE_FIXED_WING,
+                                                       mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, MANUAL)
+
+
+def test_a_plane_streams_at_1_hz_by_default(sim):
+    first = sim.recv("GLOBAL_POSITION_INT", 4)
+    stamps = [first.time_boot_ms]
+    while stamps[-1] - stamps[0] < 5000:
+        stamps.append(sim.recv("GLOBAL_POSITION_INT", 4).time_boot_ms)
+    assert len(stamps) - 1 == pytest.approx(5, abs=1)
+
+
+def test_nav_takeoff_fails_and_takeoff_mode_climbs_to_tkoff_alt_then_loiters(sim):
+    assert sim.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 30) == FAILED    # QuadPlane only
+    launch(sim, 1)
+    assert sim.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == FAILED             # flying
+
+
+def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):
+    launch(sim, 2)
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 90, 5, is_int=True) == ACCEPTED
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 8) == ACCEPTED
+    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 8) < 0.5,
+                    sim_s=30)
+    assert east is not None
+    later = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: m.time_boot_ms > east.time_boot_ms + 10000)
+    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(8, abs=0.3)
+
+
+def test_guided_commands_reject_like_arduplane(sim):
+    launch(sim, 3)
+    assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 1, 8) == DENIED           # groundspeed
+    assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 50) == FAILED          # > AIRSPEED_MAX
+    assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 360) == DENIED
+    assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 0, 0, 0, 0, 0, is_int=True,
+                       frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == DENIED
+    assert sim.command(3, mavlink.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0, 0, 0, 60) == UNSUPPORTED   # as LONG
+    gpi = sim.position(3)
+    assert sim.command(3, mavlink.MAV_CMD_DO_REPOSITION, -1, 0, 40, 0, gpi.lat + 10000, gpi.lon, 60,
+                       is_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED
+    sim.set_mode(3, LOITER)
+    assert sim.heartbeat(3, lambda m: m.custom_mode == LOITER)
+    assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 90) == FAILED        # not GUIDED
+    assert sim.command(3, mavlink.MAV_CMD_DO_REPOSITION, -1, 0, 40, 0, gpi.lat, gpi.lon, 60,
+                       is_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == FAILED   # no CHANGE_MODE
+    assert sim.command(3, mavlink.MAV_CMD_DO_REPOSITION, -1, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 40, 0,
+                       gpi.lat, gpi.lon, 60, is_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED
+    assert sim.heartbeat(3, lambda m: m.custom_mode == GUIDED)
+
+
+def test_a_plane_never_flies_below_its_minimum_speed(sim):
+    if sim.heartbeat(2).custom_mode != GUIDED:
+        launch(sim, 2)
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, SPEED_MIN_M_S) == ACCEPTED
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 270) == ACCEPTED
+    speeds = [speed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(100)]
+    assert min(speeds) >= SPEED_MIN_M_S - 0.05
+    sim.set_mode(2, RTL)
+    assert sim.heartbeat(2, lambda m: m.custom_mode == RTL)
+    speeds = [speed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(50)]
+    assert min(speeds) >= SPEED_MIN_M_S - 0.05
+
+
+def test_plane_parameters_are_its_own(sim):
+    assert sim.param(4, "AIRSPEED_MIN").param_value == SPEED_MIN_M_S
+    assert sim.param(4, "FS_GCS_ENABL").param_value == 0
+    assert sim.param(4, "TKOFF_ALT").param_value == 50
