@@ -89,18 +89,21 @@ class Sim:
         def wanted(m):
             return m.get_type() in types and (sysid is None or m.get_srcSystem() == sysid) and cond(m)
 
-        for k, m in enumerate(self.backlog):
+        backlog, self.backlog = self.backlog, []      # only the first look after a command may use it
+        for m in backlog:
             if wanted(m):
-                return self.backlog.pop(k)
+                return m
+        collected = []                                # what arrives meanwhile, if stash
         deadline = time.monotonic() + self.wall_s(sim_s)
         while time.monotonic() < deadline:
             m = self.client.recv_match(blocking=True, timeout=0.05)
             if m is None:
                 continue
             if wanted(m):
+                self.backlog = collected[-500:]
                 return m
             if stash and m.get_type() not in ("HEARTBEAT", "BAD_DATA"):
-                self.backlog = self.backlog[-500:] + [m]
+                collected.append(m)
         return None
 
     def heartbeat(self, sysid, cond=lambda m: True, sim_s=10.0):
@@ -129,16 +132,20 @@ class Sim:
     def set_mode(self, sysid, custom_mode):
         self.mav.set_mode_send(sysid, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
 
-    def arm(self, sysid, sim_s=20.0):
-        """Arm as soon as the pre-arm checks pass; returns the final result."""
+    def until_accepted(self, sysid, cmd, *params, sim_s=20.0):
+        """Repeat a command (e.g. while the position estimate settles) until ACCEPTED; the last result."""
         deadline = time.monotonic() + self.wall_s(sim_s)
         result = None
         while time.monotonic() < deadline:
-            result = self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            result = self.command(sysid, cmd, *params)
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 return result
             time.sleep(0.1)
         return result
+
+    def arm(self, sysid, sim_s=20.0):
+        """Arm as soon as the pre-arm checks pass; returns the final result."""
+        return self.until_accepted(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, sim_s=sim_s)
 
     def stream(self, sysid, msg_id, hz):
         return self.command(sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
