@@ -105,3 +105,17 @@ def test_streams_group_rates_overrides_and_stop():
     assert 33 not in due and due.count(30) >= 9
     st.set_interval(33, 0, 6.0)                  # back to the group rate
     assert st.interval_s(33) == pytest.approx(0.5)
+
+
+def test_gps_noise_is_seeded_and_has_the_requested_spread():
+    from gcs import geodesy
+    from vehicle_sim.sensors import Sensors
+    sc = scenario.load(CONFIG)
+    north = []
+    for seed in (3, 3):
+        s = physics.Swarm(airframe(0.0), np.zeros((200, 2)), np.zeros(200))
+        sensors = Sensors(s, sc.origin, "ardupilot", 2.0, np.random.default_rng(seed), np.zeros((200, 2)))
+        sensors._refresh()
+        n, _ = geodesy.ardupilot_ne_from_latlon(sensors.lat, sensors.lon, sc.origin.lat_deg, sc.origin.lon_deg)
+        north.append(n)
+    assert np.array_equal(north[0], north[1]) and np.std(north[0]) == pytest.approx(2.0, rel=0.2)
