@@ -260,3 +260,21 @@ def test_prearm_checks_fail_until_position_is_ready():
         assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989) == ACCEPTED   # forced
     finally:
         assert s.close() == 0
+
+
+def test_global_int_position_and_body_frame_velocity(sim):
+    sim.set_mode(3, GUIDED)
+    assert sim.heartbeat(3, lambda m: m.custom_mode == GUIDED) is not None
+    here = sim.position(3)
+    target_lat = here.lat + 100          # 1e-5 deg ≈ 1.1 m per 10 → ~11 m north
+    sim.mav.set_position_target_global_int_send(0, 3, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POSITION_ONLY,
+                                                target_lat, here.lon, 14.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    there = sim.recv("GLOBAL_POSITION_INT", 3, lambda m: abs(m.lat - target_lat) < 10 and abs(m.lon - here.lon) < 10
+                     and abs(m.relative_alt - 14000) < 500, sim_s=40)
+    assert there is not None
+    for _ in range(50):                  # 2 m/s forward in the body frame: along the current heading
+        send_velocity(sim, 3, 2.0, 0.0, frame=mavlink.MAV_FRAME_BODY_NED)
+        m = sim.recv("GLOBAL_POSITION_INT", 3)
+    course = math.atan2(m.vy, m.vx)
+    assert speed_m_s(m) == pytest.approx(2.0, abs=0.15)
+    assert abs(math.remainder(course - math.radians(m.hdg / 100), 2 * math.pi)) < 0.05

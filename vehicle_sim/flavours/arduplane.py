@@ -27,7 +27,6 @@ class ArduPlane(ArduPilot):
     default_stream_hz = {m: 1.0 for group in ArduPilot.stream_groups.values() for m in group}   # SRn_* = 1
     rtl_mode = "RTL"
     gcs_failsafe_params = ("FS_GCS_ENABL", "FS_LONG_TIMEOUT")
-    disarm_refused_text = "Disarm: vehicle is flying"
     COMMANDS = {**ArduPilot.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_nav_takeoff",
                 mavlink.MAV_CMD_GUIDED_CHANGE_SPEED: "cmd_guided_change_speed",
                 mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "cmd_guided_change_altitude",
