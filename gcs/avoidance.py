@@ -8,6 +8,7 @@ import numpy as np
 
 from . import awareness
 from .angles import bearing, norm, wrap_2pi, wrap_pi
+from .neighbourhood import Neighbours
 
 
 class Threat(NamedTuple):
@@ -19,7 +20,7 @@ class Threat(NamedTuple):
     is_vehicle: np.ndarray    # (..., N) bool: C_j* is another vehicle (Ō_i), not a fixed obstacle (O_i)
 
 
-def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obstacle_radius_m,
+def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m, obstacle_radius_m,
                    vehicle_radius_m, d_safety_m: float, *, all_around: bool = False,
                    velocity_m_s=None) -> Threat:
     """O_i (Eq. 10): fixed obstacles with centre in T_i (the half-plane toward P^f) and
@@ -30,31 +31,30 @@ def nearest_threat(position_m, to_target_m, distance_m, obstacle_center_m, obsta
     ``velocity_m_s`` (..., N, 2), when given, keeps in Ō_i only the vehicles whose range to i is
     shrinking, so a vehicle already moving apart cannot mask one closing in.
 
-    to_target_m (..., N, 2) = P^f − P_i; distance_m (..., N, N) between vehicles; vehicle_radius_m
-    R̄_j (..., N).
+    to_target_m (..., N, 2) = P^f − P_i; near: each vehicle's candidate neighbours (every vehicle
+    within R̄ + d_safety among them); vehicle_radius_m R̄_j (..., N).
     """
-    n = position_m.shape[-2]
     obstacle_offset = obstacle_center_m - position_m[..., :, None, :]                 # (..., N, M, 2)
     obstacle_clear = norm(obstacle_offset) - obstacle_radius_m
     in_half_plane = all_around | ((obstacle_offset[..., 0] * to_target_m[..., None, 0]
                                    + obstacle_offset[..., 1] * to_target_m[..., None, 1]) >= 0.0)
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
 
-    vehicle_clear = distance_m - vehicle_radius_m[..., None, :]
-    ignore = np.eye(n, dtype=bool) | (vehicle_clear > d_safety_m)
+    vehicle_clear = near.distance_m - awareness.gather(vehicle_radius_m, near.index)  # (..., N, K)
+    ignore = vehicle_clear > d_safety_m
     if velocity_m_s is not None:
-        rel_p = position_m[..., None, :, :] - position_m[..., :, None, :]
-        rel_v = velocity_m_s[..., None, :, :] - velocity_m_s[..., :, None, :]
-        ignore |= (rel_p * rel_v).sum(axis=-1) >= 0.0                  # d|P_j − P_i|/dt ≥ 0
+        closing = awareness.gather(velocity_m_s, near.index) - velocity_m_s[..., :, None, :]
+        ignore |= (near.offset_m * closing).sum(axis=-1) >= 0.0         # d|P_j − P_i|/dt ≥ 0
     vehicle_clear = np.where(ignore, np.inf, vehicle_clear)
 
-    clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + N)
+    clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + K)
     nearest = np.argmin(clear, axis=-1)
     clearance = awareness.take(clear, nearest[..., None])[..., 0]
     is_vehicle = nearest >= obstacle_center_m.shape[0]
-    centres = np.concatenate((np.broadcast_to(obstacle_center_m, position_m.shape[:-2] + obstacle_center_m.shape),
-                              position_m), axis=-2)
-    center = awareness.gather(centres, nearest[..., None])[..., 0, :]
+    centres = np.concatenate((np.broadcast_to(obstacle_center_m, obstacle_offset.shape),
+                              position_m[..., :, None, :] + near.offset_m), axis=-2)     # (..., N, M + K, 2)
+    flat = centres.reshape((-1,) + centres.shape[-2:])
+    center = flat[np.arange(flat.shape[0]), nearest.ravel()].reshape(position_m.shape)
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle)
 
 

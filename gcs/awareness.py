@@ -10,12 +10,11 @@ NONE = -1  # neighbour slot left empty
 def visible(offsets, to_target):
     """N*_i of Eq. 5: j is visible to i when |[θ_i,f − θ_ij]_{−π}^{π}| ≤ π/2 (Eq. 4).
 
-    offsets (..., N, N, 2) with offsets[i, j] = P_j − P_i; to_target (..., N, 2) = P^f − P_i.
-    The angle test is evaluated as its exact equivalent, LOS_ij · (P^f − P_i) ≥ 0. → bool (..., N, N),
-    the diagonal False.
+    offsets (..., N, K, 2) with offsets[i, k] = P_j − P_i for i's k-th candidate j; to_target (..., N, 2)
+    = P^f − P_i. The angle test is evaluated as its exact equivalent, LOS_ij · (P^f − P_i) ≥ 0.
+    → bool (..., N, K). (A vehicle's own row entry is excluded by its infinite distance, not here.)
     """
-    seen = (offsets[..., 0] * to_target[..., :, None, 0] + offsets[..., 1] * to_target[..., :, None, 1]) >= 0.0
-    return seen & ~np.eye(offsets.shape[-2], dtype=bool)
+    return (offsets[..., 0] * to_target[..., :, None, 0] + offsets[..., 1] * to_target[..., :, None, 1]) >= 0.0
 
 
 def take(values, index):
@@ -25,20 +24,22 @@ def take(values, index):
     return flat[rows, index.reshape(flat.shape[0], -1)].reshape(index.shape)
 
 
-def gather(points, index):
-    """points (..., N, 2) picked by vehicle index (..., N, K) → (..., N, K, 2); NONE slots give point 0."""
-    lead = points.shape[:-2]
-    flat = points.reshape((-1,) + points.shape[-2:])
+def gather(values, index):
+    """Per-vehicle values (..., N, *rest) picked by vehicle index (..., N, K) → (..., N, K, *rest);
+    NONE slots give vehicle 0's value."""
+    lead = index.shape[:-2]
+    rest = values.shape[len(lead) + 1:]
+    flat = values.reshape((-1, values.shape[len(lead)]) + rest)
     rows = np.arange(flat.shape[0])[:, None]
     picked = flat[rows, np.maximum(index, 0).reshape(flat.shape[0], -1)]
-    return picked.reshape(lead + index.shape[-2:] + (2,))
+    return picked.reshape(index.shape + rest)
 
 
 def two_nearest(distance_m, allowed):
     """N_i: the two nearest allowed vehicles, nearer first (Sec. 4.1, after Eq. 5).
 
-    distance_m (..., N, N); allowed bool (..., N, N). → indices (..., N, 2) int, NONE where fewer
-    than two are allowed.
+    distance_m (..., N, K) to each candidate (+inf excludes it); allowed bool (..., N, K). → candidate
+    slots (..., N, 2) int, NONE where fewer than two are allowed.
     """
     n = distance_m.shape[-1]
     if n < 2:

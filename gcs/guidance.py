@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import avoidance, awareness, control, tfa
+from . import avoidance, awareness, control, neighbourhood, tfa
 from .angles import norm, wrap_2pi
 from .config import field
 from .control import Scheme
@@ -83,6 +83,41 @@ def fixed_topology(position_m, two_neighbours: bool = False) -> np.ndarray:
     return awareness.two_nearest(distance, allowed)
 
 
+def neighbours_used(scheme: Scheme, position_m, to_target_m, near: neighbourhood.Neighbours, topology=None):
+    """N_i of each scheme, vehicle indices (..., N, 2), nearer first, NONE when empty.
+
+    Fixed (Sec. 5.1): the preassigned pair, reordered so P_j is the nearer (Sec. 3). Free (Sec. 5.2):
+    the two nearest visible (Eq. 4–5). No leader (Sec. 7): the two nearest, ahead and behind. When
+    ``near`` holds only the nearest few, a row that finds fewer than two is searched over every vehicle.
+    """
+    if scheme is Scheme.FIXED_LEADER:
+        if topology is None:
+            raise ValueError("the fixed leader-follower scheme needs its preassigned topology")
+        nb = np.broadcast_to(topology, position_m.shape[:-1] + (2,))
+        d_nb = norm(awareness.gather(position_m, nb) - position_m[..., :, None, :])
+        d_nb = np.where(nb == awareness.NONE, np.inf, d_nb)
+        return np.where((d_nb[..., 1] < d_nb[..., 0])[..., None], nb[..., ::-1], nb)
+
+    def nearest_two(candidates: neighbourhood.Neighbours, to_target):
+        allowed = (awareness.visible(candidates.offset_m, to_target) if scheme is Scheme.FREE_LEADER
+                   else np.ones(candidates.distance_m.shape, dtype=bool))
+        slots = awareness.two_nearest(candidates.distance_m, allowed)
+        return np.where(slots == awareness.NONE, awareness.NONE,
+                        awareness.take(candidates.index, np.maximum(slots, 0)))
+
+    nb = nearest_two(near, to_target_m)
+    if not near.complete:
+        short = np.nonzero((nb == awareness.NONE).any(axis=-1))[0]
+        if short.size:
+            offset = position_m[None, :, :] - position_m[short, None, :]
+            distance = norm(offset)
+            distance[np.arange(short.size), short] = np.inf
+            index = np.broadcast_to(np.arange(position_m.shape[0]), distance.shape)
+            nb = nb.copy()
+            nb[short] = nearest_two(neighbourhood.Neighbours(index, offset, distance, True), to_target_m[short])
+    return nb
+
+
 def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: Scheme,
          topology=None, vehicle_radius_m=None) -> Setpoints:
     """Heading and speed references ψ^TTA, V^TTA for every vehicle (Sec. 4, 5).
@@ -92,21 +127,13 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     e.g. to grow the keep-out circle of a vehicle whose position is uncertain.
     """
     p, psi = state.position_m, state.heading_rad
-    offsets = p[..., None, :, :] - p[..., :, None, :]                # [i, j] = P_j − P_i
-    distance = norm(offsets)
     to_target = target_m[..., None, :] - p
     target_bearing = wrap_2pi(np.arctan2(to_target[..., 1], to_target[..., 0]))
-
-    if scheme is Scheme.FIXED_LEADER:
-        if topology is None:
-            raise ValueError("the fixed leader-follower scheme needs its preassigned topology")
-        nb = np.broadcast_to(topology, p.shape[:-1] + (2,))
-        d_nb = np.where(nb == awareness.NONE, np.inf, awareness.take(distance, np.maximum(nb, 0)))
-        nb = np.where((d_nb[..., 1] < d_nb[..., 0])[..., None], nb[..., ::-1], nb)  # P_j the nearer (Sec. 3)
-    elif scheme is Scheme.FREE_LEADER:
-        nb = awareness.two_nearest(distance, awareness.visible(offsets, to_target))
-    else:                                                            # Sec. 7: ahead and behind
-        nb = awareness.two_nearest(distance, ~np.eye(p.shape[-2], dtype=bool))
+    radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
+                             psi.shape)
+    sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
+    near = neighbourhood.find(p, float(np.max(radius, initial=0.0)) + sense)
+    nb = neighbours_used(scheme, p, to_target, near, topology)
 
     count = np.sum(nb != awareness.NONE, axis=-1)
     pair = awareness.gather(p, nb)
@@ -120,10 +147,7 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     psi_ref, v_ref = control.reference(p, psi, desired, has_nb, to_target, target_bearing, k_tfa, k_target,
                                        speed_ref_m_s=params.speed_ref_m_s, dt_s=params.dt_s, **speeds)
 
-    radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
-                             psi.shape)
-    sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
-    threat = avoidance.nearest_threat(p, to_target, distance, obstacles.center_m, obstacles.radius_m,
+    threat = avoidance.nearest_threat(p, to_target, near, obstacles.center_m, obstacles.radius_m,
                                       radius, sense, all_around=params.obstacles_all_around,
                                       velocity_m_s=velocity(state) if params.vehicles_closing_only else None)
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs import avoidance
+from gcs import avoidance, neighbourhood
 from gcs.avoidance import Threat
 
 D_SAFETY, V_MIN, V_MAX = 10.0, 2.0, 12.0
@@ -12,9 +12,8 @@ R_BAR = 5.0
 def threat_for(points, obstacles=(), radii=(), target=(100.0, 0.0), vehicle_radius=R_BAR, all_around=False,
                velocity=None):
     p = np.asarray(points, dtype=float)
-    distance = np.linalg.norm(p[None] - p[:, None], axis=-1)
     centres = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-    return avoidance.nearest_threat(p, np.asarray(target, float) - p, distance, centres,
+    return avoidance.nearest_threat(p, np.asarray(target, float) - p, neighbourhood.all_pairs(p), centres,
                                     np.asarray(radii, dtype=float), np.broadcast_to(vehicle_radius, len(p)).astype(float),
                                     D_SAFETY, all_around=all_around,
                                     velocity_m_s=None if velocity is None else np.asarray(velocity, dtype=float))

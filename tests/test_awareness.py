@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs import awareness
+from gcs import awareness, neighbourhood
 from gcs.angles import wrap_2pi, wrap_pi
 
 NONE = awareness.NONE
@@ -10,8 +10,8 @@ NONE = awareness.NONE
 
 def scene(points, target):
     p = np.asarray(points, dtype=float)
-    offsets = p[None, :, :] - p[:, None, :]
-    return p, offsets, np.asarray(target, dtype=float) - p, np.linalg.norm(offsets, axis=-1)
+    near = neighbourhood.all_pairs(p)                        # a vehicle's own entry: distance +inf
+    return p, near.offset_m, np.asarray(target, dtype=float) - p, near.distance_m
 
 
 @pytest.mark.parametrize("other, seen", [
@@ -32,17 +32,16 @@ def test_visible_agrees_with_the_angle_test_of_eq_4():
     theta_if = wrap_2pi(np.arctan2(to_target[:, 1], to_target[:, 0]))
     theta_ij = wrap_2pi(np.arctan2(offsets[..., 1], offsets[..., 0]))
     delta = np.abs(wrap_pi(theta_if[:, None] - theta_ij))
-    clear = np.abs(delta - np.pi / 2) > 1e-6                  # stay off the boundary
-    expected = (delta <= np.pi / 2) & ~np.eye(40, dtype=bool)
+    clear = (np.abs(delta - np.pi / 2) > 1e-6) & ~np.eye(40, dtype=bool)   # off the boundary, other vehicles
+    expected = delta <= np.pi / 2
     got = awareness.visible(offsets, to_target)
     assert clear.sum() > 1500 and 0 < expected.sum() < expected.size
     np.testing.assert_array_equal(got[clear], expected[clear])
 
 
-def test_self_is_never_visible_even_when_another_vehicle_coincides():
+def test_self_is_never_chosen_even_when_another_vehicle_coincides():
     p, offsets, to_target, distance = scene([(0.0, 0.0), (0.0, 0.0), (200.0, 0.0)], (100.0, 0.0))
     seen = awareness.visible(offsets, to_target)
-    assert not seen.diagonal().any()
     nb = awareness.two_nearest(distance, seen)
     np.testing.assert_array_equal(nb[0], [1, 2])
     np.testing.assert_array_equal(nb[1], [0, 2])
@@ -78,14 +77,14 @@ def test_a_single_vehicle_has_no_neighbours():
 def test_two_nearest_over_a_batch_equals_one_run_at_a_time():
     rng = np.random.default_rng(5)
     p = rng.uniform(-100, 100, (3, 8, 2))
-    offsets = p[..., None, :, :] - p[..., :, None, :]
+    near = neighbourhood.all_pairs(p)
+    offsets, distance = near.offset_m, near.distance_m
     to_target = rng.uniform(-200, 200, (3, 1, 2)) - p
-    distance = np.linalg.norm(offsets, axis=-1)
     seen = awareness.visible(offsets, to_target)
     batch = awareness.two_nearest(distance, seen)
     for r in range(3):
         np.testing.assert_array_equal(batch[r], awareness.two_nearest(distance[r], awareness.visible(offsets[r],
                                                                                                      to_target[r])))
         for i in range(8):                                 # brute force: sorted visible distances
-            order = [j for j in np.argsort(distance[r, i]) if seen[r, i, j]][:2]
+            order = [j for j in np.argsort(distance[r, i]) if seen[r, i, j] and j != i][:2]
             np.testing.assert_array_equal(batch[r, i], order + [NONE] * (2 - len(order)))

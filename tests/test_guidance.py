@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs import avoidance, guidance, tfa
+from gcs import avoidance, guidance, tfa, neighbourhood
 from gcs.awareness import NONE
 from gcs.control import Scheme
 from gcs.guidance import Obstacles, Params
@@ -61,8 +61,7 @@ def test_random_scenes_contain_vehicle_and_obstacle_threats():
     for seed in range(6):
         state, target, obstacles = random_scene(seed)
         p = state.position_m
-        d = np.linalg.norm(p[None] - p[:, None], axis=-1)
-        t = avoidance.nearest_threat(p, target - p, d, *obstacles, np.full(len(p), 5.0), 10.0)
+        t = avoidance.nearest_threat(p, target - p, neighbourhood.all_pairs(p), *obstacles, np.full(len(p), 5.0), 10.0)
         kinds |= {("vehicle" if v else "obstacle") for a, v in zip(t.active, t.is_vehicle) if a}
     assert kinds == {"vehicle", "obstacle"}
 
