@@ -1,11 +1,13 @@
-"""``gcs-swarm``: fly the paper's guidance offline (simulate) or over MAVLink."""
+"""``gcs-swarm``: fly the paper's guidance offline (simulate, sweep) or over MAVLink
+(``gcs-swarm --connect URL --config FILE …``, or ``gcs-swarm demo``)."""
 import argparse
 import json
+import logging
 import sys
 
 from pathlib import Path
 
-from . import runlog, scenario, simulate, sweep
+from . import demo, flyargs, mission, runlog, scenario, simulate, sweep
 from .config import ConfigError
 from .control import Scheme
 
@@ -36,6 +38,13 @@ def _sweep(args) -> int:
     return 0
 
 
+def _fly(args) -> int:
+    if not (args.rate > 0 and args.time_scale > 0):
+        print("gcs-swarm: error: --rate and --time-scale must be > 0", file=sys.stderr)
+        return EXIT_CONFIG
+    return mission.fly(flyargs.options(args, scenario.load(args.config)))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -59,11 +68,21 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
     sw.add_argument("--figures", action="store_true", help="also draw each run's trajectories.png")
     sw.set_defaults(run=_sweep)
+
+    dm = sub.add_parser("demo", help="fly the bundled simulator's swarm over loopback MAVLink, live")
+    demo.add_arguments(dm)
+    dm.set_defaults(run=demo.run)
     return parser
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    live = bool(argv) and argv[0].startswith("-") and argv[0] not in ("-h", "--help")
+    args = (flyargs.build_parser() if live else build_parser()).parse_args(argv)
+    if live:
+        args.run = _fly
+    logging.basicConfig(level=logging.WARNING - 10 * getattr(args, "verbose", 0), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
         return args.run(args)
     except ConfigError as exc:

@@ -1,0 +1,67 @@
+"""Arguments of the live form ``gcs-swarm --connect URL … --config FILE`` (no subcommand)."""
+import argparse
+
+from .control import Scheme
+from .mission import ACTIONS, Options
+
+
+def sysid_list(text: str) -> list[int]:
+    """``"1,3,5-9"`` → [1, 3, 5, 6, 7, 8, 9]; every id within 1..250."""
+    ids = []
+    for part in filter(None, (x.strip() for x in text.split(","))):
+        a, _, b = part.partition("-")
+        try:
+            lo, hi = int(a), int(b or a)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad sysid list {text!r}") from None
+        if not 1 <= lo <= hi <= 250:
+            raise argparse.ArgumentTypeError(f"sysids must lie within 1..250, got {part!r}")
+        ids.extend(range(lo, hi + 1))
+    if not ids:
+        raise argparse.ArgumentTypeError("empty sysid list")
+    return sorted(set(ids))
+
+
+def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = True) -> None:
+    p.add_argument("--config", required=connect_required, help="scenario YAML (configs/scenario1.yaml …)")
+    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--vehicles", type=int, help="expect sysids 1..N (default 7)")
+    who.add_argument("--sysids", type=sysid_list, help="expect exactly these sysids, e.g. 1,3,5-9")
+    p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz (default 10)")
+    p.add_argument("--log", metavar="DIR", help="run directory: flight.tlog, trajectory.csv, metrics.json, figure")
+    p.add_argument("--on-arrival", choices=ACTIONS, default="hold")
+    p.add_argument("--on-exit", choices=ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
+    p.add_argument("--source-system", type=int, default=254, help="the bridge's own sysid (a GCS is usually 255)")
+    p.add_argument("--source-component", type=int, default=190)
+    p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
+    p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
+    p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
+    p.add_argument("--link-timeout", type=float, default=5.0, metavar="S", help="nothing heard this long: abort")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="vehicle seconds per wall second: the simulator's --speedup (1 for real aircraft)")
+    p.add_argument("--seed", type=int, default=0, help="recorded in metrics.json (the simulator's start seed)")
+    p.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
+    p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
+    p.add_argument("--verbose", "-v", action="count", default=0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="gcs-swarm", description="Fly a swarm over MAVLink with the paper's guidance "
+        "(subcommands: simulate, sweep, demo; see gcs-swarm simulate -h).")
+    p.add_argument("--connect", action="append", required=True, metavar="URL",
+                   help="pymavlink connection (udpin:0.0.0.0:14550, udpout:H:P, tcp:H:5760, /dev/ttyUSB0,57600);"
+                        " repeat for one link per vehicle")
+    add_flight_arguments(p)
+    return p
+
+
+def options(args, scenario):
+    """Mission options from parsed arguments."""
+    sysids = args.sysids or list(range(1, (args.vehicles or 7) + 1))
+    return Options(connect=tuple(args.connect), sysids=tuple(sysids), scenario=scenario, scheme=Scheme(args.scheme),
+                   rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
+                   compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
+                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, link_timeout_s=args.link_timeout,
+                   log_dir=args.log, figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)

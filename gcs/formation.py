@@ -1,0 +1,71 @@
+"""One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
+
+Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
+obstacles (radius R̄) at their last known positions. When a stale vehicle is heard again it rejoins. The
+fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
+the fresh vehicles, a stale neighbour leaving its slot empty.
+"""
+from typing import NamedTuple
+
+import numpy as np
+
+from . import guidance, tracking
+from .awareness import NONE
+from .control import Scheme
+from .guidance import Obstacles
+from .model import State
+from .scenario import Scenario, topology_indices
+
+
+class Tick(NamedTuple):
+    """What the guidance asked at one tick, over all N vehicles (stale rows: no setpoint)."""
+
+    fresh: np.ndarray          # (N,) bool: commanded this tick
+    heading_rad: np.ndarray    # (N,) ψ^TTA, NaN where stale
+    speed_m_s: np.ndarray      # (N,) V^TTA, NaN where stale
+    neighbors: np.ndarray      # (N, 2) full indices, −1 empty
+    leader: np.ndarray         # (N,) bool
+    turn_rate_rad_s: np.ndarray  # (N,) u_ψ of Eq. 14 (0 where stale), as the offline record keeps it
+
+
+def initial_topology(s: Scenario, scheme: Scheme, position_m):
+    """The fixed scheme's preassigned graph (N, 2) from the positions at the start; None otherwise."""
+    if scheme is not Scheme.FIXED_LEADER:
+        return None
+    given = topology_indices(s, len(position_m))
+    return guidance.fixed_topology(np.asarray(position_m), s.parameters.topology_two_neighbours) \
+        if given is None else given
+
+
+def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None) -> Tick:
+    """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,)."""
+    p = s.parameters
+    fresh = np.asarray(fresh, dtype=bool)
+    n = len(fresh)
+    idx = np.flatnonzero(fresh)
+    base = s.obstacle_arrays
+    ghosts = state.position_m[~fresh]
+    obstacles = Obstacles(np.vstack((base.center_m, ghosts)),
+                          np.concatenate((base.radius_m, np.full(len(ghosts), p.vehicle_radius_m))))
+    heading, speed = np.full(n, np.nan), np.full(n, np.nan)
+    neighbors, leader, turn = np.full((n, 2), NONE), np.zeros(n, dtype=bool), np.zeros(n)
+    if len(idx) == 0:
+        return Tick(fresh, heading, speed, neighbors, leader, turn)
+    sub = State(state.position_m[idx], state.heading_rad[idx], state.speed_m_s[idx])
+    topo = None
+    if topology is not None:
+        remap = np.full(n + 1, NONE)              # remap[-1] (NONE) stays NONE
+        remap[idx] = np.arange(len(idx))
+        topo = remap[np.asarray(topology)[idx]]
+    sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo)
+    u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
+                                 k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
+    heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi
+    neighbors[idx] = np.where(sp.neighbors == NONE, NONE, idx[np.maximum(sp.neighbors, 0)])
+    return Tick(fresh, heading, speed, neighbors, leader, turn)
+
+
+def arrived(s: Scenario, position_m, fresh, target_m) -> bool:
+    """The scenario's rule (as gcs.simulate): the centroid of the (fresh) swarm within arrival.radius_m."""
+    pts = np.asarray(position_m)[np.asarray(fresh, dtype=bool)]
+    return len(pts) > 0 and float(np.linalg.norm(pts.mean(axis=0) - target_m)) <= s.arrival.radius_m

@@ -1,0 +1,26 @@
+"""ArduCopter: GUIDED → arm → NAV_TAKEOFF right after the arm (a copter armed on the ground disarms itself
+after DISARM_DELAY) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every tick, well inside
+GUID_TIMEOUT. Hold = LOITER."""
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .base import Autopilot
+
+
+class ArduCopter(Autopilot):
+    name = "arducopter"
+    modes = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+             "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
+    guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
+
+    async def launch(self, alt_m, deadline_s, on_refusal=None):
+        await self.enter_guided(deadline_s, on_refusal)
+        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                                  deadline_s, on_refusal)
+        await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0,
+                                                                  alt_m), 5.0, on_refusal)
+
+    def send_setpoint(self, heading_rad, speed_m_s, alt_m):
+        self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
+
+    def send_wait(self, target_bearing_rad, alt_m):
+        self.send_velocity_yaw(*self.safe(self.state.heading_rad, 0.0, speed_min_m_s=0.0), alt_m)

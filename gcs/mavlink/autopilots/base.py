@@ -1,0 +1,151 @@
+"""What every autopilot adapter offers the mission, and the MAVLink plumbing they share.
+
+A flavour subclasses :class:`Autopilot` with its mode numbers, its take-off sequence and its guided
+setpoint; ``gcs.mavlink.autopilots.from_heartbeat`` picks the subclass. Angles in: ψ in rad CCW from East;
+out on the wire: compass (clockwise from North). Every setpoint is made finite and clipped here.
+"""
+import logging
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..commands import ACCEPTED, Command, result_name
+
+log = logging.getLogger(__name__)
+VEL_YAW_MASK = 2503                        # SET_POSITION_TARGET_LOCAL_NED: velocity + yaw (0x09C7)
+ALT_GAIN_1_S, CLIMB_MAX_M_S = 0.5, 1.5     # altitude hold folded into the vertical velocity
+
+
+class RefusedError(RuntimeError):
+    """A vehicle kept refusing a step of the lifecycle until its deadline."""
+
+
+def compass_rad(psi_rad: float) -> float:
+    """ψ (CCW from East) → compass yaw in (−π, π] (clockwise from North)."""
+    return math.remainder(0.5 * math.pi - psi_rad, 2 * math.pi)
+
+
+class Autopilot:
+    name = "base"
+    modes: dict = {}                       # name → custom_mode
+    guided_mode = hold_mode = rtl_mode = land_mode = ""
+    streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
+    stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
+        mavlink.MAV_DATA_STREAM_POSITION: "position",
+        mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
+        mavlink.MAV_DATA_STREAM_EXTRA3: "status",
+    }
+
+    def __init__(self, sysid, vehicle_state, links, commands, clock, limits, retry_s: float = 1.0):
+        self.sysid, self.state, self.links, self.commands, self.clock = sysid, vehicle_state, links, commands, clock
+        self.limits = limits                       # guidance.Params: the speed band and turn rate
+        self.retry_s = retry_s
+
+    # --- modes ---
+    def mode_name(self, custom_mode) -> str:
+        return next((k for k, v in self.modes.items() if v == custom_mode), str(custom_mode))
+
+    @property
+    def mode(self) -> str:
+        return "?" if self.state.custom_mode is None else self.mode_name(self.state.custom_mode)
+
+    def in_mode(self, name: str) -> bool:
+        return self.state.custom_mode == self.modes.get(name)
+
+    def mode_params(self, name: str) -> tuple:
+        return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.modes[name], 0, 0, 0, 0, 0)
+
+    async def set_mode(self, name: str) -> int:
+        return await self.commands.send(Command(self.sysid, mavlink.MAV_CMD_DO_SET_MODE, self.mode_params(name)))
+
+    def command(self, command_id: int, *params, as_int=False, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT):
+        p = tuple(params) + (0,) * (7 - len(params))
+        return Command(self.sysid, command_id, p, as_int, frame)
+
+    async def until_accepted(self, what: str, make, deadline_s: float, on_refusal=None) -> None:
+        """Send ``make()`` until ACCEPTED, once per retry_s, naming the vehicle's STATUSTEXT reason."""
+        end = self.clock.now() + deadline_s
+        while True:
+            result = await self.commands.send(make())
+            if result == ACCEPTED:
+                return
+            reason = self.state.status_text
+            if on_refusal:
+                on_refusal(self.sysid, f"{what}: {result_name(result)} {reason}".rstrip())
+            if self.clock.now() >= end:
+                raise RefusedError(f"vehicle {self.sysid}: {what} refused ({result_name(result)}): {reason}")
+            await self.clock.sleep(self.retry_s)
+
+    # --- telemetry ---
+    async def request_streams(self, rate_hz: float) -> None:
+        """SET_MESSAGE_INTERVAL for what the guidance needs; REQUEST_DATA_STREAM if that is refused."""
+        wanted = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: rate_hz, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0}
+        results = [await self.commands.send(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id,
+                                                         1e6 / hz))
+                   for msg_id, hz in wanted.items()]
+        if results[0] == ACCEPTED:
+            return
+        log.info("vehicle %d: SET_MESSAGE_INTERVAL %s, falling back to REQUEST_DATA_STREAM", self.sysid,
+                 result_name(results[0]))
+        for group, need in self.stream_groups.items():
+            hz = rate_hz if need == "position" else 1.0
+            msg = self.links.mav.request_data_stream_encode(self.sysid, 1, group, max(1, round(hz)), 1)
+            self.links.send(self.sysid, msg)
+
+    # --- lifecycle (a flavour fills these) ---
+    async def launch(self, alt_m: float, deadline_s: float, on_refusal=None) -> None:
+        """From the ground to the climb: mode, arm, take-off command (each retried)."""
+        raise NotImplementedError
+
+    def climbed(self, alt_m: float) -> bool:
+        return self.state.alt_rel_m >= 0.9 * alt_m
+
+    async def enter_guided(self, deadline_s: float, on_refusal=None) -> None:
+        """At altitude: switch to the mode that takes guidance setpoints (no-op if already there)."""
+        if not self.in_mode(self.guided_mode):
+            await self.until_accepted(f"mode {self.guided_mode}",
+                                      lambda: Command(self.sysid, mavlink.MAV_CMD_DO_SET_MODE,
+                                                      self.mode_params(self.guided_mode)), deadline_s, on_refusal)
+
+    @property
+    def guided(self) -> bool:
+        return self.in_mode(self.guided_mode)
+
+    def send_setpoint(self, heading_rad: float, speed_m_s: float, alt_m: float) -> None:
+        """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude."""
+        raise NotImplementedError
+
+    def send_wait(self, target_bearing_rad: float, alt_m: float) -> None:
+        """While the rest of the swarm climbs: hover (copters) or fly toward the target slowly (planes)."""
+        raise NotImplementedError
+
+    async def exit_action(self, action: str) -> int:
+        """hold | rtl | land: the flavour's mode for it."""
+        name = {"hold": self.hold_mode, "rtl": self.rtl_mode, "land": self.land_mode}[action]
+        return await self.commands.send(Command(self.sysid, mavlink.MAV_CMD_DO_SET_MODE, self.mode_params(name)),
+                                        retries=5)
+
+    # --- shared setpoint helpers ---
+    def safe(self, heading_rad: float, speed_m_s: float, speed_min_m_s: float | None = None):
+        """A finite heading in [0, 2π) and a speed inside the band, whatever came in."""
+        lo = self.limits.speed_min_m_s if speed_min_m_s is None else speed_min_m_s
+        if not math.isfinite(heading_rad):
+            heading_rad = self.state.heading_rad if math.isfinite(self.state.heading_rad) else 0.0
+            log.warning("vehicle %d: non-finite heading replaced by the current one", self.sysid)
+        if not math.isfinite(speed_m_s):
+            speed_m_s = lo
+        return heading_rad % (2 * math.pi), float(np.clip(speed_m_s, lo, self.limits.speed_max_m_s))
+
+    def climb_m_s(self, alt_m: float) -> float:
+        error = alt_m - self.state.alt_rel_m
+        return float(np.clip(ALT_GAIN_1_S * error, -CLIMB_MAX_M_S, CLIMB_MAX_M_S)) if math.isfinite(error) else 0.0
+
+    def send_velocity_yaw(self, heading_rad: float, speed_m_s: float, alt_m: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, mask 2503: vn = V sin ψ, ve = V cos ψ, yaw."""
+        vn, ve = speed_m_s * math.sin(heading_rad), speed_m_s * math.cos(heading_rad)
+        msg = self.links.mav.set_position_target_local_ned_encode(
+            0, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, VEL_YAW_MASK, 0.0, 0.0, 0.0, vn, ve,
+            -self.climb_m_s(alt_m), 0.0, 0.0, 0.0, compass_rad(heading_rad), 0.0)
+        self.links.send(self.sysid, msg)

@@ -1,0 +1,45 @@
+"""PX4 multicopter: arm → NAV_TAKEOFF (AUTO.TAKEOFF, param7 AMSL) → stream setpoints (proof of life) →
+OFFBOARD → velocity + yaw (mask 2503) every tick. custom_mode = main << 16 | sub << 24. Hold = AUTO.LOITER."""
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .base import Autopilot
+
+PROOF_OF_LIFE_S = 1.0            # setpoints streamed this long before asking for OFFBOARD
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+class PX4(Autopilot):
+    name = "px4"
+    modes = {"MANUAL": px4_mode(1), "ALTCTL": px4_mode(2), "POSCTL": px4_mode(3), "AUTO.READY": px4_mode(4, 1),
+             "AUTO.TAKEOFF": px4_mode(4, 2), "AUTO.LOITER": px4_mode(4, 3), "AUTO.MISSION": px4_mode(4, 4),
+             "AUTO.RTL": px4_mode(4, 5), "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5),
+             "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7)}
+    guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
+    streams_before_guided = True
+
+    def mode_params(self, name):
+        custom = self.modes[name]
+        return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF, 0, 0, 0, 0)
+
+    async def launch(self, alt_m, deadline_s, on_refusal=None):
+        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                                  deadline_s, on_refusal)
+        home_amsl_m = self.state.alt_amsl_m - self.state.alt_rel_m
+        await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan,
+                                                                  math.nan, math.nan, home_amsl_m + alt_m),
+                                  5.0, on_refusal)
+
+    async def enter_guided(self, deadline_s, on_refusal=None):
+        await self.clock.sleep(PROOF_OF_LIFE_S)
+        await super().enter_guided(deadline_s, on_refusal)
+
+    def send_setpoint(self, heading_rad, speed_m_s, alt_m):
+        self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
+
+    def send_wait(self, target_bearing_rad, alt_m):
+        self.send_velocity_yaw(*self.safe(self.state.heading_rad, 0.0, speed_min_m_s=0.0), alt_m)

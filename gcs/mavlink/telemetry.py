@@ -1,0 +1,141 @@
+"""Per-sysid telemetry in SI units and the shared ENU frame; units are converted here, once.
+
+Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Position
+messages whose time_boot_ms runs backwards are dropped (reordered packets), unless the jump is large enough
+to be a reboot. Positions: GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin.
+ψ from the ground velocity when moving (atan2(vn, ve)), else from the compass heading (ψ = π/2 − hdg).
+"""
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import geodesy
+
+log = logging.getLogger(__name__)
+MOVING_M_S = 0.5                 # below this ground speed the velocity says nothing about heading
+REBOOT_JUMP_S = 10.0             # time_boot_ms this far backwards is a reboot, not a reordered packet
+UNKNOWN_HDG = 65535
+
+
+class LocalFrame:
+    """lat/lon ↔ ENU metres about the scenario origin with one autopilot's formulas (gcs.geodesy)."""
+
+    def __init__(self, lat_deg: float, lon_deg: float, projection: str = "ardupilot"):
+        self.lat_deg, self.lon_deg = lat_deg, lon_deg
+        self._to_ne, self._to_latlon = geodesy.PROJECTIONS[projection]
+
+    def enu(self, lat_deg, lon_deg) -> np.ndarray:
+        north, east = self._to_ne(lat_deg, lon_deg, self.lat_deg, self.lon_deg)
+        return np.stack((east, north), axis=-1)
+
+    def latlon(self, east_m, north_m):
+        return self._to_latlon(self.lat_deg, self.lon_deg, north_m, east_m)
+
+
+@dataclass
+class VehicleState:
+    sysid: int
+    # HEARTBEAT
+    mav_type: int | None = None
+    autopilot: int | None = None
+    base_mode: int = 0
+    custom_mode: int | None = None
+    system_status: int = 0
+    heartbeat_at: float | None = None          # vehicle-clock seconds on the ground when last heard
+    # GLOBAL_POSITION_INT
+    position_m: np.ndarray | None = None        # ENU (2,)
+    alt_rel_m: float = math.nan
+    alt_amsl_m: float = math.nan
+    velocity_ne_m_s: tuple = (0.0, 0.0)
+    heading_rad: float = math.nan               # ψ, counter-clockwise from East
+    speed_m_s: float = 0.0
+    time_boot_s: float | None = None
+    position_at: float | None = None            # ground clock when the last position arrived
+    # misc
+    landed_state: int = 0
+    status_text: str = ""
+    status_at: float | None = None
+    dropped: int = 0
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & 128)       # MAV_MODE_FLAG_SAFETY_ARMED
+
+    def age_s(self, now: float) -> float:
+        return math.inf if self.position_at is None else now - self.position_at
+
+
+class Telemetry:
+    """sysid → VehicleState for the expected sysids; everything else is ignored (and counted)."""
+
+    def __init__(self, expected, frame: LocalFrame):
+        self.expected = set(expected)
+        self.frame = frame
+        self.vehicles = {s: VehicleState(s) for s in sorted(self.expected)}
+        self.ignored = 0
+        self.on_statustext = None               # callback(sysid, severity, text)
+
+    def handle(self, msg, now: float) -> VehicleState | None:
+        v = self.vehicles.get(msg.get_srcSystem())
+        if v is None:
+            self.ignored += 1
+            return None
+        kind = msg.get_type()
+        v.counts[kind] = v.counts.get(kind, 0) + 1
+        handler = getattr(self, "_" + kind.lower(), None)
+        if handler is not None:
+            try:
+                handler(v, msg, now)
+            except (ValueError, TypeError, OverflowError) as e:
+                v.dropped += 1
+                log.warning("vehicle %d: dropped bad %s (%s)", v.sysid, kind, e)
+        return v
+
+    def _heartbeat(self, v, msg, now):
+        if msg.get_srcComponent() != 1 or msg.type == 6:        # autopilot only, not a GCS
+            return
+        v.mav_type, v.autopilot = msg.type, msg.autopilot
+        v.base_mode, v.custom_mode, v.system_status = msg.base_mode, msg.custom_mode, msg.system_status
+        v.heartbeat_at = now
+
+    def _global_position_int(self, v, msg, now):
+        t = msg.time_boot_ms * 1e-3
+        if v.time_boot_s is not None and t <= v.time_boot_s and v.time_boot_s - t < REBOOT_JUMP_S:
+            v.dropped += 1                                       # late or duplicated packet
+            return
+        lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+        vn, ve = msg.vx * 0.01, msg.vy * 0.01
+        if not (abs(lat) <= 90 and abs(lon) <= 180 and (lat, lon) != (0.0, 0.0)):
+            v.dropped += 1                                       # no fix yet, or garbage
+            return
+        v.time_boot_s, v.position_at = t, now
+        v.position_m = self.frame.enu(lat, lon)
+        v.alt_rel_m = msg.relative_alt * 1e-3
+        v.alt_amsl_m = msg.alt * 1e-3
+        v.velocity_ne_m_s = (vn, ve)
+        v.speed_m_s = math.hypot(vn, ve)
+        if v.speed_m_s >= MOVING_M_S:
+            v.heading_rad = math.atan2(vn, ve) % (2 * math.pi)
+        elif msg.hdg != UNKNOWN_HDG:
+            v.heading_rad = (0.5 * math.pi - math.radians(msg.hdg * 0.01)) % (2 * math.pi)
+
+    def _extended_sys_state(self, v, msg, now):
+        v.landed_state = msg.landed_state
+
+    def _statustext(self, v, msg, now):
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+        v.status_text, v.status_at = text.rstrip("\x00"), now
+        if self.on_statustext:
+            self.on_statustext(v.sysid, msg.severity, v.status_text)
+
+    # --- the swarm as arrays, in sysid order ---
+    def arrays(self, sysids):
+        """(position (N, 2), ψ (N,), V (N,)) of the given sysids from their last telemetry."""
+        vs = [self.vehicles[s] for s in sysids]
+        position = np.array([v.position_m for v in vs], dtype=float).reshape(len(vs), 2)
+        heading = np.array([v.heading_rad if math.isfinite(v.heading_rad) else 0.0 for v in vs])
+        speed = np.array([v.speed_m_s for v in vs])
+        return position, heading, speed

@@ -1,0 +1,354 @@
+"""A live flight's lifecycle over MAVLink: preflight → launch (mode, arm, take-off) → formation loop → hold.
+
+One asyncio loop does everything: the links' readers feed telemetry and ACKs; one periodic pump (``rate``
+Hz of vehicle time) sends the GCS heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is
+a coroutine. Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero
+exit. Only the expected sysids are ever commanded.
+"""
+import asyncio
+import json
+import logging
+import math
+import signal
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from . import formation, liveview, metrics, runlog
+from .control import Scheme
+from .mavlink import autopilots
+from .mavlink.clock import Clock
+from .mavlink.commands import Commands
+from .mavlink.links import LinkError, Links
+from .mavlink.telemetry import LocalFrame, Telemetry
+from .model import State
+from .scenario import Scenario
+from .simulate import Flight
+
+log = logging.getLogger(__name__)
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+ACTIONS = ("hold", "rtl", "land")
+
+
+class MissionError(RuntimeError):
+    """The flight cannot go on (a vehicle missing, refusing, lost, or the time limit)."""
+
+
+@dataclass(frozen=True)
+class Options:
+    connect: tuple
+    sysids: tuple
+    scenario: Scenario
+    scheme: Scheme = Scheme.FREE_LEADER
+    rate_hz: float = 10.0
+    time_scale: float = 1.0           # vehicle seconds per wall second (the simulator's --speedup)
+    sysid: int = 254                  # our own identity
+    compid: int = 190
+    on_arrival: str = "hold"
+    on_exit: str = "hold"
+    wait_s: float = 60.0              # for every expected heartbeat
+    arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
+    climb_timeout_s: float = 120.0
+    stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
+    link_timeout_s: float = 5.0       # nothing from any vehicle this long: the link is lost
+    log_dir: str | None = None
+    figure: bool = True
+    seed: int = 0                     # for the record (the start positions of a simulator run)
+    tty: bool | None = None
+
+
+@dataclass
+class Record:
+    """The formation phase as the guidance saw it, one entry per tick (the simulate contract)."""
+
+    rows: dict = field(default_factory=lambda: {k: [] for k in ("t", "p", "psi", "v", "nb", "leader", "turn", "tgt")})
+
+    def add(self, t, state: State, tick: formation.Tick, target) -> None:
+        for k, value in zip(self.rows, (t, state.position_m, state.heading_rad, state.speed_m_s, tick.neighbors,
+                                        tick.leader, tick.turn_rate_rad_s, target)):
+            self.rows[k].append(np.array(value, copy=True))
+
+    def flight(self, arrived: bool, t_arrival) -> Flight | None:
+        r = self.rows
+        if not r["t"]:
+            return None
+        return Flight(np.array(r["t"]), np.stack(r["p"]), np.stack(r["psi"]), np.stack(r["v"]),
+                      np.stack(r["nb"]).astype(int), np.stack(r["leader"]), np.stack(r["turn"]), np.stack(r["tgt"]),
+                      arrived, t_arrival)
+
+
+class Mission:
+    def __init__(self, o: Options, stream=None):
+        if o.on_arrival not in ACTIONS or o.on_exit not in ACTIONS:
+            raise ValueError(f"actions are {ACTIONS}")
+        self.o, self.s = o, o.scenario
+        self.sysids = sorted(set(o.sysids))
+        self.view = liveview.LiveView(stream, o.tty)
+        self.autopilots: dict[int, autopilots.Autopilot] = {}
+        self.phase = {s: "wait" for s in self.sysids}
+        self.watchers = []                        # (condition, future): resolved from on_message
+        self.record = Record()
+        self.t0 = None                            # vehicle clock at the start of the formation phase
+        self.start_boot_s = {}
+        self.topology = None
+        self.last_tick = None
+        self.arrival = None                       # future: formation time of arrival
+        self.t_arrival = None
+        self.reason = ""
+        self.flight_task = None
+
+    # --- incoming ---
+    def _on_message(self, msg, link_index) -> None:
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK":
+            if msg.get_srcSystem() in self.telemetry.expected:
+                self.commands.on_ack(msg)
+            return
+        self.telemetry.handle(msg, self.clock.now())
+        for watcher in list(self.watchers):
+            condition, future = watcher
+            if future.done():
+                self.watchers.remove(watcher)
+            elif condition():
+                future.set_result(True)
+                self.watchers.remove(watcher)
+
+    async def when(self, condition, timeout_s: float, what: str) -> None:
+        """Wait (vehicle time) until condition() holds, re-checked on every message; MissionError on timeout."""
+        if condition():
+            return
+        future = asyncio.get_running_loop().create_future()
+        self.watchers.append((condition, future))
+        try:
+            await asyncio.wait_for(future, self.clock.wall(timeout_s))
+        except asyncio.TimeoutError:
+            raise MissionError(f"timed out after {timeout_s:.0f} s waiting for {what}") from None
+
+    def _on_statustext(self, sysid, severity, text) -> None:
+        if severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] in ("wait", "launch"):
+            self.view.note(f"vehicle {sysid}: {text}")
+
+    def _on_refusal(self, sysid, text) -> None:
+        self.view.note(f"vehicle {sysid}: {text}; retrying")
+
+    # --- the pump: heartbeat, setpoints, view, link watch ---
+    async def _pump(self) -> None:
+        dt = 1.0 / self.o.rate_hz
+        next_tick, next_heartbeat = self.clock.now(), -math.inf
+        while True:
+            now = self.clock.now()
+            if now >= next_heartbeat:
+                self.links.broadcast(self.links.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                                                     0, 0, mavlink.MAV_STATE_ACTIVE))
+                next_heartbeat = now + 1.0
+            try:
+                self._tick(now)
+            except MissionError as e:
+                self._abort(str(e))
+            except Exception:                     # never let one bad tick end the loop
+                log.exception("formation tick failed")
+            self.view.update(self._rows(now), self._title(now))
+            next_tick = max(next_tick + dt, now)
+            await self.clock.sleep_until(next_tick)
+
+    def _abort(self, reason: str) -> None:
+        if self.flight_task and not self.flight_task.done():
+            self.reason = reason
+            self.flight_task.cancel()
+
+    def _tick(self, now: float) -> None:
+        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold")]
+        if flying:
+            newest = min(self.telemetry.vehicles[s].age_s(now) for s in self.sysids)
+            if newest > self.o.link_timeout_s:
+                raise MissionError(f"link lost: nothing heard from any vehicle for {newest:.1f} s")
+        if any(p == "hold" for p in self.phase.values()):
+            return                                # exit actions under way: no more setpoints
+        alt = self.s.altitude_m
+        if self.t0 is None:
+            for s in self.sysids:
+                if self.phase[s] == "ready":
+                    ap = self.autopilots[s]
+                    ap.send_wait(self._bearing(self.telemetry.vehicles[s].position_m, self._target(0.0)), alt)
+            if all(self.phase[s] == "ready" and self.autopilots[s].guided for s in self.sysids):
+                self._start_formation(now)
+            return
+        if self.arrival.done():
+            return
+        t = now - self.t0
+        target = self._target(t)
+        position, heading, speed = self.telemetry.arrays(self.sysids)
+        fresh = np.array([self.telemetry.vehicles[s].age_s(now) <= self.o.stale_s for s in self.sysids])
+        state = State(position, heading, speed)
+        arrived = formation.arrived(self.s, position, fresh, target)
+        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology)
+        self.record.add(t, state, tick, target)
+        self.last_tick = tick
+        if arrived:
+            self.t_arrival = t
+            self.arrival.set_result(t)
+            return
+        if t > self.s.arrival.time_limit_s:
+            raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
+        for k, s in enumerate(self.sysids):
+            if tick.fresh[k]:
+                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), alt)
+
+    def _start_formation(self, now: float) -> None:
+        position, _, _ = self.telemetry.arrays(self.sysids)
+        self.topology = formation.initial_topology(self.s, self.o.scheme, position)
+        self.t0 = now
+        self.start_boot_s = {s: self.telemetry.vehicles[s].time_boot_s for s in self.sysids}
+        for s in self.sysids:
+            self.phase[s] = "formation"
+        self.view.note(f"formation phase: {self.o.scheme.value}, {len(self.sysids)} vehicles")
+
+    def _target(self, t):
+        return np.asarray(self.s.target.position_at(t), dtype=float)
+
+    @staticmethod
+    def _bearing(p, target) -> float:
+        return float(np.arctan2(target[1] - p[1], target[0] - p[0])) if p is not None else 0.0
+
+    def _title(self, now) -> str:
+        t = "-" if self.t0 is None else f"{now - self.t0:.1f}"
+        return f"gcs-swarm {self.o.scheme.value} | formation t={t} s | links {len(self.links.conns)}"
+
+    def _rows(self, now):
+        rows, tick = [], self.last_tick
+        target = self._target(0.0 if self.t0 is None else now - self.t0)
+        for k, s in enumerate(self.sysids):
+            v, ap = self.telemetry.vehicles[s], self.autopilots.get(s)
+            role = nbrs = ""
+            if tick is not None and self.phase[s] == "formation":
+                role = "stale" if not tick.fresh[k] else ("leader" if tick.leader[k] else "follower")
+                nbrs = ";".join(str(self.sysids[j]) for j in tick.neighbors[k] if j >= 0)
+            dist = float(np.linalg.norm(v.position_m - target)) if v.position_m is not None else math.nan
+            rows.append(liveview.Row(s, ap.name if ap else "?", ap.mode if ap else "?", v.armed, self.phase[s], role,
+                                     nbrs, v.speed_m_s, dist, v.age_s(now)))
+        return rows
+
+    # --- lifecycle ---
+    async def _preflight(self) -> None:
+        vs = self.telemetry.vehicles
+        try:
+            await self.when(lambda: all(vs[s].heartbeat_at is not None for s in self.sysids), self.o.wait_s,
+                            "heartbeats")
+        except MissionError:
+            missing = [s for s in self.sysids if vs[s].heartbeat_at is None]
+            raise MissionError(f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
+                               f"{', '.join(map(str, missing))}") from None
+        for s in self.sysids:
+            cls = autopilots.from_heartbeat(vs[s].mav_type, vs[s].autopilot)
+            if cls is None:
+                raise MissionError(f"vehicle {s}: cannot guide MAV_TYPE {vs[s].mav_type} / "
+                                   f"MAV_AUTOPILOT {vs[s].autopilot}")
+            self.autopilots[s] = cls(s, vs[s], self.links, self.commands, self.clock, self.s.parameters)
+        self.view.note("vehicles: " + ", ".join(f"{s} {ap.name}" for s, ap in self.autopilots.items()))
+
+    async def _launch(self, s: int) -> None:
+        ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
+        self.phase[s] = "streams"
+        await ap.request_streams(self.o.rate_hz)
+        await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
+        self.phase[s] = "launch"
+        await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
+        self.phase[s] = "climb"
+        await self.when(lambda: ap.climbed(alt), self.o.climb_timeout_s, f"vehicle {s} to climb to {alt:.0f} m")
+        if ap.streams_before_guided:
+            self.phase[s] = "ready"
+            await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
+        else:
+            await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
+            self.phase[s] = "ready"
+        await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
+
+    async def _fly(self) -> None:
+        await self._preflight()
+        tasks = [asyncio.get_running_loop().create_task(self._launch(s)) for s in self.sysids]
+        try:
+            await asyncio.gather(*tasks)
+        finally:
+            for t in tasks:                       # one vehicle failed: stop launching the others
+                t.cancel()
+        await self.arrival
+
+    async def _act_all(self, action: str) -> dict:
+        """The action for every vehicle we know, at once; wait (bounded) until their heartbeats confirm."""
+        for s in self.sysids:
+            self.phase[s] = "hold"
+        aps = list(self.autopilots.values())
+        results = await asyncio.gather(*(ap.exit_action(action) for ap in aps), return_exceptions=True)
+        names = {ap.sysid: {"hold": ap.hold_mode, "rtl": ap.rtl_mode, "land": ap.land_mode}[action] for ap in aps}
+        try:
+            await self.when(lambda: all(ap.in_mode(names[ap.sysid]) for ap in aps), 5.0, "mode confirmations")
+        except MissionError as e:
+            log.warning("%s", e)
+        summary = {ap.sysid: ap.mode for ap in aps}
+        self.view.note(f"{action}: " + ", ".join(f"{s} {m}" for s, m in summary.items()))
+        return {"results": [r if isinstance(r, int) else repr(r) for r in results], "modes": summary}
+
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        o = self.o
+        self.clock = Clock(o.time_scale)
+        self.arrival = loop.create_future()
+        log_dir = Path(o.log_dir) if o.log_dir else None
+        if log_dir:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None)
+        origin = self.s.origin
+        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
+        self.telemetry.on_statustext = self._on_statustext
+        self.commands = Commands(self.links, self.clock)
+        self.links.attach(loop, self._on_message)
+        pump = loop.create_task(self._pump())
+        self.flight_task = loop.create_task(self._fly())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self._abort, "interrupted")
+        code, exit_modes = EXIT_OK, None
+        try:
+            await self.flight_task
+            self.view.note(f"arrived at t = {self.t_arrival:.1f} s")
+            exit_modes = await self._act_all(o.on_arrival)
+        except asyncio.CancelledError:
+            code = EXIT_INTERRUPTED if self.reason == "interrupted" else EXIT_FAILED
+        except (MissionError, autopilots.RefusedError, LinkError) as e:
+            self.reason, code = str(e), EXIT_FAILED
+        except Exception as e:
+            log.exception("flight failed")
+            self.reason, code = f"error: {e!r}", EXIT_FAILED
+        if code != EXIT_OK:
+            self.view.note(f"stopping ({self.reason}): {o.on_exit} for every vehicle")
+            exit_modes = await self._act_all(o.on_exit)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        pump.cancel()
+        self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
+        summary = self._write_logs(log_dir, code, exit_modes)
+        self.links.close()
+        if summary is not None:
+            print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
+        return code
+
+    def _write_logs(self, log_dir, code, exit_modes):
+        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+        if flight is None:
+            return None
+        bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
+                  "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
+                  "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
+                  "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
+        if log_dir is None:
+            return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
+        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
+        summary["bridge"] = bridge
+        (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
+        return summary
+
+
+def fly(o: Options, stream=None) -> int:
+    """Run one live flight to its end; the exit code."""
+    return asyncio.run(Mission(o, stream).run())
