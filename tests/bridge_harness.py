@@ -134,12 +134,15 @@ def judge(truth_csv, run_dir, scenario):
     inside = (np.linalg.norm(pos.mean(axis=1) - target, axis=-1) <= scenario.arrival.radius_m) & (t >= t0)
     t_arrival = float(t[np.argmax(inside)] - t0) if inside.any() else None
     d_min_t, _ = metrics.pair_extremes(pos)
+    # d_min over take-off, wait and formation up to arrival (after it, planes circle their LOITER points at
+    # one altitude: see docs/bridge.md, "what is left out")
+    until = t <= (t0 + t_arrival if t_arrival is not None else np.inf)
     obstacles = scenario.obstacle_arrays
     clearance = metrics.obstacle_clearance(pos, obstacles.center_m, obstacles.radius_m)
     ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n)
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
-    return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t)),
+    return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until])),
             "clearance": float(clearance.min()), "d_mean": d_mean, "bridge": bridge}
 
 

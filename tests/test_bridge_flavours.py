@@ -1,0 +1,40 @@
+"""ArduPlane and PX4 swarms, and one TCP link per vehicle (like SITL instances on 5760, 5770, …).
+
+Same judgement and tolerances as test_bridge_arducopter (arrival within 15 %, d_mean within 25 % of the
+offline simulator, from the simulator's ground truth), except the plane: its swarm starts the formation
+phase after a TAKEOFF-mode climb on the initial headings at cruise speed (not from the seeded start), so
+its arrival time may differ by 20 % (d_mean: 25 % as for the copters).
+"""
+import pytest
+
+from bridge_harness import Processes, fly_and_judge
+from test_bridge_arducopter import LOITER, check_flight
+
+PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Processes(tmp_path)
+    yield p
+    p.stop_all()
+
+
+@pytest.mark.slow
+def test_arduplane_swarm_free_leader(procs, tmp_path, monkeypatch):
+    import test_bridge_arducopter as base
+    monkeypatch.setattr(base, "ARRIVAL_REL_TOL", 0.20)
+    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", "free-leader", speedup=12), hold_mode=PLANE_LOITER)
+
+
+@pytest.mark.slow
+def test_px4_swarm_fixed_leader(procs, tmp_path):
+    check_flight(*fly_and_judge(procs, tmp_path, "px4", "fixed-leader", speedup=12), hold_mode=PX4_LOITER)
+
+
+@pytest.mark.slow
+def test_one_tcp_link_per_vehicle(procs, tmp_path):
+    def connects(links):
+        return [f"tcp:127.0.0.1:{link[-1][1]}" for link in links]
+    check_flight(*fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12, connects_for=connects,
+                                sim_links=["--listen", "tcp", "--base-port", "0"]), hold_mode=LOITER)
