@@ -41,7 +41,7 @@ class Commands:
         self.sent = self.resent = 0
 
     def _encode(self, c: Command, confirmation: int):
-        mav, p = self.links.mav, [float(x) for x in c.params]
+        mav, p = self.links.mav, [float(x) for x in c.params] + [0.0] * (7 - len(c.params))
         if c.as_int:
             return mav.command_int_encode(c.sysid, self.compid, c.frame, c.command, 0, 0, *p[:4],
                                           int(p[4]), int(p[5]), p[6])

@@ -1,0 +1,206 @@
+"""Unit tests of the bridge's pieces (no simulator): argument parsing, the formation tick with stale
+vehicles, setpoint safety, ACK tracking registered before the send, telemetry ordering, bad frames on a
+real loopback socket, and the preflight timeout naming the missing sysids (a real gcs-swarm process)."""
+import argparse
+import asyncio
+import math
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from bridge_harness import ENV, ROOT, SCENARIO1, free_port
+from gcs import formation, scenario
+from gcs.control import Scheme
+from gcs.flyargs import sysid_list
+from gcs.liveview import Row, format_row
+from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4, from_heartbeat
+from gcs.mavlink.autopilots.arduplane import compass_deg
+from gcs.mavlink.autopilots.base import compass_rad
+from gcs.mavlink.clock import Clock
+from gcs.mavlink.commands import ACCEPTED, NO_ACK, SUPERSEDED, Command, Commands
+from gcs.mavlink.links import Links
+from gcs.mavlink.telemetry import LocalFrame, Telemetry, VehicleState
+from gcs.model import State
+
+
+def test_sysid_list_ranges_and_limits():
+    assert sysid_list("1,3,5-7") == [1, 3, 5, 6, 7]
+    for bad in ("0", "3-1", "x", "251", ""):
+        with pytest.raises(argparse.ArgumentTypeError):
+            sysid_list(bad)
+
+
+def test_flavour_from_heartbeat():
+    assert from_heartbeat(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA) is ArduCopter
+    assert from_heartbeat(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA) is ArduPlane
+    assert from_heartbeat(mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_AUTOPILOT_PX4) is PX4
+    assert from_heartbeat(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID) is None
+
+
+def test_compass_conversions():
+    assert math.isclose(compass_rad(0.5 * math.pi), 0.0, abs_tol=1e-12)            # north
+    assert math.isclose(compass_rad(0.0), 0.5 * math.pi)                           # east
+    assert compass_deg(0.5 * math.pi + 1e-17) < 360.0 and compass_deg(math.pi) == 270.0
+
+
+def _swarm():
+    s = scenario.load(SCENARIO1)
+    st = scenario.start_state(s, 5, 0)
+    return s, st
+
+
+def test_formation_tick_skips_stale_vehicles_and_avoids_them_where_last_seen():
+    s, st = _swarm()
+    fresh = np.array([True, True, False, True, True])
+    tick = formation.step(s, Scheme.FREE_LEADER, st, fresh, np.array(s.target.position_m))
+    assert np.isnan(tick.heading_rad[2]) and np.isfinite(tick.heading_rad[fresh]).all()
+    assert not (tick.neighbors == 2).any()                                  # nobody forms on the stale one
+    all_fresh = formation.step(s, Scheme.FREE_LEADER, st, np.ones(5, bool), np.array(s.target.position_m))
+    assert np.isfinite(all_fresh.heading_rad).all()                        # it rejoins when heard again
+
+
+def test_formation_fixed_topology_remaps_around_a_stale_neighbour():
+    s, st = _swarm()
+    topo = formation.initial_topology(s, Scheme.FIXED_LEADER, st.position_m)
+    fresh = np.array([False, True, True, True, True])                      # the leader went quiet
+    tick = formation.step(s, Scheme.FIXED_LEADER, st, fresh, np.array(s.target.position_m), topo)
+    assert not (tick.neighbors == 0).any() and np.isfinite(tick.speed_m_s[1:]).all()
+
+
+def test_setpoints_are_finite_and_within_the_speed_band():
+    s, _ = _swarm()
+    v = VehicleState(1, heading_rad=1.0)
+    ap = ArduCopter(1, v, None, None, None, s.parameters)
+    for h, speed in ((math.nan, 5.0), (math.inf, math.nan), (-7.0, 99.0), (1.0, -3.0)):
+        h2, v2 = ap.safe(h, speed)
+        assert math.isfinite(h2) and 0 <= h2 < 2 * math.pi
+        assert s.parameters.speed_min_m_s <= v2 <= s.parameters.speed_max_m_s
+
+
+class _AckingLinks:
+    """Answers every command at once, inside send(): only a wait registered before the send sees it."""
+
+    def __init__(self, result=ACCEPTED, answer=True):
+        self.mav = mavlink.MAVLink(None, 254, 190)
+        self.result, self.answer, self.commands, self.sent = result, answer, None, []
+
+    def send(self, sysid, msg):
+        self.sent.append(msg)
+        if self.answer:
+            ack = mavlink.MAVLink_command_ack_message(msg.command, self.result)
+            ack._header = mavlink.MAVLink_header(ack.id, srcSystem=sysid, srcComponent=1)
+            self.commands.on_ack(ack)
+        return True
+
+
+def _commands(links):
+    async def run(coro_factory):
+        c = Commands(links, Clock(100.0), timeout_s=0.5, retries=2)
+        links.commands = c
+        return await coro_factory(c)
+    return run
+
+
+def test_ack_arriving_during_the_send_is_not_missed():
+    links = _AckingLinks()
+    result = asyncio.run(_commands(links)(lambda c: c.send(Command(3, 400, (1,)))))
+    assert result == ACCEPTED and len(links.sent) == 1 and links.sent[0].target_system == 3
+
+
+def test_unanswered_command_is_retried_with_confirmation_then_gives_up():
+    links = _AckingLinks(answer=False)
+    result = asyncio.run(_commands(links)(lambda c: c.send(Command(2, 400, (1,)))))
+    assert result == NO_ACK and [m.confirmation for m in links.sent] == [0, 1, 2]
+
+
+def test_newer_command_supersedes_the_pending_one_and_broadcast_is_refused():
+    links = _AckingLinks(answer=False)
+
+    async def both(c):
+        first = asyncio.ensure_future(c.send(Command(2, 43002, (0, 10))))
+        await asyncio.sleep(0)
+        second = asyncio.ensure_future(c.send(Command(2, 43002, (0, 20))))
+        await asyncio.sleep(0)
+        with pytest.raises(ValueError):
+            await c.send(Command(0, 400, (1,)))
+        return await first, await second
+    first, second = asyncio.run(_commands(links)(both))
+    assert first == SUPERSEDED and second == NO_ACK
+
+
+def test_telemetry_converts_units_once_and_drops_reordered_positions():
+    frame = LocalFrame(-35.363261, 149.165230)
+    tel = Telemetry([1], frame)
+    lat, lon = frame.latlon(100.0, 200.0)
+    mav = mavlink.MAVLink(None, 1, 1)
+
+    def gpi(t_ms, vn_cm=0, ve_cm=300, hdg=9000):
+        m = mavlink.MAVLink_global_position_int_message(t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), 614000,
+                                                        30000, vn_cm, ve_cm, 0, hdg)
+        m._header = mavlink.MAVLink_header(m.id, srcSystem=1, srcComponent=1)
+        return m
+    v = tel.handle(gpi(2000), 1.0)
+    assert np.allclose(v.position_m, (100.0, 200.0), atol=0.02) and math.isclose(v.alt_rel_m, 30.0)
+    assert math.isclose(v.heading_rad, 0.0, abs_tol=1e-9) and math.isclose(v.speed_m_s, 3.0)   # moving east
+    tel.handle(gpi(1900, ve_cm=0, hdg=0), 2.0)                               # late packet: dropped
+    assert v.dropped == 1 and v.time_boot_s == 2.0
+    tel.handle(gpi(2100, ve_cm=0, hdg=0), 3.0)                               # hovering: compass heading north
+    assert math.isclose(v.heading_rad, 0.5 * math.pi)
+    other = mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 3, 3)
+    other._header = mavlink.MAVLink_header(other.id, srcSystem=9, srcComponent=1)
+    assert tel.handle(other, 3.0) is None and tel.ignored == 1               # not an expected sysid
+
+
+def test_garbage_on_the_socket_is_dropped_and_counted():
+    port = free_port()
+    links = Links([f"udpin:127.0.0.1:{port}"])
+    got = []
+
+    async def run():
+        links.attach(asyncio.get_running_loop(), lambda m, i: got.append(m))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(b"\xfd\x09garbage-not-mavlink" * 3, ("127.0.0.1", port))
+            hb = mavlink.MAVLink(None, 1, 1).heartbeat_encode(2, 3, 0, 4, 3).pack(mavlink.MAVLink(None, 1, 1))
+            for _ in range(50):
+                s.sendto(hb, ("127.0.0.1", port))
+                await asyncio.sleep(0.02)
+                if got:
+                    break
+    try:
+        asyncio.run(run())
+    finally:
+        links.close()
+    assert got and {m.get_type() for m in got} == {"HEARTBEAT"} and links.bad_frames >= 1
+
+
+def test_liveview_row_has_every_column():
+    line = format_row(Row(3, "arducopter", "GUIDED", True, "formation", "leader", "1;2", 5.04, 812.3, 0.12))
+    for cell in ("3", "arducopter", "GUIDED", "yes", "leader", "1;2", "5.0", "812", "0.1"):
+        assert cell in line
+
+
+def _gcs(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "gcs", *map(str, args)], cwd=ROOT, env=ENV, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_preflight_timeout_names_the_missing_vehicles():
+    r = _gcs("--connect", f"udpin:127.0.0.1:{free_port()}", "--config", SCENARIO1, "--sysids", "2,5-6",
+             "--wait", "1", "--plain")
+    assert r.returncode == 1
+    assert "2, 5, 6" in r.stdout + r.stderr
+
+
+def test_bad_config_exits_2_naming_the_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SCENARIO1.read_text().replace("radius_m: 60.0", "radius_m: -1"))
+    r = _gcs("--connect", f"udpin:127.0.0.1:{free_port()}", "--config", bad)
+    assert r.returncode == 2 and "obstacles[0].radius_m" in r.stderr
+
+
+def test_embedded_demo_scenario_is_scenario1():
+    assert (ROOT / "gcs" / "scenarios" / "scenario1.yaml").read_text() == SCENARIO1.read_text()
