@@ -204,3 +204,18 @@ def test_bad_config_exits_2_naming_the_key(tmp_path):
 
 def test_embedded_demo_scenario_is_scenario1():
     assert (ROOT / "gcs" / "scenarios" / "scenario1.yaml").read_text() == SCENARIO1.read_text()
+
+
+def test_liveview_redraws_in_place_on_a_tty_and_prints_lines_otherwise():
+    import io
+    from gcs.liveview import LiveView
+    row = Row(1, "px4", "OFFBOARD", True, "formation", "follower", "2;3", 5.0, 100.0, 0.1)
+    tty = io.StringIO()
+    view = LiveView(tty, tty=True, redraw_every_s=0.0)
+    view.update([row], "title")
+    view.note("vehicle 1: PreArm: Need Position Estimate")
+    view.update([row], "title")
+    assert "\x1b[3F" in tty.getvalue() and "PreArm" in tty.getvalue()
+    plain = io.StringIO()
+    LiveView(plain, tty=False).update([row], "title")
+    assert "\x1b" not in plain.getvalue() and "OFFBOARD" in plain.getvalue()

@@ -1,0 +1,32 @@
+"""``gcs-swarm demo`` as the README runs it: the bundled simulator and the bridge, 7 copters through the
+embedded scenario 1 with the free-leader scheme; exit 0 and a complete run directory with its figure."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from bridge_harness import ENV, ROOT
+
+
+@pytest.mark.slow
+def test_demo_flies_and_writes_the_run_directory(tmp_path):
+    out = tmp_path / "demo"
+    p = subprocess.Popen([sys.executable, "-m", "gcs", "demo", "--log", str(out), "--plain", "--speedup", "12"],
+                         cwd=tmp_path, env=ENV, stdout=open(tmp_path / "demo.out", "w"), stderr=subprocess.STDOUT)
+    try:
+        code = p.wait(timeout=150)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    log = (tmp_path / "demo.out").read_text()
+    assert code == 0, log[-3000:]
+    for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "truth.csv"):
+        assert (out / name).stat().st_size > 0, name
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
+    assert "vehicle 1" in log and "arrived" in log
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
+                           str(out / "flight.tlog")], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout
