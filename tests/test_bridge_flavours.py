@@ -1,7 +1,8 @@
 """ArduPlane and PX4 swarms, and one TCP link per vehicle (like SITL instances on 5760, 5770, …).
 
-Same judgement and tolerances as test_bridge_arducopter (arrival within 15 %, d_mean within 25 % of the
-offline simulator, from the simulator's ground truth), except the plane: its swarm starts the formation
+Same judgement and tolerances as test_bridge_arducopter (per scheme: arrival within 15 % free-leader,
+20 % fixed-leader; d_mean within 25 % of the offline simulator, from the simulator's ground truth), except
+the plane: its swarm starts the formation
 phase after a TAKEOFF-mode climb on the initial headings at cruise speed (not from the seeded start), so
 its arrival time may differ by 20 % (d_mean: 25 % as for the copters).
 """
@@ -21,10 +22,9 @@ def procs(tmp_path):
 
 
 @pytest.mark.slow
-def test_arduplane_swarm_free_leader(procs, tmp_path, monkeypatch):
-    import test_bridge_arducopter as base
-    monkeypatch.setattr(base, "ARRIVAL_REL_TOL", 0.20)
-    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", "free-leader", speedup=12), hold_mode=PLANE_LOITER)
+def test_arduplane_swarm_free_leader(procs, tmp_path):
+    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", "free-leader", speedup=12), hold_mode=PLANE_LOITER,
+                 arrival_tol=0.20)
 
 
 @pytest.mark.slow
