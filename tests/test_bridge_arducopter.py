@@ -8,7 +8,7 @@ at 5 m/s; telemetry is sampled at 10 Hz and a setpoint acts about one tick late)
 15 % (free-leader), 20 % (fixed-leader), 40 % (no-leader), d_mean within 25 %. The bands are wide because the
 schemes switch discontinuously (leader changes, obstacle splits, no-leader's slow final convergence): even
 offline, starting at 2 or 3 m/s instead of 5 moves the arrival of fixed-leader 175–199 s and no-leader
-243–282 s; repeated live runs gave free-leader arrival 122–136 s (offline 127.4), d_mean 57–77 m (74.1),
+243–282 s; repeated live runs gave free-leader arrival 122–136 s (offline 127.4), d_mean 57–79 m (74.1),
 no-leader arrival ~185 s (282.2). Measured values: docs/bridge.md.
 """
 import pytest
