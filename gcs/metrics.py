@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, QhullError
 
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 
@@ -41,24 +40,51 @@ def d_mean(position_m, neighbors):
         return np.where(arcs > 0, np.where(valid, length, 0.0).sum(axis=(1, 2)) / arcs, np.nan)
 
 
-def _hull_area_perimeter(points):
-    try:
-        hull = ConvexHull(points)
-        return hull.volume, hull.area          # in 2-D: area, perimeter
-    except (QhullError, ValueError):           # fewer than 3 points, or collinear: a segment
-        centred = points - points.mean(axis=0)
-        axis = np.linalg.svd(centred, full_matrices=False)[2][0] if len(points) > 1 else np.zeros(2)
-        extent = centred @ axis
-        return 0.0, 2.0 * float(extent.max() - extent.min())
+def _cross(o, a, b):
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
+
+
+def _chain(points):
+    """One monotone chain (Andrew) of each time step's points, already sorted: (T, N, 2) →
+    vertices (T, N, 2) and their count (T,). Vectorised over T; the loop runs over the N points."""
+    t, n = points.shape[:2]
+    rows = np.arange(t)
+    chain = np.zeros_like(points)
+    size = np.zeros(t, dtype=int)
+    for k in range(n):
+        p = points[:, k]
+        while True:   # pop while the last two vertices and p do not turn counter-clockwise
+            pop = size >= 2
+            pop[pop] = _cross(chain[rows[pop], size[pop] - 2], chain[rows[pop], size[pop] - 1], p[pop]) <= 0.0
+            if not pop.any():
+                break
+            size[pop] -= 1
+        chain[rows, size] = p
+        size += 1
+    return chain, size
+
+
+def hull_area_perimeter(position_m):
+    """Area and perimeter of the convex hull of each step's positions, (T, N, 2) → two (T,).
+    Collinear points or N < 3 give a segment: area 0, perimeter twice its length."""
+    order = np.lexsort((position_m[..., 1], position_m[..., 0]), axis=-1)
+    ordered = np.take_along_axis(position_m, order[..., None], axis=1)
+    area, perimeter = np.zeros(len(position_m)), np.zeros(len(position_m))
+    for points in (ordered, ordered[:, ::-1]):            # lower chain, then upper chain
+        chain, size = _chain(points)
+        a, b = chain[:, :-1], chain[:, 1:]
+        edge = np.arange(chain.shape[1] - 1) < (size - 1)[:, None]
+        perimeter += np.where(edge, np.hypot(*(b - a).transpose(2, 0, 1)), 0.0).sum(axis=1)
+        area += 0.5 * np.where(edge, a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], 0.0).sum(axis=1)
+    return area, perimeter
 
 
 def packing_density(position_m, d_desired_m: float):
     """density(t) = N·π(d̄/2)² / area(convex hull of the circles of radius d̄/2)   (paper-notes' reading)
     = N·π r² / (A_hull + P_hull·r + π r²), r = d̄/2. position_m (T, N, 2) → (T,)."""
     r = 0.5 * d_desired_m
-    n = position_m.shape[1]
-    ap = np.array([_hull_area_perimeter(p) for p in position_m])
-    return n * math.pi * r * r / (ap[:, 0] + ap[:, 1] * r + math.pi * r * r)
+    area, perimeter = hull_area_perimeter(position_m)
+    return position_m.shape[1] * math.pi * r * r / (area + perimeter * r + math.pi * r * r)
 
 
 def obstacle_clearance(position_m, center_m, radius_m):

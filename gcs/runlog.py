@@ -23,9 +23,10 @@ def write_trajectory(path, flight) -> None:
     t_len, n = flight.position_m.shape[:2]
     nb = _neighbor_labels(n)[flight.neighbors[..., 0] + 1, flight.neighbors[..., 1] + 1]
     role = np.where(flight.leader, "leader", "follower")
-    cols = (np.repeat(flight.t_s, n), np.tile(np.arange(1, n + 1), t_len), flight.position_m[..., 0].ravel(),
-            flight.position_m[..., 1].ravel(), flight.heading_rad.ravel(), flight.speed_m_s.ravel(),
-            role.ravel(), nb.ravel())
+    cols = (np.repeat(flight.t_s, n).tolist(), np.tile(np.arange(1, n + 1), t_len).tolist(),
+            flight.position_m[..., 0].ravel().tolist(), flight.position_m[..., 1].ravel().tolist(),
+            flight.heading_rad.ravel().tolist(), flight.speed_m_s.ravel().tolist(), role.ravel().tolist(),
+            nb.ravel().tolist())
     with open(path, "w", encoding="utf-8") as f:
         f.write(TRAJECTORY_HEADER + "\n")
         f.writelines(f"{t:.2f},{i},{x:.3f},{y:.3f},{psi:.5f},{v:.3f},{r},{s}\n" for t, i, x, y, psi, v, r, s in zip(*cols))
