@@ -3,6 +3,9 @@ import math
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, cKDTree
+
+from . import neighbourhood
 
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 
@@ -17,10 +20,19 @@ def _pairwise(position_m):
 
 
 def pair_extremes(position_m):
-    """d_min(t), d_max(t) over all pairs (Eq. 17–19). position_m (T, N, 2) → two (T,); NaN if N < 2."""
+    """d_min(t), d_max(t) over all pairs (Eq. 17–19). position_m (T, N, 2) → two (T,); NaN if N < 2.
+
+    Large swarms: d_min from a k-d tree's nearest neighbour, d_max among the convex hull's vertices
+    (the farthest pair always lies on the hull), one step at a time."""
     t, n = position_m.shape[:2]
     d_min, d_max = np.full(t, np.nan), np.full(t, np.nan)
     if n < 2:
+        return d_min, d_max
+    if n > neighbourhood.ALL_PAIRS_MAX:
+        for k, p in enumerate(position_m):
+            d_min[k] = cKDTree(p).query(p, k=2)[0][:, 1].min()
+            hull = p[ConvexHull(p).vertices]
+            d_max[k] = np.linalg.norm(hull[None] - hull[:, None], axis=-1).max()
         return d_min, d_max
     iu = np.triu_indices(n, 1)
     for sl, d in _pairwise(position_m):

@@ -51,3 +51,11 @@ def test_pair_extremes_are_min_and_max_over_all_pairs():
 def test_subswarms_counts_groups_farther_than_the_link():
     p = np.array([[0.0, 0.0], [60.0, 0.0], [500.0, 0.0], [560.0, 0.0], [2000.0, 0.0]])
     assert metrics.subswarms(p, 100.0) == 3
+
+
+def test_pair_extremes_of_a_large_swarm_match_all_pairs():
+    p = np.random.default_rng(3).uniform(0, 3000, (4, 300, 2))
+    d = np.linalg.norm(p[:, None] - p[:, :, None], axis=-1) + np.eye(300) * 1e9
+    d_min, d_max = metrics.pair_extremes(p)
+    np.testing.assert_allclose(d_min, d.min(axis=(1, 2)))
+    np.testing.assert_allclose(d_max, np.where(d < 1e8, d, 0).max(axis=(1, 2)))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from gcs import cli, scenario, simulate
+from gcs import cli, metrics, scenario, simulate
 from gcs.control import Scheme
 
 
@@ -89,3 +89,15 @@ def test_as_written_switches_every_departure_off_and_records_it(tmp_path, scenar
     assert (p.topology_two_neighbours, p.avoid_distance_m, p.obstacles_all_around, p.obstacle_slowdown,
             p.vehicles_closing_only) == (False, None, False, False, False)
     assert scenario.load(scenario1_path).parameters.vehicles_closing_only      # the file keeps them on
+
+
+@pytest.mark.slow
+def test_a_hundred_vehicles_arrive_apart_and_clear_of_obstacles(scenario1_path):
+    """Scale (issue 'a thousand aircraft'): scenario 1, free leader, N = 100 — the k-d tree path."""
+    s = scenario.load(scenario1_path)
+    flight = simulate.fly(s, Scheme.FREE_LEADER, 100, 0)
+    d_min, _ = metrics.pair_extremes(flight.position_m)
+    obstacles = s.obstacle_arrays
+    assert flight.arrived
+    assert d_min.min() > s.parameters.d_safety_m
+    assert metrics.obstacle_clearance(flight.position_m, *obstacles).min() > 0.0
