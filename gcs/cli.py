@@ -53,7 +53,12 @@ def _fly(args) -> int:
     if not (args.rate > 0 and args.time_scale > 0):
         print("gcs-swarm: error: --rate and --time-scale must be > 0", file=sys.stderr)
         return EXIT_CONFIG
-    return mission.fly(flyargs.options(args, scenario.load(args.config)))
+    try:
+        options = flyargs.options(args, scenario.load(args.config))
+    except (ValueError, OSError) as exc:               # a bad signing key file, --require-signed alone
+        print(f"gcs-swarm: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    return mission.fly(options)
 
 
 def build_parser() -> argparse.ArgumentParser:

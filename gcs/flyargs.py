@@ -37,6 +37,10 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
     p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
     p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
+    p.add_argument("--ghost-horizon", type=float, default=5.0, metavar="S",
+                   help="a silent vehicle's keep-out circle grows with its last speed for this long")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase)")
+    p.add_argument("--require-signed", action="store_true", help="with --signing-key: ignore unsigned telemetry")
     p.add_argument("--link-timeout", type=float, default=5.0, metavar="S", help="nothing heard this long: abort")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
                    help="vehicle seconds per wall second: the simulator's --speedup (1 for real aircraft)")
@@ -59,9 +63,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def options(args, scenario):
     """Mission options from parsed arguments."""
+    from .mavlink.signing import load_key
+    if args.require_signed and not args.signing_key:
+        raise ValueError("--require-signed needs --signing-key")
+    key = load_key(args.signing_key) if args.signing_key else None
     sysids = args.sysids or list(range(1, (args.vehicles or 7) + 1))
     return Options(connect=tuple(args.connect), sysids=tuple(sysids), scenario=scenario, scheme=Scheme(args.scheme),
                    rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
-                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, link_timeout_s=args.link_timeout,
+                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, ghost_horizon_s=args.ghost_horizon,
+                   signing_key=key, require_signed=args.require_signed, link_timeout_s=args.link_timeout,
                    log_dir=args.log, figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)

@@ -1,9 +1,14 @@
 """One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
 
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
-obstacles (radius R̄) at their last known positions. When a stale vehicle is heard again it rejoins. The
+obstacles at their last known positions, of radius R̄ plus how far they may have flown since
+(``ghost_radius``: last speed × age, the age capped at a horizon after which an autopilot's own guided
+timeout has stopped it). When a stale vehicle is heard again it rejoins. The
 fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
-the fresh vehicles, a stale neighbour leaving its slot empty.
+the fresh vehicles, a stale neighbour leaving its slot empty; its leader is always the first fresh vehicle in
+the graph's order (vehicle 1 while it is heard; if it falls silent, vehicle 2 takes over — its own slots are
+dropped, the others' slots that named vehicle 1 stay empty — and vehicle 1 resumes when it is heard again).
+Since every follower but vehicle 2 follows lower-numbered vehicles only, this leaves no cycle without a leader.
 """
 from typing import NamedTuple
 
@@ -37,16 +42,30 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m):
         if given is None else given
 
 
-def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None) -> Tick:
-    """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,)."""
+def ghost_radius(vehicle_radius_m: float, speed_m_s, age_s, horizon_s: float) -> np.ndarray:
+    """Where a silent vehicle may be: R̄ + V_last · min(age, horizon) (m), (N,) from (N,) speeds and ages.
+
+    Within the horizon it may still fly its last command; after it, its guided timeout has stopped it (an
+    ArduCopter brakes after GUID_TIMEOUT, 3 s by default). Non-finite ages (never heard) count as the horizon.
+    """
+    age = np.where(np.isfinite(age_s), np.asarray(age_s, dtype=float), horizon_s)
+    return vehicle_radius_m + np.abs(np.nan_to_num(np.asarray(speed_m_s, dtype=float))) * np.clip(age, 0.0, horizon_s)
+
+
+def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None, ghost_radius_m=None) -> Tick:
+    """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,).
+
+    ghost_radius_m (N,): the radius each stale vehicle is avoided with (R̄ when not given)."""
     p = s.parameters
     fresh = np.asarray(fresh, dtype=bool)
     n = len(fresh)
     idx = np.flatnonzero(fresh)
     base = s.obstacle_arrays
     ghosts = state.position_m[~fresh]
-    obstacles = Obstacles(np.vstack((base.center_m, ghosts)),
-                          np.concatenate((base.radius_m, np.full(len(ghosts), p.vehicle_radius_m))))
+    radius = np.full(n, p.vehicle_radius_m) if ghost_radius_m is None else np.asarray(ghost_radius_m, dtype=float)
+    keep = np.isfinite(ghosts).all(axis=-1)              # never heard: no position to avoid
+    obstacles = Obstacles(np.vstack((base.center_m, ghosts[keep])),
+                          np.concatenate((base.radius_m, radius[~fresh][keep])))
     heading, speed = np.full(n, np.nan), np.full(n, np.nan)
     neighbors, leader, turn = np.full((n, 2), NONE), np.zeros(n, dtype=bool), np.zeros(n)
     if len(idx) == 0:
@@ -57,6 +76,7 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=No
         remap = np.full(n + 1, NONE)              # remap[-1] (NONE) stays NONE
         remap[idx] = np.arange(len(idx))
         topo = remap[np.asarray(topology)[idx]]
+        topo[0] = NONE                            # failover: the first fresh vehicle in the graph's order leads
     sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo)
     u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
                                  k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)

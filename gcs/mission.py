@@ -52,6 +52,9 @@ class Options:
     arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
     climb_timeout_s: float = 120.0
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
+    ghost_horizon_s: float = 5.0      # a stale vehicle's keep-out grows with its last speed this long
+    signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
+    require_signed: bool = False      # and ignore unsigned telemetry
     link_timeout_s: float = 5.0       # nothing from any vehicle this long: the link is lost
     log_dir: str | None = None
     figure: bool = True
@@ -180,10 +183,13 @@ class Mission:
         t = now - self.t0
         target = self._target(t)
         position, heading, speed = self.telemetry.arrays(self.sysids)
-        fresh = np.array([self.telemetry.vehicles[s].age_s(now) <= self.o.stale_s for s in self.sysids])
+        vs = [self.telemetry.vehicles[s] for s in self.sysids]
+        age = np.array([v.age_s(now) for v in vs])
+        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
+        ghosts = formation.ghost_radius(self.s.parameters.vehicle_radius_m, speed, age, self.o.ghost_horizon_s)
         state = State(position, heading, speed)
         arrived = formation.arrived(self.s, position, fresh, target)
-        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology)
+        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology, ghosts)
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
@@ -253,8 +259,11 @@ class Mission:
         self.phase[s] = "streams"
         await ap.request_streams(self.o.rate_hz)
         await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
-        self.phase[s] = "launch"
-        await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
+        if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
+            self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
+        else:
+            self.phase[s] = "launch"
+            await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
         self.phase[s] = "climb"
         await self.when(lambda: ap.climbed(alt), self.o.climb_timeout_s, f"vehicle {s} to climb to {alt:.0f} m")
         if ap.streams_before_guided:
@@ -298,7 +307,8 @@ class Mission:
         log_dir = Path(o.log_dir) if o.log_dir else None
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
-        self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None)
+        self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None,
+                           signing_key=o.signing_key, require_signed=o.require_signed)
         origin = self.s.origin
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
         self.telemetry.on_statustext = self._on_statustext

@@ -5,7 +5,9 @@ import sys
 
 from gcs.config import ConfigError
 
-from .faults import Faults, parse_event
+from .faults import Faults, parse_event, parse_window
+from gcs.mavlink.signing import load_key
+
 from .flavours import FLAVOURS
 from .simulator import Options, Simulator
 
@@ -21,6 +23,13 @@ def _param(text):
 def _event(text):
     try:
         return parse_event(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _window(text):
+    try:
+        return parse_window(text)
     except ValueError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 
@@ -45,12 +54,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--loss", type=float, default=0.0, help="packet loss probability, each direction")
     p.add_argument("--latency", type=float, default=0.0, metavar="S")
     p.add_argument("--jitter", type=float, default=0.0, metavar="S")
-    p.add_argument("--silent", type=_event, action="append", default=[], metavar="SYSID@S",
-                   help="vehicle falls silent (sends and hears nothing) at simulated time S")
+    p.add_argument("--silent", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
+                   help="vehicle falls silent (sends and hears nothing) at simulated time S, until E if given")
     p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="boot value of a parameter")
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase): sign all telemetry, drop "
+                        "unsigned/badly signed/replayed packets except RADIO_STATUS, as ArduPilot once keyed")
     p.add_argument("--log", metavar="CSV", help="ground truth in trajectory.csv columns")
     p.add_argument("--duration", type=float, default=float("inf"), metavar="S", help="exit after S simulated s")
     p.add_argument("--verbose", "-v", action="count", default=0)
@@ -62,11 +74,15 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING - 10 * a.verbose, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
-        faults = Faults(a.loss, a.latency, a.jitter, dict(a.silent), dict(a.freeze))
+        silent_at = {sysid: start for sysid, start, _ in a.silent}
+        silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
+        faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
+                        silent_until_s=silent_until)
+        key = load_key(a.signing_key) if a.signing_key else None
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),
                           gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=dict(a.param),
-                          duration_s=a.duration)
+                          duration_s=a.duration, signing_key=key)
         sim = Simulator(options)
     except (ConfigError, ValueError, OSError) as e:
         print(f"vehicle-sim: {e}", file=sys.stderr)

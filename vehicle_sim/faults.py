@@ -12,6 +12,7 @@ class Faults:
     latency_s: float = 0.0
     jitter_s: float = 0.0                  # extra delay uniform in [0, jitter_s], order kept
     silent_at_s: dict = field(default_factory=dict)   # sysid → time it stops sending and hearing
+    silent_until_s: dict = field(default_factory=dict)  # sysid → time it is heard again (absent: never)
     freeze_at_s: dict = field(default_factory=dict)   # sysid → time its telemetry values freeze
 
     def __post_init__(self):
@@ -28,6 +29,19 @@ def parse_event(text: str) -> tuple[int, float]:
         return int(sysid), float(at)
     except ValueError:
         raise ValueError(f"expected SYSID@SECONDS, got {text!r}") from None
+
+
+def parse_window(text: str) -> tuple[int, float, float]:
+    """``"3@120"`` → (3, 120, inf): from 120 s on; ``"3@120-150"`` → (3, 120, 150): back at 150 s."""
+    sysid, _, span = text.partition("@")
+    start, dash, end = span.partition("-")
+    try:
+        window = int(sysid), float(start), float(end) if dash else float("inf")
+    except ValueError:
+        raise ValueError(f"expected SYSID@START or SYSID@START-END, got {text!r}") from None
+    if not window[2] > window[1]:
+        raise ValueError(f"{text!r}: the end must come after the start")
+    return window
 
 
 class Channel:

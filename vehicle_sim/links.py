@@ -10,15 +10,20 @@ import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.mavlink import signing
+
 from .faults import Channel
 
 log = logging.getLogger(__name__)
 MAX_DATAGRAM = 65535
 
 
-def _parser():
+def _parser(key=None):
+    """A per-connection parser; keyed, it drops unsigned (but RADIO_STATUS), badly signed and replayed packets."""
     p = mavlink.MAVLink(None)
     p.robust_parsing = True
+    if key is not None:
+        signing.setup(p, key, signing.radio_status_only, sign_outgoing=False)
     return p
 
 
@@ -41,6 +46,18 @@ class Link:
         self.now_s = 0.0
         self.bad_packets = 0
         self.datagrams = False       # True: every read is whole frames (UDP)
+        self._key = None
+
+    @property
+    def signing_key(self):
+        return self._key
+
+    @signing_key.setter
+    def signing_key(self, key):
+        """Key every parser of this link (set before any client connects)."""
+        self._key = key
+        if getattr(self, "parser", None) is not None:
+            self.parser = _parser(key)
 
     def send(self, buf: bytes) -> None:
         if self.out.passthrough:
@@ -162,7 +179,7 @@ class TcpServerLink(Link):
             return
         client.setblocking(False)
         client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.clients[client] = _parser()
+        self.clients[client] = _parser(self.signing_key)
         self.selector.register(client, 1, lambda t, c=client: self._readable(c, t))
         log.info("%s: client %s connected", self.url, peer)
 

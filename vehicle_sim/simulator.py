@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs import scenario as scenario_mod
+from gcs.mavlink import signing
 
 from .clock import SimClock
 from .faults import Channel, Faults
@@ -43,6 +44,7 @@ class Options:
     log_path: str | None = None
     params: dict = field(default_factory=dict)
     duration_s: float = math.inf          # simulated seconds, then exit
+    signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
 
 
 class Simulator:
@@ -62,6 +64,11 @@ class Simulator:
         self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, o.ready_after_s, specs, o.params)
                          for i in range(o.vehicles)]
         self.links = self._open_links()
+        if o.signing_key is not None:
+            for v in self.vehicles:
+                signing.setup(v.mav, o.signing_key, signing.radio_status_only)
+            for link in self.links:
+                link.signing_key = o.signing_key
         self.clock = SimClock(o.speedup)
         self.log_every = max(1, round(p.dt_s / o.dt_s))
         self.truth = TruthLog(o.log_path) if o.log_path else None
@@ -98,9 +105,13 @@ class Simulator:
     def _apply_scheduled_faults(self, t_s):
         f = self.o.faults
         for v in self.vehicles:
-            if not v.silent and f.silent_at_s.get(v.i + 1, math.inf) <= t_s:
+            start, end = f.silent_at_s.get(v.i + 1, math.inf), f.silent_until_s.get(v.i + 1, math.inf)
+            if not v.silent and start <= t_s < end:
                 log.info("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
                 v.fall_silent()
+            elif v.silent and t_s >= end:
+                log.info("vehicle %d is heard again at %.1f s", v.i + 1, t_s)
+                v.silent = False
             if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t_s:
                 log.info("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
                 v.freeze(t_s)

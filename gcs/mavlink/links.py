@@ -4,6 +4,10 @@ Any pymavlink connection string works (``udpin:``, ``udpout:``, ``udp:``, ``tcp:
 ``/dev/ttyUSB0,57600``). Messages from every link arrive through one callback with the link index; a
 vehicle is answered on the link it was last heard on. Every message in and out goes to the ``.tlog``
 (8-byte big-endian µs timestamp + the raw packet, what ``mavlogdump.py`` reads).
+
+With a signing key every link signs all it sends (one link_id per link); unsigned telemetry is accepted
+unless ``require_signed`` (then only RADIO_STATUS may be unsigned, as on ArduPilot); a wrongly signed or
+replayed packet is always dropped (counted in ``bad_frames``).
 """
 import logging
 import os
@@ -12,6 +16,8 @@ import time
 
 os.environ.setdefault("MAVLINK20", "1")           # speak MAVLink 2 from the first packet
 from pymavlink import mavutil  # noqa: E402
+
+from . import signing  # noqa: E402
 
 log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_READ = 2000
@@ -50,7 +56,8 @@ class Links:
     """Several pymavlink connections seen as one: ``on_message(msg, link_index)`` for each parsed message;
     ``send(sysid, msg)`` on the vehicle's link; ``broadcast(msg)`` (heartbeats) on every link."""
 
-    def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None):
+    def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None, signing_key: bytes | None = None,
+                 require_signed: bool = False):
         if not urls:
             raise LinkError("no --connect given")
         self.urls = list(urls)
@@ -61,6 +68,10 @@ class Links:
         except LinkError:
             self.close()
             raise
+        if signing_key is not None:
+            allow = signing.radio_status_only if require_signed else signing.any_unsigned
+            for i, conn in enumerate(self.conns):
+                signing.setup(conn.mav, signing_key, allow, link_id=i)
         self.tlog = TLog(tlog_path) if tlog_path else None
         self.route: dict[int, int] = {}          # sysid → index of the link it was last heard on
         self.bad_frames = 0

@@ -3,6 +3,13 @@
 Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Position
 messages whose time_boot_ms runs backwards are dropped (reordered packets), unless the jump is large enough
 to be a reboot. Positions: GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin.
+Out-of-range lat/lon/alt is dropped and logged; nothing from a dropped message reaches the state.
+
+Frozen telemetry (a vehicle whose time_boot_ms advances while its position does not, though it reports
+moving faster than ``MOVING_M_S``: a moving vehicle must move, 0.1 s at 0.5 m/s is 5 cm, five times the
+1e-7° resolution) is detected from the message timestamps: ``frozen`` is set and ``position_at`` keeps the
+time of the last genuine sample, so the vehicle goes stale as if silent; it clears at the first changed
+sample.
 ψ from the ground velocity when moving (atan2(vn, ve)), else from the compass heading (ψ = π/2 − hdg).
 """
 import logging
@@ -15,7 +22,8 @@ from .. import geodesy
 
 log = logging.getLogger(__name__)
 MOVING_M_S = 0.5                 # below this ground speed the velocity says nothing about heading
-REBOOT_JUMP_S = 10.0             # time_boot_ms this far backwards is a reboot, not a reordered packet
+REBOOT_JUMP_S = 10.0
+ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage             # time_boot_ms this far backwards is a reboot, not a reordered packet
 UNKNOWN_HDG = 65535
 
 
@@ -58,6 +66,8 @@ class VehicleState:
     status_text: str = ""
     status_at: float | None = None
     dropped: int = 0
+    frozen: bool = False                        # values repeat while the timestamps advance
+    sample: tuple | None = None                 # last raw (lat, lon, alt, vx, vy) for freeze detection
     counts: dict = field(default_factory=dict)
 
     @property
@@ -108,13 +118,27 @@ class Telemetry:
             return
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         vn, ve = msg.vx * 0.01, msg.vy * 0.01
-        if not (abs(lat) <= 90 and abs(lon) <= 180 and (lat, lon) != (0.0, 0.0)):
-            v.dropped += 1                                       # no fix yet, or garbage
+        alt_amsl, alt_rel = msg.alt * 1e-3, msg.relative_alt * 1e-3
+        if (lat, lon) == (0.0, 0.0):
+            v.dropped += 1                                       # no fix yet
             return
-        v.time_boot_s, v.position_at = t, now
+        if not (abs(lat) <= 90 and abs(lon) <= 180 and ALT_RANGE_M[0] <= alt_amsl <= ALT_RANGE_M[1]
+                and ALT_RANGE_M[0] <= alt_rel <= ALT_RANGE_M[1]):
+            v.dropped += 1
+            log.info("vehicle %d: dropped GLOBAL_POSITION_INT out of range (lat %s lon %s alt %s)", v.sysid,
+                     lat, lon, alt_amsl)
+            return
+        sample = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy)
+        frozen = sample == v.sample and math.hypot(vn, ve) >= MOVING_M_S
+        if frozen != v.frozen:
+            log.warning("vehicle %d: telemetry %s at time_boot %.1f s", v.sysid,
+                        "frozen (position repeats while moving)" if frozen else "moving again", t)
+        v.frozen, v.sample, v.time_boot_s = frozen, sample, t
+        if frozen:
+            return                                               # nothing new: the data keeps ageing
+        v.position_at = now
         v.position_m = self.frame.enu(lat, lon)
-        v.alt_rel_m = msg.relative_alt * 1e-3
-        v.alt_amsl_m = msg.alt * 1e-3
+        v.alt_rel_m, v.alt_amsl_m = alt_rel, alt_amsl
         v.velocity_ne_m_s = (vn, ve)
         v.speed_m_s = math.hypot(vn, ve)
         if v.speed_m_s >= MOVING_M_S:
