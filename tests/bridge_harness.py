@@ -122,16 +122,18 @@ def read_neighbors(trajectory_csv, n):
     return np.array(times), np.array(nbs)
 
 
-def judge(truth_csv, run_dir, scenario):
+def judge(truth_csv, run_dir, scenario, arrival_ids=None):
     """Metrics from the simulator's ground truth: the formation phase starts at the vehicles' clock reading the
-    bridge recorded (formation_start_boot_s); d_mean uses the neighbours the guidance chose at each tick."""
+    bridge recorded (formation_start_boot_s); d_mean uses the neighbours the guidance chose at each tick.
+    arrival_ids: the sysids whose centroid must arrive (default all; a vehicle lost for good is left out)."""
     from gcs import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
     t0 = min(bridge["bridge"]["formation_start_boot_s"].values())
     n = pos.shape[1]
     target = scenario.target.position_at(np.maximum(t - t0, 0.0))
-    inside = (np.linalg.norm(pos.mean(axis=1) - target, axis=-1) <= scenario.arrival.radius_m) & (t >= t0)
+    cols = np.arange(n) if arrival_ids is None else np.asarray(sorted(arrival_ids)) - 1
+    inside = (np.linalg.norm(pos[:, cols].mean(axis=1) - target, axis=-1) <= scenario.arrival.radius_m) & (t >= t0)
     t_arrival = float(t[np.argmax(inside)] - t0) if inside.any() else None
     d_min_t, _ = metrics.pair_extremes(pos)
     # d_min over take-off, wait and formation up to arrival (after it, planes circle their LOITER points at
@@ -143,6 +145,7 @@ def judge(truth_csv, run_dir, scenario):
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
     return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until])),
+            "d_min_whole": float(np.nanmin(d_min_t)),
             "clearance": float(clearance.min()), "d_mean": d_mean, "bridge": bridge}
 
 
@@ -184,3 +187,79 @@ def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_l
     wait_exit(sim, 20)
     s = scenario.load(SCENARIO1)
     return code, log, judge(truth, run, s), offline(s, scheme), modes, s
+
+
+# --- fault runs: the whole flight judged, and the setpoints the bridge sent ---
+def read_tlog(path, types):
+    """(wall µs timestamp, message) of the given types from a bridge's flight.tlog, in order."""
+    from pymavlink import mavutil
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    try:
+        while True:
+            m = log.recv_match(type=list(types))
+            if m is None:
+                return out
+            out.append((int(m._timestamp * 1e6), m))
+    finally:
+        log.close()
+
+
+def setpoint_faults(tlog, scenario, bridge_sysid=254):
+    """What is wrong with the velocity setpoints the bridge sent: (count, NaN/inf count, outside limits count).
+    Limits: horizontal speed within [0, V_max], |vz| within the climb limit, yaw within [−π, π]."""
+    from gcs.mavlink.autopilots.base import CLIMB_MAX_M_S
+    sent = [m for _, m in read_tlog(tlog, ["SET_POSITION_TARGET_LOCAL_NED"]) if m.get_srcSystem() == bridge_sysid]
+    values = np.array([[m.vx, m.vy, m.vz, m.yaw] for m in sent]).reshape(-1, 4)
+    bad = ~np.isfinite(values).all(axis=1)
+    v = np.hypot(values[:, 0], values[:, 1])
+    p = scenario.parameters
+    outside = ~bad & ((v > p.speed_max_m_s + 1e-3) | (np.abs(values[:, 2]) > CLIMB_MAX_M_S + 1e-3)
+                      | (np.abs(values[:, 3]) > np.pi + 1e-6))
+    return len(sent), int(bad.sum()), int(outside.sum())
+
+
+def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
+                arrival_ids=None, during=None, timeout_s=150):
+    """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …), ``bridge_extra`` to gcs-swarm;
+    ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
+    restarted one). Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
+    from gcs import scenario
+    truth, run = tmp / "truth.csv", tmp / "run"
+    port = free_port()
+    sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
+                       vehicles=vehicles, seed=seed, extra=sim_extra)
+    url = f"udpout:127.0.0.1:{port}"
+
+    def start(name="gcs_swarm", log_dir=run):
+        return start_bridge(procs, [url], scheme, speedup, log_dir, vehicles=vehicles,
+                            extra=("--no-figure", "--seed", seed, *bridge_extra))
+
+    bridge = start()
+    if during is not None:
+        bridge = during(sim, bridge, url, start)
+    code = wait_exit(bridge, timeout_s)
+    log = bridge.log_path.read_text()
+    modes = vehicle_modes(url, list(range(1, vehicles + 1)), timeout_s=5.0)
+    sim.terminate()                              # flushes and closes truth.csv
+    wait_exit(sim, 20)
+    s = scenario.load(SCENARIO1)
+    result = judge(truth, run, s, arrival_ids)
+    sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
+    result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run)
+    return result
+
+
+def assert_safe_and_complete(r, min_setpoints=1000):
+    """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered, the mission completed
+    (exit 0 and the reachable vehicles' centroid at the target in the truth), every setpoint finite and within
+    the limits."""
+    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "clearance", "setpoints", "nan_setpoints",
+                                 "outside_limits")}
+    print("\n", summary)
+    assert r["code"] == 0, r["log"][-3000:]
+    assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
+    assert r["d_min_whole"] > r["d_safety"], summary
+    assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
+    assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary

@@ -1,0 +1,128 @@
+"""Faults in flight (issue items 1–7): vehicle_sim and gcs-swarm as separate processes over loopback, 5 copters,
+scenario 1, free-leader unless named, 20× speed. Each run is judged from the simulator's ground truth over the
+whole flight (d_min > d_safety, no vehicle in an obstacle), the mission completes (exit 0, the centroid of the
+vehicles still reachable at the target), and every setpoint the bridge sent (its flight.tlog) is finite and
+within the limits. Fault times are the vehicles' boot time: the formation phase starts at ~60–90 s of boot at
+20× (the bridge's start-up and the launch), and lasts ~70 s; each test checks that its fault fell inside it.
+Numbers over repeated runs: docs/reliability.md.
+"""
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from bridge_harness import (Processes, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
+                            wait_exit)
+
+LOITER, GUIDED = 5, 4
+FAULT_AT_S = 110.0
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Processes(tmp_path)
+    yield p
+    p.stop_all()
+
+
+def roles(run, sysid):
+    """(formation t, role) of one vehicle from the bridge's trajectory.csv; "stale" for a row without a setpoint
+    (the run contract writes it as a follower without neighbours, which a commanded vehicle never is)."""
+    out = []
+    with open(run / "trajectory.csv") as f:
+        next(f)
+        for line in f:
+            cells = line.rstrip("\n").split(",")
+            if int(cells[1]) == sysid:
+                out.append((float(cells[0]), "stale" if cells[6] == "follower" and not cells[7] else cells[6]))
+    return out
+
+
+def in_formation(r, boot_s):
+    return r["t0"] < boot_s < r["t0"] + r["t_arrival"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", [["--loss", "0.1"], ["--loss", "0.3"], ["--latency", "0.1", "--jitter", "0.05"],
+                                   ["--latency", "0.2"]], ids=["loss10", "loss30", "latency100-jitter50",
+                                                               "latency200"])
+def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault):
+    r = fly_faulted(procs, tmp_path, sim_extra=fault)
+    assert_safe_and_complete(r)
+    assert r["modes"] == {i: LOITER for i in range(1, 6)}
+
+
+@pytest.mark.slow
+def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, tmp_path):
+    r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 4})
+    assert_safe_and_complete(r)
+    assert in_formation(r, FAULT_AT_S)
+    history = roles(r["run"], 5)
+    t_fault = FAULT_AT_S - r["t0"]
+    before = [role for t, role in history if t_fault - 3 < t < t_fault]
+    assert before and set(before) == {"follower"}, before        # it was a follower when it fell silent
+    assert {role for t, role in history if t > t_fault + 3} == {"stale"}
+    assert {s: m for s, m in r["modes"].items() if s != 5} == {i: LOITER for i in range(1, 5)}
+
+
+@pytest.mark.slow
+def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
+    r = fly_faulted(procs, tmp_path, sim_extra=["--freeze", f"4@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 5})
+    assert_safe_and_complete(r)
+    assert in_formation(r, FAULT_AT_S)
+    assert "vehicle 4: telemetry frozen" in r["log"]
+    tlog = read_tlog(r["run"] / "flight.tlog", ["GLOBAL_POSITION_INT", "SET_POSITION_TARGET_LOCAL_NED"])
+    frozen_in = [ts for ts, m in tlog if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 4
+                 and m.time_boot_ms >= FAULT_AT_S * 1000]
+    # the first sample at or after the freeze is genuine; from the second on the values repeat
+    detected = frozen_in[1]
+    late = [ts for ts, m in tlog if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.target_system == 4
+            and ts > detected + 5e4]                             # + half a tick of wall time at 20×
+    assert late == [], f"{len(late)} setpoints to vehicle 4 after its telemetry froze"
+
+
+@pytest.mark.slow
+def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
+    start, end = FAULT_AT_S - 10, FAULT_AT_S + 15
+    r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{start}-{end}"])
+    assert_safe_and_complete(r)
+    assert in_formation(r, start) and in_formation(r, end)
+    history = roles(r["run"], 5)
+    assert "stale" in {role for t, role in history if start - r["t0"] < t < end - r["t0"]}
+    assert {role for t, role in history if t > end - r["t0"] + 3} <= {"leader", "follower"}
+    assert r["modes"] == {i: LOITER for i in range(1, 6)}
+
+
+@pytest.mark.slow
+def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
+    r = fly_faulted(procs, tmp_path, scheme="fixed-leader", sim_extra=["--silent", f"1@{FAULT_AT_S}"],
+                    arrival_ids={2, 3, 4, 5}, timeout_s=200)
+    assert_safe_and_complete(r)
+    assert in_formation(r, FAULT_AT_S)
+    t_fault = FAULT_AT_S - r["t0"]
+    assert {role for t, role in roles(r["run"], 2) if t > t_fault + 3} == {"leader"}
+
+
+@pytest.mark.slow
+def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path):
+    def kill_and_restart(sim, bridge, url, start):
+        end = time.monotonic() + 90
+        while "formation phase" not in bridge.log_path.read_text():
+            assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
+            time.sleep(0.1)
+        time.sleep(1.0)                                          # ≈ 20 s of formation flight
+        bridge.send_signal(signal.SIGKILL)
+        wait_exit(bridge, 10)
+        time.sleep(1.0)                                          # ≈ 20 s alone: GUID_TIMEOUT brakes them
+        assert vehicle_modes(url, list(range(1, 6)), timeout_s=5.0) == {i: GUIDED for i in range(1, 6)}
+        (bridge.log_path).rename(bridge.log_path.with_suffix(".first"))
+        return start()
+
+    r = fly_faulted(procs, tmp_path, during=kill_and_restart)
+    assert_safe_and_complete(r, min_setpoints=300)
+    assert r["log"].count("attaching without take-off") == 5
+    sent = read_tlog(r["run"] / "flight.tlog", ["COMMAND_LONG", "COMMAND_INT"])
+    commands = {m.command for _, m in sent if m.get_srcSystem() == 254}
+    assert not commands & {400, 22}, commands                    # never armed nor took off again
+    assert r["modes"] == {i: LOITER for i in range(1, 6)}
