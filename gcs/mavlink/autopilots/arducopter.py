@@ -17,7 +17,7 @@ class ArduCopter(Autopilot):
         await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
                                   deadline_s, on_refusal)
         await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0,
-                                                                  alt_m), 5.0, on_refusal)
+                                                                  alt_m), 5.0, on_refusal, done=self.taking_off)
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)

@@ -15,6 +15,7 @@ from ..commands import ACCEPTED, Command, result_name
 log = logging.getLogger(__name__)
 VEL_YAW_MASK = 2503                        # SET_POSITION_TARGET_LOCAL_NED: velocity + yaw (0x09C7)
 ALT_GAIN_1_S, CLIMB_MAX_M_S = 0.5, 1.5     # altitude hold folded into the vertical velocity
+TAKING_OFF_M = 0.5                         # above home and armed: a take-off is under way
 
 
 class RefusedError(RuntimeError):
@@ -63,12 +64,14 @@ class Autopilot:
         p = tuple(params) + (0,) * (7 - len(params))
         return Command(self.sysid, command_id, p, as_int, frame)
 
-    async def until_accepted(self, what: str, make, deadline_s: float, on_refusal=None) -> None:
-        """Send ``make()`` until ACCEPTED, once per retry_s, naming the vehicle's STATUSTEXT reason."""
+    async def until_accepted(self, what: str, make, deadline_s: float, on_refusal=None, done=None) -> None:
+        """Send ``make()`` until ACCEPTED, once per retry_s, naming the vehicle's STATUSTEXT reason. ``done()``
+        true after a refusal also ends it: the first try worked but its ACK was lost, and the resend is refused
+        because it is no longer needed (a take-off resent to a climbing vehicle)."""
         end = self.clock.now() + deadline_s
         while True:
             result = await self.commands.send(make())
-            if result == ACCEPTED:
+            if result == ACCEPTED or (done is not None and done()):
                 return
             reason = self.state.status_text
             if on_refusal:
@@ -98,6 +101,12 @@ class Autopilot:
     async def launch(self, alt_m: float, deadline_s: float, on_refusal=None) -> None:
         """From the ground to the climb: mode, arm, take-off command (each retried)."""
         raise NotImplementedError
+
+    def taking_off(self) -> bool:
+        """Armed and off the ground: a take-off already under way."""
+        st = self.state
+        return st.armed and (st.alt_rel_m > TAKING_OFF_M or st.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF,
+                                                                                 mavlink.MAV_LANDED_STATE_IN_AIR))
 
     def climbed(self, alt_m: float) -> bool:
         return self.state.alt_rel_m >= 0.9 * alt_m

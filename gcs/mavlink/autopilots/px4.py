@@ -32,7 +32,7 @@ class PX4(Autopilot):
         home_amsl_m = self.state.alt_amsl_m - self.state.alt_rel_m
         await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan,
                                                                   math.nan, math.nan, home_amsl_m + alt_m),
-                                  5.0, on_refusal)
+                                  5.0, on_refusal, done=self.taking_off)
 
     async def enter_guided(self, deadline_s, on_refusal=None):
         await self.clock.sleep(PROOF_OF_LIFE_S)
