@@ -258,6 +258,11 @@ def assert_safe_and_complete(r, min_setpoints=1000):
     summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "clearance", "setpoints", "nan_setpoints",
                                  "outside_limits")}
     print("\n", summary)
+    record = os.environ.get("RELIABILITY_RECORD")            # benchmarks/reliability.py collects every run
+    if record:
+        with open(record, "a") as f:
+            f.write(json.dumps({"test": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0],
+                                "d_safety": r["d_safety"], **summary}) + "\n")
     assert r["code"] == 0, r["log"][-3000:]
     assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
     assert r["d_min_whole"] > r["d_safety"], summary

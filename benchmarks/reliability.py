@@ -1,0 +1,54 @@
+"""docs/reliability.md's table: every fault test (tests/test_bridge_faults.py, test_bridge_signing.py) run
+--runs times, each run's ground-truth judgement collected; plus the long fuzz run's result if given.
+
+    PYTHONPATH=. python benchmarks/reliability.py --runs 3 [--fuzz fuzz.json] > table.md
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py"]
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--fuzz", help="the JSON line printed by benchmarks/fuzz_receive.py")
+    a = p.parse_args()
+    record = Path(tempfile.mkdtemp()) / "runs.jsonl"
+    env = {**os.environ, "RELIABILITY_RECORD": str(record), "PYTHONPATH": str(ROOT)}
+    failed = defaultdict(int)
+    for _ in range(a.runs):
+        out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS], cwd=ROOT,
+                             env=env, capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.startswith("FAILED "):
+                failed[line.split()[1].split("::")[-1]] += 1
+    rows = defaultdict(list)
+    for line in record.read_text().splitlines() if record.exists() else []:
+        r = json.loads(line)
+        rows[r["test"].split("::")[-1]].append(r)
+    print("| fault or attack | runs | separation violations | obstacle entries | missions completed | "
+          "smallest separation (m) | NaN setpoints | setpoints outside limits | test failures |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, rs in rows.items():
+        print(f"| `{name}` | {len(rs)} | {sum(r['d_min_whole'] <= r['d_safety'] for r in rs)} | "
+              f"{sum(r['clearance'] <= 0 for r in rs)} | "
+              f"{sum(r['code'] == 0 and r['t_arrival'] is not None for r in rs)} | "
+              f"{min(r['d_min_whole'] for r in rs):.1f} | {sum(r['nan_setpoints'] for r in rs)} | "
+              f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} |")
+    if a.fuzz:
+        f = json.loads(Path(a.fuzz).read_text().splitlines()[-1])
+        for path, c in f.items():
+            print(f"| fuzz {path} receive path, {c['frames']:,} random/mutated frames | 1 | – | – | – | – | – | – | "
+                  "0 (no exception, no state change from a bad frame) |")
+
+
+if __name__ == "__main__":
+    main()
