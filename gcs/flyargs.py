@@ -41,6 +41,8 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
                    help="vehicle seconds per wall second: the simulator's --speedup (1 for real aircraft)")
     p.add_argument("--seed", type=int, default=0, help="recorded in metrics.json (the simulator's start seed)")
+    p.add_argument("--stats", metavar="FILE", help="write formation-loop timing (tick duration, lateness, "
+                   "telemetry-to-setpoint latency) as JSON")
     p.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
     p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
     p.add_argument("--verbose", "-v", action="count", default=0)
@@ -64,4 +66,4 @@ def options(args, scenario):
                    rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
                    arm_timeout_s=args.arm_timeout, stale_s=args.stale, link_timeout_s=args.link_timeout,
-                   log_dir=args.log, figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)
+                   log_dir=args.log, stats_path=args.stats, figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)

@@ -10,6 +10,7 @@ import json
 import logging
 import math
 import signal
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from .mavlink import autopilots
 from .mavlink.clock import Clock
 from .mavlink.commands import Commands
 from .mavlink.links import LinkError, Links
+from .mavlink.stats import Stats
 from .mavlink.telemetry import LocalFrame, Telemetry
 from .model import State
 from .scenario import Scenario
@@ -54,6 +56,7 @@ class Options:
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     link_timeout_s: float = 5.0       # nothing from any vehicle this long: the link is lost
     log_dir: str | None = None
+    stats_path: str | None = None     # --stats FILE: formation-loop timing (gcs.mavlink.stats)
     figure: bool = True
     seed: int = 0                     # for the record (the start positions of a simulator run)
     tty: bool | None = None
@@ -98,6 +101,8 @@ class Mission:
         self.t_arrival = None
         self.reason = ""
         self.flight_task = None
+        self.stats = None                         # Stats when --stats is given
+        self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> None:
@@ -143,12 +148,17 @@ class Mission:
                 self.links.broadcast(self.links.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
                 next_heartbeat = now + 1.0
+            self._latency = None
+            started = time.perf_counter()
             try:
                 self._tick(now)
             except MissionError as e:
                 self._abort(str(e))
             except Exception:                     # never let one bad tick end the loop
                 log.exception("formation tick failed")
+            if self.stats is not None and self._latency is not None:
+                self.stats.tick(self.clock.wall(now - next_tick), time.perf_counter() - started,
+                                self.clock.wall(self._latency))
             self.view.update(self._rows(now), self._title(now))
             next_tick = max(next_tick + dt, now)
             await self.clock.sleep_until(next_tick)
@@ -195,6 +205,9 @@ class Mission:
         for k, s in enumerate(self.sysids):
             if tick.fresh[k]:
                 self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), alt)
+        if self.stats is not None:
+            sent_at, vs = self.clock.now(), self.telemetry.vehicles
+            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.sysids) if fresh[k]])
 
     def _start_formation(self, now: float) -> None:
         position, _, _ = self.telemetry.arrays(self.sysids)
@@ -294,6 +307,8 @@ class Mission:
         loop = asyncio.get_running_loop()
         o = self.o
         self.clock = Clock(o.time_scale)
+        if o.stats_path:
+            self.stats = Stats(self.clock.wall(1.0 / o.rate_hz))
         self.arrival = loop.create_future()
         log_dir = Path(o.log_dir) if o.log_dir else None
         if log_dir:
@@ -328,6 +343,8 @@ class Mission:
         pump.cancel()
         self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
         summary = self._write_logs(log_dir, code, exit_modes)
+        if self.stats is not None:
+            self.stats.write(o.stats_path)
         self.links.close()
         if summary is not None:
             print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
