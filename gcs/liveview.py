@@ -74,15 +74,22 @@ class LiveView:
         self.drawn = len(lines)
 
     def update(self, rows, title: str = "", force: bool = False) -> None:
+        """rows: the rows, or a callable giving them (called only when they are drawn: a large swarm's table
+        is not built at every tick)."""
         now = time.monotonic()
-        self.last_rows, self.title = list(rows), title
+        self.title = title
+        due = force or now - self.last_draw >= (self.redraw_every_s if self.tty else self.plain_every_s)
+        if not callable(rows):
+            self.last_rows = list(rows)
+        elif due:
+            self.last_rows = list(rows())
+        if not due:
+            return
         if self.tty:
-            if force or now - self.last_draw >= self.redraw_every_s:
-                self._write(self._erase())
-                self.drawn = 0
-                self._draw(self.last_rows)
-                self.last_draw = now
-        elif force or now - self.last_draw >= self.plain_every_s:
+            self._write(self._erase())
+            self.drawn = 0
+            self._draw(self.last_rows)
+        else:
             stamp = time.strftime("%H:%M:%S")
-            self._write("".join(f"{stamp} {title} | {format_row(r)}\n" for r in rows))
-            self.last_draw = now
+            self._write("".join(f"{stamp} {title} | {format_row(r)}\n" for r in self.last_rows))
+        self.last_draw = now

@@ -159,7 +159,7 @@ class Mission:
             if self.stats is not None and self._latency is not None:
                 self.stats.tick(self.clock.wall(now - next_tick), time.perf_counter() - started,
                                 self.clock.wall(self._latency))
-            self.view.update(self._rows(now), self._title(now))
+            self.view.update(lambda: self._rows(now), self._title(now))
             next_tick = max(next_tick + dt, now)
             await self.clock.sleep_until(next_tick)
 

@@ -38,6 +38,7 @@ class Link:
     def __init__(self, url: str, channel_out: Channel, channel_in: Channel):
         self.url, self.out, self.inb = url, channel_out, channel_in
         self.vehicles = []
+        self._routes, self._routes_of, self._routes_dirty = {}, None, True
         self.now_s = 0.0
         self.bad_packets = 0
         self.datagrams = False       # True: every read is whole frames (UDP)
@@ -74,8 +75,9 @@ class Link:
                 log.debug("%s: dropped bad data: %s", self.url, getattr(msg, "reason", ""))
                 continue
             target = getattr(msg, "target_system", 0)
-            for v in self.vehicles:
-                if target in (0, v.sysid) and not (msg.get_srcSystem() == v.sysid and msg.get_srcComponent() == 1):
+            src = msg.get_srcSystem() if msg.get_srcComponent() == 1 else None
+            for v in (self.vehicles if target == 0 else self._by_sysid().get(target, ())):
+                if v.sysid != src:                   # not a vehicle's own message echoed back
                     try:
                         v.handle(msg, t_s)
                     except Exception:                # a bug must not take down the other vehicles
@@ -83,6 +85,20 @@ class Link:
         if self.datagrams and _forget_partial_frame(parser):
             self.bad_packets += 1
             log.debug("%s: dropped a partial frame", self.url)
+
+    def _by_sysid(self) -> dict:
+        """sysid → the link's vehicles with it (routing in O(1) rather than a scan of every vehicle);
+        rebuilt when the vehicles or one of their sysids (SYSID_THISMAV by PARAM_SET) change."""
+        if self._routes_dirty or self._routes_of is not self.vehicles:
+            key, self._routes_of = [v.sysid for v in self.vehicles], self.vehicles
+            self._routes = {}
+            for v, sysid in zip(self.vehicles, key):
+                self._routes.setdefault(sysid, []).append(v)
+            self._routes_dirty = False
+        return self._routes
+
+    def sysids_changed(self) -> None:
+        self._routes_dirty = True
 
     # subclasses
     def transmit(self, buf: bytes) -> None:

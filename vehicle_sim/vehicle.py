@@ -290,6 +290,8 @@ class Vehicle:
     def on_param_set(self, msg, t_s):
         if self.params.set(msg.param_id, msg.param_value):
             self.mav.srcSystem = self.sysid
+            if self.link is not None:
+                self.link.sysids_changed()
             self._param_value(msg.param_id)
 
     def _param_value(self, name):

@@ -136,11 +136,11 @@ class Autopilot:
             log.warning("vehicle %d: non-finite heading replaced by the current one", self.sysid)
         if not math.isfinite(speed_m_s):
             speed_m_s = lo
-        return heading_rad % (2 * math.pi), float(np.clip(speed_m_s, lo, self.limits.speed_max_m_s))
+        return heading_rad % (2 * math.pi), float(min(max(speed_m_s, lo), self.limits.speed_max_m_s))  # np.clip's rule
 
     def climb_m_s(self, alt_m: float) -> float:
         error = alt_m - self.state.alt_rel_m
-        return float(np.clip(ALT_GAIN_1_S * error, -CLIMB_MAX_M_S, CLIMB_MAX_M_S)) if math.isfinite(error) else 0.0
+        return float(min(max(ALT_GAIN_1_S * error, -CLIMB_MAX_M_S), CLIMB_MAX_M_S)) if math.isfinite(error) else 0.0
 
     def send_velocity_yaw(self, heading_rad: float, speed_m_s: float, alt_m: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, mask 2503: vn = V sin ψ, ve = V cos ψ, yaw."""
