@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (Processes, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
+from bridge_harness import (MARGINAL, Processes, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
                             wait_exit)
 
 LOITER, GUIDED = 5, 4
@@ -44,9 +44,12 @@ def in_formation(r, boot_s):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fault", [["--loss", "0.1"], ["--loss", "0.3"], ["--latency", "0.1", "--jitter", "0.05"],
-                                   ["--latency", "0.2"]], ids=["loss10", "loss30", "latency100-jitter50",
-                                                               "latency200"])
+@pytest.mark.parametrize("fault", [
+    pytest.param(["--loss", "0.1"], id="loss10"),
+    pytest.param(["--loss", "0.3"], id="loss30"),
+    pytest.param(["--latency", "0.1", "--jitter", "0.05"], id="latency100-jitter50", marks=MARGINAL),
+    pytest.param(["--latency", "0.2"], id="latency200", marks=MARGINAL),
+])
 def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault):
     r = fly_faulted(procs, tmp_path, sim_extra=fault)
     assert_safe_and_complete(r)
@@ -83,6 +86,7 @@ def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
 
 
 @pytest.mark.slow
+@MARGINAL
 def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
     start, end = FAULT_AT_S - 10, FAULT_AT_S + 15
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{start}-{end}"])
@@ -95,6 +99,7 @@ def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
 
 
 @pytest.mark.slow
+@MARGINAL
 def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, scheme="fixed-leader", sim_extra=["--silent", f"1@{FAULT_AT_S}"],
                     arrival_ids={2, 3, 4, 5}, timeout_s=200)

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from bridge_harness import Processes, assert_safe_and_complete, fly_faulted
+from bridge_harness import MARGINAL, Processes, assert_safe_and_complete, fly_faulted
 from gcs.mavlink import signing
 
 LOITER = 5
@@ -53,6 +53,7 @@ def attacker(url, key, stop, counts):
 
 
 @pytest.mark.slow
+@MARGINAL
 def test_keyed_vehicles_ignore_unsigned_forged_and_replayed_commands(procs, tmp_path):
     keyfile = tmp_path / "key"
     keyfile.write_text("swarm test passphrase\n")
