@@ -13,18 +13,11 @@ no-leader arrival ~185 s (282.2). Measured values: docs/bridge.md.
 """
 import pytest
 
-from bridge_harness import Processes, fly_and_judge
+from bridge_harness import fly_and_judge
 
 LOITER = 5
 ARRIVAL_REL_TOL = {"free-leader": 0.15, "fixed-leader": 0.20, "no-leader": 0.40}
 D_MEAN_REL_TOL = 0.25
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Processes(tmp_path)
-    yield p
-    p.stop_all()
 
 
 def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):

@@ -12,18 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (MARGINAL, Processes, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
+from bridge_harness import (MARGINAL, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
                             wait_exit)
 
 LOITER, GUIDED = 5, 4
 FAULT_AT_S = 110.0
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Processes(tmp_path)
-    yield p
-    p.stop_all()
 
 
 def roles(run, sysid):

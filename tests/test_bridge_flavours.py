@@ -8,17 +8,10 @@ its arrival time may differ by 20 % (d_mean: 25 % as for the copters).
 """
 import pytest
 
-from bridge_harness import Processes, fly_and_judge
+from bridge_harness import fly_and_judge
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Processes(tmp_path)
-    yield p
-    p.stop_all()
 
 
 @pytest.mark.slow

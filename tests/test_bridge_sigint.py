@@ -7,16 +7,9 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import Processes, free_port, read_truth, start_bridge, start_sim, vehicle_modes, wait_exit
+from bridge_harness import free_port, read_truth, start_bridge, start_sim, vehicle_modes, wait_exit
 
 LOITER, GUIDED = 5, 4
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Processes(tmp_path)
-    yield p
-    p.stop_all()
 
 
 @pytest.mark.slow

@@ -7,18 +7,11 @@ import time
 
 import pytest
 
-from bridge_harness import MARGINAL, Processes, assert_safe_and_complete, fly_faulted
+from bridge_harness import MARGINAL, assert_safe_and_complete, fly_faulted
 from gcs.mavlink import signing
 
 LOITER = 5
 RTL, LAND = 6, 9
-
-
-@pytest.fixture
-def procs(tmp_path):
-    p = Processes(tmp_path)
-    yield p
-    p.stop_all()
 
 
 def attacker(url, key, stop, counts):
