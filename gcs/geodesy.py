@@ -10,6 +10,8 @@ Two flavours, because a ground station and a simulator must agree with the autop
 
 All functions are pure and vectorised: arrays broadcast, degrees and metres in, degrees and metres out.
 """
+import math
+
 import numpy as np
 
 LOCATION_SCALING_FACTOR_M = 0.011131884502145034   # metres per 1e-7 degree of latitude (ArduPilot)
@@ -32,6 +34,13 @@ def ardupilot_ne_from_latlon(lat_deg, lon_deg, ref_lat_deg, ref_lon_deg):
     east = (_wrap_180(lon - ref_lon_deg) * 1e7 * LOCATION_SCALING_FACTOR_M
             * _longitude_scale(0.5 * (lat + ref_lat_deg)))
     return north, east
+
+
+def ardupilot_ne_from_latlon_one(lat_deg: float, lon_deg: float, ref_lat_deg: float, ref_lon_deg: float):
+    """``ardupilot_ne_from_latlon`` for one point in plain floats (per telemetry message: no numpy calls)."""
+    k = 1e7 * LOCATION_SCALING_FACTOR_M
+    scale = min(max(math.cos(math.radians(0.5 * (lat_deg + ref_lat_deg))), 0.01), 1.0)
+    return (lat_deg - ref_lat_deg) * k, ((lon_deg - ref_lon_deg + 180.0) % 360.0 - 180.0) * k * scale
 
 
 def ardupilot_latlon_from_ne(ref_lat_deg, ref_lon_deg, north_m, east_m):

@@ -57,7 +57,8 @@ def fly(job: tuple[Path, Batch, bool]) -> int:
         final = run_dir(out, s.name, batch.scheme, batch.vehicles, seed)
         partial = final.with_name(final.name + ".partial")
         runlog.write_run(partial, flight, s, batch.scheme, seed, figure=figure)
-        os.replace(partial, final) if not final.exists() else None
+        if not final.exists():
+            os.replace(partial, final)
     return len(batch.seeds)
 
 

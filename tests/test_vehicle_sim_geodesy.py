@@ -48,3 +48,10 @@ def test_vectorised_over_vehicles():
     east = np.array([10.0, 0.0, 300.0])
     lat, lon = geodesy.ardupilot_latlon_from_ne(*REF, north, east)
     assert lat.shape == (3,) and np.allclose(geodesy.ardupilot_ne_from_latlon(lat, lon, *REF), (north, east))
+
+
+@given(st.floats(-89.0, 89.0), st.floats(-180.0, 180.0), st.floats(-0.05, 0.05), st.floats(-0.05, 0.05))
+def test_one_point_path_equals_the_vectorised_formula(ref_lat, ref_lon, dlat, dlon):
+    lat, lon = ref_lat + dlat, ref_lon + dlon
+    one = geodesy.ardupilot_ne_from_latlon_one(lat, lon, ref_lat, ref_lon)
+    np.testing.assert_allclose(one, geodesy.ardupilot_ne_from_latlon(lat, lon, ref_lat, ref_lon), rtol=1e-12, atol=1e-9)

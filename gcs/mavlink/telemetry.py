@@ -37,10 +37,8 @@ class LocalFrame:
 
     def enu(self, lat_deg, lon_deg) -> np.ndarray:
         if self._scalar and type(lat_deg) is float and type(lon_deg) is float:   # one message: no numpy calls
-            k = 1e7 * geodesy.LOCATION_SCALING_FACTOR_M
-            scale = min(max(math.cos(math.radians(0.5 * (lat_deg + self.lat_deg))), 0.01), 1.0)
-            east = ((lon_deg - self.lon_deg + 180.0) % 360.0 - 180.0) * k * scale
-            return np.array((east, (lat_deg - self.lat_deg) * k))
+            north, east = geodesy.ardupilot_ne_from_latlon_one(lat_deg, lon_deg, self.lat_deg, self.lon_deg)
+            return np.array((east, north))
         north, east = self._to_ne(lat_deg, lon_deg, self.lat_deg, self.lon_deg)
         return np.stack((east, north), axis=-1)
 
