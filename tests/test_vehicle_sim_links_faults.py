@@ -139,3 +139,17 @@ def test_latency_delays_each_direction():
         assert reply.time_boot_ms - clock.time_boot_ms >= 2 * 2000 - 200      # out and back
     finally:
         s.close()
+
+
+def test_starved_clock_slows_down_instead_of_jumping_and_keeps_the_speedup_otherwise():
+    from vehicle_sim.clock import SimClock
+    wall = [100.0]
+    clock = SimClock(20.0, max_step_s=0.1, wall=lambda: wall[0])
+    wall[0] += 0.004
+    assert clock.now_s() == pytest.approx(0.08)          # 4 ms of wall at 20×
+    wall[0] += 0.5                                        # a 0.5 s stall: 10 s of vehicle time owed
+    assert clock.now_s() == pytest.approx(0.18)           # no jump: one max step
+    assert clock.lost_s == pytest.approx(9.9) and clock.largest_stall_s == pytest.approx(10.0)
+    wall[0] += 0.001
+    assert clock.now_s() == pytest.approx(0.20)           # and the speedup holds from there on
+    assert clock.wall_s_until(0.30) == pytest.approx(0.005)

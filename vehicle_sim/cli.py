@@ -58,6 +58,8 @@ def parser() -> argparse.ArgumentParser:
                    help="vehicle falls silent (sends and hears nothing) at simulated time S, until E if given")
     p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
+    p.add_argument("--faults-from-arming", action="store_true",
+                   help="--silent/--freeze times count from each vehicle's first arming, not from boot")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="boot value of a parameter")
     p.add_argument("--signing-key", metavar="FILE",
@@ -77,7 +79,7 @@ def main(argv=None) -> int:
         silent_at = {sysid: start for sysid, start, _ in a.silent}
         silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
         faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
-                        silent_until_s=silent_until)
+                        silent_until_s=silent_until, from_arming=a.faults_from_arming)
         key = load_key(a.signing_key) if a.signing_key else None
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),

@@ -1,5 +1,7 @@
 """Faults, deterministic from the seed: packet loss and delay per direction, vehicles that fall silent,
-vehicles whose telemetry freezes. Times are simulated seconds."""
+vehicles whose telemetry freezes. Times are simulated seconds: of boot, or, with ``from_arming``, since each
+vehicle first armed (so a fault lands at the same point of a mission however long the ground station took
+to start)."""
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -14,6 +16,7 @@ class Faults:
     silent_at_s: dict = field(default_factory=dict)   # sysid → time it stops sending and hearing
     silent_until_s: dict = field(default_factory=dict)  # sysid → time it is heard again (absent: never)
     freeze_at_s: dict = field(default_factory=dict)   # sysid → time its telemetry values freeze
+    from_arming: bool = False              # the times above count from each vehicle's first arming
 
     def __post_init__(self):
         if not 0.0 <= self.loss <= 1.0:

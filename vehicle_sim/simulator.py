@@ -69,7 +69,6 @@ class Simulator:
                 signing.setup(v.mav, o.signing_key, signing.radio_status_only)
             for link in self.links:
                 link.signing_key = o.signing_key
-        self.clock = SimClock(o.speedup)
         self.log_every = max(1, round(p.dt_s / o.dt_s))
         self.truth = TruthLog(o.log_path) if o.log_path else None
         self.running = True
@@ -105,15 +104,18 @@ class Simulator:
     def _apply_scheduled_faults(self, t_s):
         f = self.o.faults
         for v in self.vehicles:
+            if f.from_arming and v.first_armed_s is None:
+                continue
+            t = t_s - v.first_armed_s if f.from_arming else t_s
             start, end = f.silent_at_s.get(v.i + 1, math.inf), f.silent_until_s.get(v.i + 1, math.inf)
-            if not v.silent and start <= t_s < end:
-                log.info("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
+            if not v.silent and start <= t < end:
+                log.warning("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
                 v.fall_silent()
-            elif v.silent and t_s >= end:
-                log.info("vehicle %d is heard again at %.1f s", v.i + 1, t_s)
+            elif v.silent and t >= end:
+                log.warning("vehicle %d is heard again at %.1f s", v.i + 1, t_s)
                 v.silent = False
-            if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t_s:
-                log.info("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
+            if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t:
+                log.warning("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
                 v.freeze(t_s)
 
     def tick(self, t_s):
@@ -146,6 +148,7 @@ class Simulator:
         print(json.dumps(ready), flush=True)
         if self.truth:
             self.truth.write(self.swarm)
+        self.clock = SimClock(self.o.speedup, max_step_s=2 * self.o.dt_s)   # starved: time slows, never jumps
         try:
             while self.running and self.swarm.t_s < self.o.duration_s:
                 self.tick(self.clock.now_s())
@@ -154,6 +157,9 @@ class Simulator:
                 for key, _ in sel.select(self.clock.wall_s_until(next_s)):
                     key.data(self.swarm.t_s)
         finally:
+            if self.clock.lost_s > 0:
+                log.warning("CPU-starved: simulated time ran %.1f s behind --speedup %g (longest gap %.2f simulated s)",
+                            self.clock.lost_s, self.o.speedup, self.clock.largest_stall_s)
             for link in self.links:
                 link.close()
             if self.truth:

@@ -84,6 +84,7 @@ class Vehicle:
         self.mode = self.modes[self.boot_mode] if self.modes else 0
         self.armed = False
         self.armed_at_s = self.grounded_since_s = 0.0
+        self.first_armed_s = None
         self.failsafe = False
         self.silent = False
         self.frozen = None                   # Kinematics held since the freeze
@@ -246,6 +247,11 @@ class Vehicle:
         if msg.type == mavlink.MAV_TYPE_GCS and gcs_sysid in (None, msg.get_srcSystem()):
             self.last_gcs_heartbeat_s = t_s
 
+    def on_timesync(self, msg, t_s):
+        """As ArduPilot and PX4: a request (tc1 = 0) is answered with our time (ns since boot) and its ts1."""
+        if msg.tc1 == 0:
+            self.mav.timesync_send(int(t_s * 1e9), msg.ts1)
+
     def on_set_position_target_local_ned(self, msg, t_s):
         self.on_setpoint(msg, t_s)
 
@@ -373,6 +379,8 @@ class Vehicle:
                 self.statustext(self.mode_not_armable_text, CRITICAL)
                 return self.arm_failed_result
         self.armed, self.armed_at_s = True, t_s
+        if self.first_armed_s is None:
+            self.first_armed_s = t_s
         if not self.airborne:
             self.home = self._home_here()
         self.statustext("Arming motors")
