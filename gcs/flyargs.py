@@ -38,7 +38,9 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
     p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
     p.add_argument("--ghost-horizon", type=float, default=5.0, metavar="S",
-                   help="a silent vehicle's keep-out circle grows with its last speed for this long")
+                   help="a silent vehicle may fly its last velocity this long (its keep-out circle covers the path)")
+    p.add_argument("--no-predict", action="store_true",
+                   help="guide from positions as received, not predicted by their age and the link delay (TIMESYNC)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase)")
     p.add_argument("--require-signed", action="store_true", help="with --signing-key: ignore unsigned telemetry")
     p.add_argument("--link-timeout", type=float, default=5.0, metavar="S", help="nothing heard this long: abort")
@@ -74,6 +76,6 @@ def options(args, scenario):
                    rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
                    arm_timeout_s=args.arm_timeout, stale_s=args.stale, ghost_horizon_s=args.ghost_horizon,
-                   signing_key=key, require_signed=args.require_signed, link_timeout_s=args.link_timeout,
-                   log_dir=args.log, stats_path=args.stats, figure=not args.no_figure, seed=args.seed,
-                   tty=False if args.plain else None)
+                   predict=not args.no_predict, signing_key=key, require_signed=args.require_signed,
+                   link_timeout_s=args.link_timeout, log_dir=args.log, stats_path=args.stats,
+                   figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)

@@ -1,9 +1,9 @@
 """One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
 
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
-obstacles at their last known positions, of radius R̄ plus how far they may have flown since
-(``ghost_radius``: last speed × age, the age capped at a horizon after which an autopilot's own guided
-timeout has stopped it). When a stale vehicle is heard again it rejoins. The
+obstacles covering where they may be (``ghosts``: anywhere on their last velocity's path from the last known
+position, up to a horizon after which an autopilot's own guided timeout has stopped it). When a stale
+vehicle is heard again it rejoins. The
 fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
 the fresh vehicles, a stale neighbour leaving its slot empty; its leader is always the first fresh vehicle in
 the graph's order (vehicle 1 while it is heard; if it falls silent, vehicle 2 takes over — its own slots are
@@ -42,30 +42,51 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m):
         if given is None else given
 
 
-def ghost_radius(vehicle_radius_m: float, speed_m_s, age_s, horizon_s: float) -> np.ndarray:
-    """Where a silent vehicle may be: R̄ + V_last · min(age, horizon) (m), (N,) from (N,) speeds and ages.
+class Ghosts(NamedTuple):
+    """Where each stale vehicle may be: a circle per vehicle (rows of fresh vehicles are unused)."""
 
-    Within the horizon it may still fly its last command; after it, its guided timeout has stopped it (an
-    ArduCopter brakes after GUID_TIMEOUT, 3 s by default). Non-finite ages (never heard) count as the horizon.
+    center_m: np.ndarray       # (N, 2)
+    radius_m: np.ndarray       # (N,)
+
+
+def ghosts(state: State, age_s, vehicle_radius_m: float, horizon_s: float) -> Ghosts:
+    """The circle around every place a silent vehicle may have reached, from its last known state.
+
+    Until its guided timeout stops it, a silent vehicle flies its last command; it may also have stopped at
+    any moment since. So it is somewhere on the segment from its last position P along its last velocity V
+    for min(age, horizon) s, plus R̄: the circle centred at the segment's middle, radius
+    R̄ + |V|·min(age, horizon)/2. It grows with time, and it moves with the vehicle's last motion, so a
+    neighbour that flew beside it is not swallowed by it (a circle centred at P of radius R̄ + |V|·age
+    would be, and would chase it away from its own obstacles). Non-finite ages (never heard) count as
+    the horizon; an unknown velocity as standing still.
     """
     age = np.where(np.isfinite(age_s), np.asarray(age_s, dtype=float), horizon_s)
-    return vehicle_radius_m + np.abs(np.nan_to_num(np.asarray(speed_m_s, dtype=float))) * np.clip(age, 0.0, horizon_s)
+    half = 0.5 * np.clip(age, 0.0, horizon_s)
+    v = np.nan_to_num(guidance.velocity(state))
+    return Ghosts(state.position_m + v * half[:, None], vehicle_radius_m + np.linalg.norm(v, axis=-1) * half)
 
 
-def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None, ghost_radius_m=None) -> Tick:
+def predict(state: State, lead_s) -> State:
+    """Where each vehicle will be when a setpoint computed now takes effect: its last position flown on at
+    its last velocity for lead_s (N,) s (the age of the sample plus the delay up the link)."""
+    lead = np.nan_to_num(np.asarray(lead_s, dtype=float))
+    return state._replace(position_m=state.position_m + guidance.velocity(state) * lead[:, None])
+
+
+def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None, ghost: Ghosts | None = None) -> Tick:
     """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,).
 
-    ghost_radius_m (N,): the radius each stale vehicle is avoided with (R̄ when not given)."""
+    ghost: the circle each stale vehicle is avoided as (its last position and R̄ when not given)."""
     p = s.parameters
     fresh = np.asarray(fresh, dtype=bool)
     n = len(fresh)
     idx = np.flatnonzero(fresh)
     base = s.obstacle_arrays
-    ghosts = state.position_m[~fresh]
-    radius = np.full(n, p.vehicle_radius_m) if ghost_radius_m is None else np.asarray(ghost_radius_m, dtype=float)
-    keep = np.isfinite(ghosts).all(axis=-1)              # never heard: no position to avoid
-    obstacles = Obstacles(np.vstack((base.center_m, ghosts[keep])),
-                          np.concatenate((base.radius_m, radius[~fresh][keep])))
+    if ghost is None:
+        ghost = Ghosts(state.position_m, np.full(n, p.vehicle_radius_m))
+    centre, radius = ghost.center_m[~fresh], ghost.radius_m[~fresh]
+    keep = np.isfinite(centre).all(axis=-1) & np.isfinite(radius)     # never heard: no position to avoid
+    obstacles = Obstacles(np.vstack((base.center_m, centre[keep])), np.concatenate((base.radius_m, radius[keep])))
     heading, speed = np.full(n, np.nan), np.full(n, np.nan)
     neighbors, leader, turn = np.full((n, 2), NONE), np.zeros(n, dtype=bool), np.zeros(n)
     if len(idx) == 0:

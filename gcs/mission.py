@@ -54,7 +54,8 @@ class Options:
     arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
     climb_timeout_s: float = 120.0
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
-    ghost_horizon_s: float = 5.0      # a stale vehicle's keep-out grows with its last speed this long
+    ghost_horizon_s: float = 5.0      # a stale vehicle may fly its last velocity this long (formation.ghosts)
+    predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
     require_signed: bool = False      # and ignore unsigned telemetry
     link_timeout_s: float = 5.0       # nothing from any vehicle this long: the link is lost
@@ -130,9 +131,10 @@ class Mission:
         future = asyncio.get_running_loop().create_future()
         self.watchers.append((condition, future))
         try:
-            await asyncio.wait_for(future, self.clock.wall(timeout_s))
-        except asyncio.TimeoutError:
-            raise MissionError(f"timed out after {timeout_s:.0f} s waiting for {what}") from None
+            if not await self.clock.wait(future, timeout_s):
+                raise MissionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        finally:
+            future.cancel()                       # a no-op once resolved; the watcher list drops it
 
     def _on_statustext(self, sysid, severity, text) -> None:
         if severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] in ("wait", "launch"):
@@ -145,11 +147,14 @@ class Mission:
     async def _pump(self) -> None:
         dt = 1.0 / self.o.rate_hz
         next_tick, next_heartbeat = self.clock.now(), -math.inf
+        vs = self.telemetry.vehicles
         while True:
+            self.clock.pace([(s, vs[s].time_boot_s, vs[s].position_at) for s in self.sysids])
             now = self.clock.now()
             if now >= next_heartbeat:
                 self.links.broadcast(self.links.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
+                self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
             self._latency = None
             started = time.perf_counter()
@@ -196,8 +201,11 @@ class Mission:
         vs = [self.telemetry.vehicles[s] for s in self.sysids]
         age = np.array([v.age_s(now) for v in vs])
         fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
-        ghosts = formation.ghost_radius(self.s.parameters.vehicle_radius_m, speed, age, self.o.ghost_horizon_s)
         state = State(position, heading, speed)
+        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.o.ghost_horizon_s)
+        if self.o.predict:
+            lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), self.o.stale_s) for v in vs]
+            state = formation.predict(state, np.where(fresh, lead, 0.0))
         arrived = formation.arrived(self.s, position, fresh, target)
         tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology, ghosts)
         self.record.add(t, state, tick, target)

@@ -2,6 +2,7 @@
 loopback sockets, bounded waits, cleanup by PID, and judgement from the simulator's ground truth."""
 import json
 import os
+import re
 import select
 import signal
 import socket
@@ -222,14 +223,15 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
                 arrival_ids=None, during=None, timeout_s=150):
-    """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …), ``bridge_extra`` to gcs-swarm;
+    """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
+    vehicle's first arming), ``bridge_extra`` to gcs-swarm;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
     restarted one). Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
     sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
-                       vehicles=vehicles, seed=seed, extra=sim_extra)
+                       vehicles=vehicles, seed=seed, extra=("--faults-from-arming", *sim_extra))
     url = f"udpout:127.0.0.1:{port}"
 
     def start(name="gcs_swarm", log_dir=run):
@@ -248,8 +250,16 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     result = judge(truth, run, s, arrival_ids)
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
-                  d_safety=s.parameters.d_safety_m, scenario=s, run=run)
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, events=fault_events(sim.log_path))
     return result
+
+
+def fault_events(sim_log) -> dict:
+    """{(sysid, "silent" | "heard" | "frozen"): boot time s} of the scheduled faults, from vehicle_sim's log."""
+    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen"}
+    found = re.findall(r"vehicle (\d+) (falls silent|is heard again|telemetry freezes) at ([\d.]+) s",
+                       Path(sim_log).read_text())
+    return {(int(sysid), kinds[kind]): float(t) for sysid, kind, t in found}
 
 
 def assert_safe_and_complete(r, min_setpoints=1000):

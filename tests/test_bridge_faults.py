@@ -2,8 +2,9 @@
 scenario 1, free-leader unless named, 20× speed. Each run is judged from the simulator's ground truth over the
 whole flight (d_min > d_safety, no vehicle in an obstacle), the mission completes (exit 0, the centroid of the
 vehicles still reachable at the target), and every setpoint the bridge sent (its flight.tlog) is finite and
-within the limits. Fault times are the vehicles' boot time: the formation phase starts at ~60–90 s of boot at
-20× (the bridge's start-up and the launch), and lasts ~70 s; each test checks that its fault fell inside it.
+within the limits. Fault times count from each vehicle's first arming (``--faults-from-arming``): the
+formation phase starts ~20 s after it and lasts ~150 s; each test checks, from the boot time the simulator
+logged for the fault, that the fault fell inside it.
 Numbers over repeated runs: docs/reliability.md.
 """
 import signal
@@ -16,7 +17,7 @@ from bridge_harness import (MARGINAL, assert_safe_and_complete, fly_faulted, rea
                             wait_exit)
 
 LOITER, GUIDED = 5, 4
-FAULT_AT_S = 110.0
+FAULT_AT_S = 60.0                 # after arming
 
 
 def roles(run, sysid):
@@ -53,9 +54,9 @@ def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault)
 def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 4})
     assert_safe_and_complete(r)
-    assert in_formation(r, FAULT_AT_S)
+    assert in_formation(r, r["events"][5, "silent"])
     history = roles(r["run"], 5)
-    t_fault = FAULT_AT_S - r["t0"]
+    t_fault = r["events"][5, "silent"] - r["t0"]
     before = [role for t, role in history if t_fault - 3 < t < t_fault]
     assert before and set(before) == {"follower"}, before        # it was a follower when it fell silent
     assert {role for t, role in history if t > t_fault + 3} == {"stale"}
@@ -66,11 +67,11 @@ def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, t
 def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--freeze", f"4@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 5})
     assert_safe_and_complete(r)
-    assert in_formation(r, FAULT_AT_S)
+    assert in_formation(r, r["events"][4, "frozen"])
     assert "vehicle 4: telemetry frozen" in r["log"]
     tlog = read_tlog(r["run"] / "flight.tlog", ["GLOBAL_POSITION_INT", "SET_POSITION_TARGET_LOCAL_NED"])
     frozen_in = [ts for ts, m in tlog if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 4
-                 and m.time_boot_ms >= FAULT_AT_S * 1000]
+                 and m.time_boot_ms >= r["events"][4, "frozen"] * 1000]
     # the first sample at or after the freeze is genuine; from the second on the values repeat
     detected = frozen_in[1]
     late = [ts for ts, m in tlog if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.target_system == 4
@@ -84,10 +85,11 @@ def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
     start, end = FAULT_AT_S - 10, FAULT_AT_S + 15
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{start}-{end}"])
     assert_safe_and_complete(r)
-    assert in_formation(r, start) and in_formation(r, end)
+    silent, heard = r["events"][5, "silent"], r["events"][5, "heard"]
+    assert in_formation(r, silent) and in_formation(r, heard)
     history = roles(r["run"], 5)
-    assert "stale" in {role for t, role in history if start - r["t0"] < t < end - r["t0"]}
-    assert {role for t, role in history if t > end - r["t0"] + 3} <= {"leader", "follower"}
+    assert "stale" in {role for t, role in history if silent - r["t0"] < t < heard - r["t0"]}
+    assert {role for t, role in history if t > heard - r["t0"] + 3} <= {"leader", "follower"}
     assert r["modes"] == {i: LOITER for i in range(1, 6)}
 
 
@@ -97,8 +99,8 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, scheme="fixed-leader", sim_extra=["--silent", f"1@{FAULT_AT_S}"],
                     arrival_ids={2, 3, 4, 5}, timeout_s=200)
     assert_safe_and_complete(r)
-    assert in_formation(r, FAULT_AT_S)
-    t_fault = FAULT_AT_S - r["t0"]
+    assert in_formation(r, r["events"][1, "silent"])
+    t_fault = r["events"][1, "silent"] - r["t0"]
     assert {role for t, role in roles(r["run"], 2) if t > t_fault + 3} == {"leader"}
 
 

@@ -63,6 +63,22 @@ def test_formation_tick_skips_stale_vehicles_and_avoids_them_where_last_seen():
     assert np.isfinite(all_fresh.heading_rad).all()                        # it rejoins when heard again
 
 
+def test_ghost_covers_the_silent_vehicles_path_and_stops_growing_at_the_horizon():
+    state = State(np.array([[0.0, 0.0], [100.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 0.0]))
+    g = formation.ghosts(state, np.array([2.0, np.inf]), vehicle_radius_m=15.0, horizon_s=5.0)
+    np.testing.assert_allclose(g.center_m, [[10.0, 0.0], [100.0, 0.0]], atol=1e-9)
+    np.testing.assert_allclose(g.radius_m, [25.0, 15.0])            # R̄ + |V|·age/2; standing still: R̄
+    for flown_s in (0.0, 1.0, 2.0):                                   # stopped at once … flew the whole time
+        assert np.linalg.norm(np.array([10.0 * flown_s, 0.0]) - g.center_m[0]) + 15.0 <= g.radius_m[0] + 1e-9
+    late = formation.ghosts(state, np.array([60.0, 60.0]), vehicle_radius_m=15.0, horizon_s=5.0)
+    np.testing.assert_allclose(late.center_m[0], [25.0, 0.0], atol=1e-9)
+    assert late.radius_m[0] == pytest.approx(40.0)
+    # a neighbour that flew beside it, 25 m abeam at the same velocity, stays outside its circle (a circle
+    # at the last position of radius R̄ + |V|·age, 35 m, would have swallowed it: 32 m)
+    beside = np.array([10.0 * 2.0, 25.0])
+    assert np.linalg.norm(beside - g.center_m[0]) > g.radius_m[0]
+
+
 def test_formation_fixed_topology_remaps_around_a_stale_neighbour():
     s, st = _swarm()
     topo = formation.initial_topology(s, Scheme.FIXED_LEADER, st.position_m)
@@ -117,6 +133,41 @@ def test_unanswered_command_is_retried_with_confirmation_then_gives_up():
     assert result == NO_ACK and [m.confirmation for m in links.sent] == [0, 1, 2]
 
 
+class _FakeLoop:
+    def __init__(self):
+        self.t = 0.0
+
+    def time(self):
+        return self.t
+
+
+def test_ground_clock_follows_a_slowed_simulator_but_runs_on_when_nothing_is_heard():
+    loop = _FakeLoop()
+    clock = Clock(20.0, loop, lead_s=0.5)
+    boot = 100.0
+    for _ in range(200):                       # 10 wall s in which the simulator manages 100 s, not 200
+        loop.t += 0.05
+        boot += 0.5
+        clock.pace([(1, boot, clock.now()), (2, boot - 3.0, clock.now() - 5.0)])   # 2: silent, not pacing
+    # paced from the first sample (ground 1.0, boot 100.5) on: the vehicle's 99.5 s since, plus the lead
+    assert clock.now() == pytest.approx(1.0 + 99.5 + 0.5)
+    assert clock.held_back_s == pytest.approx(200.0 - 101.0)
+    before = clock.now()
+    loop.t += 1.0                               # a lost link: nothing heard for 1 wall s = 20 vehicle s
+    clock.pace([(1, boot, before)])
+    assert clock.now() - before == pytest.approx(20.0)
+
+
+def test_real_time_clock_is_never_paced():
+    loop = _FakeLoop()
+    clock = Clock(1.0, loop)
+    loop.t = 10.0
+    clock.pace([(1, 0.5, clock.now())])
+    loop.t = 20.0
+    clock.pace([(1, 0.6, clock.now())])
+    assert clock.now() == 20.0
+
+
 def test_newer_command_supersedes_the_pending_one_and_broadcast_is_refused():
     links = _AckingLinks(answer=False)
 
@@ -153,6 +204,37 @@ def test_telemetry_converts_units_once_and_drops_reordered_positions():
     other = mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 3, 3)
     other._header = mavlink.MAVLink_header(other.id, srcSystem=9, srcComponent=1)
     assert tel.handle(other, 3.0) is None and tel.ignored == 1               # not an expected sysid
+
+
+def _from(msg, sysid=1):
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=sysid, srcComponent=1)
+    return msg
+
+
+def test_timesync_measures_the_link_delay_and_how_old_a_position_is():
+    frame = LocalFrame(-35.363261, 149.165230)
+    tel = Telemetry([1], frame)
+    lat, lon = (int(round(x * 1e7)) for x in frame.latlon(0.0, 0.0))
+    # the vehicle's clock reads 1000 s when ours reads 10 s; 0.1 s each way
+    _, ts1 = tel.timesync_request(10.0)
+    tel.handle(_from(mavlink.MAVLink_timesync_message(int(1000.1 * 1e9), ts1)), 10.2)
+    v = tel.vehicles[1]
+    assert v.delay_s == pytest.approx(0.1)
+    tel.handle(_from(mavlink.MAVLink_global_position_int_message(1000_500, lat, lon, 614000, 30000, 0, 500, 0, 0)),
+               10.6)                                                    # measured at our 10.5, arrived 10.6
+    assert v.sample_age_s(10.7) == pytest.approx(0.2)
+    assert v.age_s(10.7) == pytest.approx(0.1)
+    # replies to requests we never sent, and requests to us, change nothing
+    tel.handle(_from(mavlink.MAVLink_timesync_message(int(2000 * 1e9), ts1 + 1)), 11.0)
+    tel.handle(_from(mavlink.MAVLink_timesync_message(0, ts1)), 11.0)
+    assert len(v.timesync) == 1 and v.delay_s == pytest.approx(0.1)
+
+
+def test_prediction_flies_each_vehicle_on_by_its_lead():
+    st = State(np.array([[0.0, 0.0], [10.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 4.0]))
+    ahead = formation.predict(st, np.array([0.25, 0.5]))
+    np.testing.assert_allclose(ahead.position_m, [[2.5, 0.0], [10.0, 2.0]], atol=1e-12)
+    np.testing.assert_array_equal(ahead.heading_rad, st.heading_rad)
 
 
 def test_garbage_on_the_socket_is_dropped_and_counted():

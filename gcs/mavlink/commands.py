@@ -64,18 +64,13 @@ class Commands:
                 self.links.send(c.sysid, self._encode(c, attempt))
                 self.sent += 1
                 self.resent += attempt > 0
-                deadline = self.clock.now() + timeout_s
-                while True:
-                    try:
-                        result = await asyncio.wait_for(asyncio.shield(future),
-                                                        self.clock.wall(deadline - self.clock.now()))
-                    except asyncio.TimeoutError:
-                        break
-                    if result != IN_PROGRESS:
-                        return result
+                wait_s = timeout_s
+                while await self.clock.wait(future, wait_s):
+                    if future.result() != IN_PROGRESS:
+                        return future.result()
                     future = asyncio.get_running_loop().create_future()   # wait on for the final result
                     self.pending[key] = future
-                    deadline = self.clock.now() + 10 * timeout_s
+                    wait_s = 10 * timeout_s
             log.debug("vehicle %d: command %d unanswered after %d tries", c.sysid, c.command, tries)
             return NO_ACK
         finally:

@@ -11,9 +11,16 @@ moving faster than ``MOVING_M_S``: a moving vehicle must move, 0.1 s at 0.5 m/s 
 time of the last genuine sample, so the vehicle goes stale as if silent; it clears at the first changed
 sample.
 ψ from the ground velocity when moving (atan2(vn, ve)), else from the compass heading (ψ = π/2 − hdg).
+
+Link delay, as MAVROS and QGroundControl measure it: TIMESYNC requests (tc1 = 0, ts1 = our clock in ns)
+are answered by ArduPilot and PX4 with their own time (tc1, ns since boot) and our ts1. The best (shortest)
+round trip of the last ``TIMESYNC_WINDOW`` gives each vehicle's one-way delay (half of it) and the offset of
+its clock from ours, so ``sample_age_s`` says how old a position is since the vehicle measured it, not only
+since it arrived. Only replies to requests we sent, with a round trip within ``TIMESYNC_MAX_RTT_S``, count.
 """
 import logging
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +32,8 @@ MOVING_M_S = 0.5                 # below this ground speed the velocity says not
 REBOOT_JUMP_S = 10.0
 ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage             # time_boot_ms this far backwards is a reboot, not a reordered packet
 UNKNOWN_HDG = 65535
+TIMESYNC_WINDOW = 8              # replies kept per vehicle (1 Hz requests: the last 8 s)
+TIMESYNC_MAX_RTT_S = 5.0
 
 
 class LocalFrame:
@@ -73,6 +82,8 @@ class VehicleState:
     frozen: bool = False                        # values repeat while the timestamps advance
     sample: tuple | None = None                 # last raw (lat, lon, alt, vx, vy) for freeze detection
     counts: dict = field(default_factory=dict)
+    # TIMESYNC: (round trip s, vehicle clock − ours s) of the last replies
+    timesync: deque = field(default_factory=lambda: deque(maxlen=TIMESYNC_WINDOW))
 
     @property
     def armed(self) -> bool:
@@ -80,6 +91,18 @@ class VehicleState:
 
     def age_s(self, now: float) -> float:
         return math.inf if self.position_at is None else now - self.position_at
+
+    @property
+    def delay_s(self) -> float | None:
+        """One-way link delay: half the best recent TIMESYNC round trip (None before any reply)."""
+        return min(self.timesync)[0] / 2 if self.timesync else None
+
+    def sample_age_s(self, now: float) -> float:
+        """How long ago the vehicle measured its last position (since it arrived, without TIMESYNC)."""
+        if not self.timesync or self.time_boot_s is None or self.frozen:
+            return self.age_s(now)
+        offset, arrived = min(self.timesync)[1], self.age_s(now)    # measured before it arrived, ≤ 1 round trip
+        return min(max(now - (self.time_boot_s - offset), arrived), arrived + 2 * self.delay_s)
 
 
 class Telemetry:
@@ -91,6 +114,13 @@ class Telemetry:
         self.vehicles = {s: VehicleState(s) for s in sorted(self.expected)}
         self.ignored = 0
         self.on_statustext = None               # callback(sysid, severity, text)
+        self._timesync_sent = deque(maxlen=TIMESYNC_WINDOW)   # ts1 of our recent requests
+
+    def timesync_request(self, now: float) -> tuple[int, int]:
+        """(tc1, ts1) of a TIMESYNC request stamped with our clock; its replies are then accepted."""
+        ts1 = int(now * 1e9)
+        self._timesync_sent.append(ts1)
+        return 0, ts1
 
     def handle(self, msg, now: float) -> VehicleState | None:
         v = self.vehicles.get(msg.get_srcSystem())
@@ -149,6 +179,13 @@ class Telemetry:
             v.heading_rad = math.atan2(vn, ve) % (2 * math.pi)
         elif msg.hdg != UNKNOWN_HDG:
             v.heading_rad = (0.5 * math.pi - math.radians(msg.hdg * 0.01)) % (2 * math.pi)
+
+    def _timesync(self, v, msg, now):
+        if msg.tc1 == 0 or msg.ts1 not in self._timesync_sent:
+            return                                               # a request to us, or not an answer to ours
+        rtt = now - msg.ts1 * 1e-9
+        if 0.0 <= rtt <= TIMESYNC_MAX_RTT_S:
+            v.timesync.append((rtt, msg.tc1 * 1e-9 - (msg.ts1 * 1e-9 + rtt / 2)))
 
     def _extended_sys_state(self, v, msg, now):
         v.landed_state = msg.landed_state
