@@ -1,7 +1,8 @@
 """Scenario files: obstacles, target, start area, arrival rule and guidance parameters, strictly parsed.
 
-The schema is a contract other tools read: ``obstacles: [{center_m: [x, y], radius_m: r}]`` and
-``target: {position_m: [x, y], speed_m_s, heading_enu_deg}``; x East, y North, metres.
+The schema is a contract other tools read: ``obstacles: [{center_m: [x, y], radius_m: r}]``,
+``target: {position_m: [x, y], speed_m_s, heading_enu_deg}`` and the optional keep-in
+``geofence: {polygon_m: [[x, y], ...], margin_m}``; x East, y North, metres.
 """
 import dataclasses
 import math
@@ -10,7 +11,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import config
+from . import config, geofence as fence_rule
 from .config import ConfigError, check, field
 from .guidance import Obstacles, Params
 from .model import State
@@ -69,6 +70,15 @@ class Arrival:
 
 
 @dataclass(frozen=True)
+class Geofence:
+    """Keep-in polygon (an ArduPilot FENCE inclusion polygon) in the local ENU frame, m, either orientation;
+    margin_m: how far inside the boundary the guidance starts steering back (default 2·V_max/ψ̇_max)."""
+
+    polygon_m: tuple[Point, ...]
+    margin_m: Optional[float] = field(None, minimum=0)
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     start: Start
@@ -80,11 +90,38 @@ class Scenario:
     obstacles: tuple[Obstacle, ...] = ()
     arrival: Arrival = Arrival()
     topology: Optional[dict[int, tuple[int, ...]]] = None  # fixed scheme: follower id → 1 or 2 ids
+    geofence: Optional[Geofence] = None                    # keep-in boundary (a departure: the paper has none)
 
     @property
     def obstacle_arrays(self) -> Obstacles:
         return Obstacles(np.array([o.center_m for o in self.obstacles], dtype=float).reshape(-1, 2),
                          np.array([o.radius_m for o in self.obstacles], dtype=float))
+
+    @property
+    def fence(self) -> Optional[fence_rule.Fence]:
+        """The keep-in fence as arrays (polygon counter-clockwise, margin resolved), or None without one."""
+        g = self.geofence
+        if g is None:
+            return None
+        margin = g.margin_m if g.margin_m is not None else fence_rule.default_margin_m(
+            self.parameters.speed_max_m_s, self.parameters.turn_rate_max_rad_s)
+        return fence_rule.Fence(fence_rule.counter_clockwise(g.polygon_m), margin)
+
+
+def _validate_geofence(s: Scenario) -> None:
+    """A simple polygon (so it encloses an area) of at least 3 vertices, holding the start centre and the target."""
+    polygon = s.geofence.polygon_m
+    check(len(polygon) >= 3, "geofence.polygon_m", f"must have at least 3 vertices, got {len(polygon)}")
+    for k in range(len(polygon)):
+        check(polygon[k] != polygon[k - 1], f"geofence.polygon_m[{k}]",
+              f"repeats geofence.polygon_m[{(k - 1) % len(polygon)}]")
+    crossing = fence_rule.crossing_edges(polygon)
+    check(len(crossing) == 0, "geofence.polygon_m",
+          "not a simple polygon: edges {} and {} cross or touch (edge k runs from vertex k to k + 1)".format(
+              *(crossing[0] if len(crossing) else (0, 0))))
+    for path, point in (("start.center_m", s.start.center_m), ("target.position_m", s.target.position_m)):
+        check(bool(fence_rule.inside(np.array(point, dtype=float), np.array(polygon, dtype=float))), path,
+              "outside geofence.polygon_m")
 
 
 def _validate(s: Scenario) -> Scenario:
@@ -106,6 +143,8 @@ def _validate(s: Scenario) -> Scenario:
         check(follower >= 2, path, "vehicle 1 is the leader and follows nobody")
         check(1 <= len(leaders) <= 2, path, "must list 1 or 2 vehicle ids")
         check(all(j >= 1 and j != follower for j in leaders), path, "ids must be >= 1 and not the follower")
+    if s.geofence is not None:
+        _validate_geofence(s)
     return s
 
 
@@ -128,7 +167,11 @@ def load(path) -> Scenario:
 
 
 def to_dict(s: Scenario) -> dict:
-    return config.to_plain(s)
+    """The scenario as plain data for YAML; no ``geofence`` key without a fence (files as before fences)."""
+    data = config.to_plain(s)
+    if s.geofence is None:
+        del data["geofence"]
+    return data
 
 
 def topology_indices(s: Scenario, n: int):
@@ -161,9 +204,12 @@ def start_state(s: Scenario, n: int, seed: int) -> State:
         for k, o in enumerate(s.obstacles):
             inside = np.linalg.norm(position - o.center_m, axis=1) <= o.radius_m
             check(not inside.any(), f"start.positions_m[{int(np.argmax(inside))}]", f"inside obstacles[{k}]")
+        if s.geofence is not None:
+            outside = ~fence_rule.inside(position, s.fence.polygon_m)
+            check(not outside.any(), f"start.positions_m[{int(np.argmax(outside))}]", "outside geofence.polygon_m")
     else:
         position = _scatter(rng, n, np.array(start.center_m), start.spacing_m * math.sqrt(n / math.pi),
-                            start.min_separation_m, obstacles, s.parameters.d_safety_m)
+                            start.min_separation_m, obstacles, s.parameters.d_safety_m, s.fence)
     target_bearing = np.arctan2(*(np.asarray(s.target.position_m) - position).T[::-1])
     spread = math.radians(start.heading_spread_deg)
     heading = np.mod(target_bearing + rng.uniform(-spread, spread, n), 2 * np.pi)
@@ -171,14 +217,16 @@ def start_state(s: Scenario, n: int, seed: int) -> State:
     return State(position, heading, speed)
 
 
-def _scatter(rng, n, center, radius_m, min_separation_m, obstacles: Obstacles, margin_m):
-    """n points uniform in a disc, pairwise farther than min_separation_m, outside obstacles + margin."""
+def _scatter(rng, n, center, radius_m, min_separation_m, obstacles: Obstacles, margin_m, fence=None):
+    """n points uniform in a disc, pairwise farther than min_separation_m, outside obstacles + margin and,
+    with a fence (geofence.Fence), inside it."""
     points = np.empty((0, 2))
     for _ in range(200):
         r = radius_m * np.sqrt(rng.uniform(size=4 * n))
         a = rng.uniform(0, 2 * np.pi, size=4 * n)
         for c in center + np.stack((r * np.cos(a), r * np.sin(a)), axis=-1):
             clear = np.all(np.linalg.norm(obstacles.center_m - c, axis=-1) > obstacles.radius_m + margin_m)
+            clear = clear and (fence is None or bool(fence_rule.inside(c, fence.polygon_m)))
             if clear and (len(points) == 0 or np.min(np.linalg.norm(points - c, axis=-1)) > min_separation_m):
                 points = np.vstack((points, c))
                 if len(points) == n:

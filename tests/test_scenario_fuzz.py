@@ -105,3 +105,74 @@ def test_arbitrary_text_never_raises(tmp_path, capsys, text):
     assert run_check(tmp_path, text) in (0, 2)
     err = capsys.readouterr().err
     assert "Traceback" not in err
+
+
+# --- geofence: a keep-in polygon round scenario 1's box; every malformed one exits 2 naming its key path ---
+SQUARE = [[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]]
+FENCED = {**copy.deepcopy(VALID), "geofence": {"polygon_m": SQUARE, "margin_m": 20.0}}
+coordinate = st.floats(-1e4, 1e4)
+
+
+def fenced(polygon=None, **geofence):
+    doc = copy.deepcopy(FENCED)
+    if polygon is not None:
+        doc["geofence"]["polygon_m"] = polygon
+    doc["geofence"].update(geofence)
+    return doc
+
+
+def test_the_fenced_scenario_is_valid(tmp_path):
+    assert run_check(tmp_path, FENCED) == 0
+
+
+@st.composite
+def malformed_geofence(draw):
+    """(document, the message naming its key path)."""
+    kind = draw(st.sampled_from(["few", "non-finite", "not-a-number", "arity", "repeat", "crossing", "margin",
+                                 "target-outside", "start-outside", "positions-outside", "unknown-key"]))
+    i, j = draw(st.integers(0, 3)), draw(st.integers(0, 1))
+    if kind == "few":
+        few = draw(st.lists(st.tuples(coordinate, coordinate).map(list), max_size=2))
+        return fenced(few), f"geofence.polygon_m: must have at least 3 vertices, got {len(few)}"
+    if kind in ("non-finite", "not-a-number"):
+        polygon = copy.deepcopy(SQUARE)
+        polygon[i][j] = draw(st.sampled_from([float("nan"), float("inf"), -float("inf")]) if kind == "non-finite"
+                             else NOT_A_NUMBER)
+        word = "finite" if kind == "non-finite" else "a number"
+        return fenced(polygon), f"geofence.polygon_m[{i}][{j}]: must be {word}"
+    if kind == "arity":
+        polygon = copy.deepcopy(SQUARE)
+        polygon[i] = polygon[i] + [0.0] * draw(st.integers(1, 2))
+        return fenced(polygon), f"geofence.polygon_m[{i}]: must have 2 items"
+    if kind == "repeat":
+        polygon = copy.deepcopy(SQUARE)
+        polygon.insert(i + 1, list(polygon[i]))
+        return fenced(polygon), f"geofence.polygon_m[{i + 1}]: repeats geofence.polygon_m[{i}]"
+    if kind == "crossing":                      # a bow-tie: two neighbouring vertices swapped
+        polygon = copy.deepcopy(SQUARE)
+        polygon[i], polygon[(i + 1) % 4] = polygon[(i + 1) % 4], polygon[i]
+        return fenced(polygon), "geofence.polygon_m: not a simple polygon"
+    if kind == "margin":
+        return fenced(margin_m=draw(st.floats(-1e6, 0.0))), "geofence.margin_m: must be > 0"
+    if kind in ("target-outside", "start-outside"):  # a small square round the one, away from the other
+        key = "start" if kind == "target-outside" else "target"
+        cx, cy = VALID[key]["center_m" if key == "start" else "position_m"]
+        r = draw(st.floats(5.0, 200.0))
+        box = [[cx - r, cy - r], [cx + r, cy - r], [cx + r, cy + r], [cx - r, cy + r]]
+        other = "target.position_m" if kind == "target-outside" else "start.center_m"
+        return fenced(box), f"{other}: outside geofence.polygon_m"
+    if kind == "positions-outside":
+        doc = fenced()
+        doc["start"]["positions_m"] = [[100.0 + 40.0 * k, 100.0] for k in range(7)]
+        doc["start"]["positions_m"][i] = [draw(st.floats(1001.0, 1e4)), 100.0]
+        return doc, f"start.positions_m[{i}]: outside geofence.polygon_m"
+    key = draw(st.text("abcdefghij_", min_size=1, max_size=8).filter(lambda k: k not in ("polygon_m", "margin_m")))
+    return fenced(**{key: 1}), f"geofence.{key}: unknown key"
+
+
+@fuzz
+@given(case=malformed_geofence())
+def test_malformed_geofence_is_named(tmp_path, capsys, case):
+    doc, message = case
+    assert run_check(tmp_path, doc) == 2
+    assert message in capsys.readouterr().err
