@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import guidance, tracking
+from . import geofence, guidance, tracking
 from .awareness import NONE
 from .control import Scheme
 from .guidance import Obstacles
@@ -77,7 +77,7 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=No
         remap[idx] = np.arange(len(idx))
         topo = remap[np.asarray(topology)[idx]]
         topo[0] = NONE                            # failover: the first fresh vehicle in the graph's order leads
-    sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo)
+    sp = geofence.apply(s.fence, sub, guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo))
     u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
                                  k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi

@@ -5,7 +5,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
-from . import neighbourhood
+from . import geofence, neighbourhood
 
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 
@@ -114,8 +114,10 @@ def subswarms(position_m, link_m: float) -> int:
 
 
 def summary(flight, s, scheme, seed: int) -> dict:
-    """metrics.json of a flight: the paper's indices over the whole flight and the claim measures."""
+    """metrics.json of a flight: the paper's indices over the whole flight and the claim measures; with a
+    keep-in fence, also its clearance (m, the smallest signed distance inside the polygon, negative outside)."""
     p = s.parameters
+    fence = s.fence
     pos = flight.position_m
     d_min_t, d_max_t = pair_extremes(pos)
     density = packing_density(pos, p.d_desired_m)
@@ -141,6 +143,8 @@ def summary(flight, s, scheme, seed: int) -> dict:
         "d_desired_m": p.d_desired_m, "d_safety_m": p.d_safety_m,
         "packing_density": {"min": num(density.min()), "mean": num(density.mean()), "max": num(density.max())},
         "min_obstacle_clearance_m": num(clear.min()),
+        **({} if fence is None else
+           {"min_fence_clearance_m": num(geofence.signed_distance_m(pos, fence.polygon_m).min())}),
         "arrived": bool(flight.arrived), "t_arrival_s": num(flight.t_arrival_s),
         "duration_s": num(flight.t_s[-1]),
         "mean_abs_turn_rate_deg_s": num(np.degrees(np.abs(flight.turn_rate_rad_s).mean())),

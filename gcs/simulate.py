@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import guidance, model, scenario, tracking
+from . import geofence, guidance, model, scenario, tracking
 from .control import Scheme
 from .scenario import Scenario
 
@@ -43,7 +43,7 @@ def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
         given = scenario.topology_indices(s, n)
         topology = (guidance.fixed_topology(state.position_m, p.topology_two_neighbours) if given is None
                     else np.broadcast_to(given, (b, n, 2)))
-    obstacles = s.obstacle_arrays
+    obstacles, fence = s.obstacle_arrays, s.fence
     steps = int(round(s.arrival.time_limit_s / dt)) + 1
     rec = {k: np.empty((steps, b) + shape, dtype)
            for k, shape, dtype in (("position", (n, 2), float), ("heading", (n,), float), ("speed", (n,), float),
@@ -56,7 +56,7 @@ def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
     for k in range(steps):
         tgt = np.broadcast_to(target[k], (b, 2))
         now = (np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= s.arrival.radius_m) & ~arrived
-        sp = guidance.step(state, tgt, obstacles, p, scheme, topology)
+        sp = geofence.apply(fence, state, guidance.step(state, tgt, obstacles, p, scheme, topology))
         u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, sp.heading_rad, sp.speed_m_s,
                                        k_psi=p.k_psi_1_s, k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
         for key, value in (("position", state.position_m), ("heading", state.heading_rad),

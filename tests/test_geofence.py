@@ -1,12 +1,17 @@
-"""Keep-in geofence (gcs/geofence.py): the rule on single vehicles, corners, batches, any finite input."""
+"""Keep-in geofence (gcs/geofence.py): the rule on single vehicles, corners, batches, any finite input; then the
+bundled configs/geofence.yaml flown offline with each scheme, with and without the fence."""
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from gcs import geofence
+from conftest import CONFIGS
+from gcs import geofence, metrics, scenario, simulate
 from gcs.angles import wrap_pi
+from gcs.control import Scheme
 
 SQUARE = geofence.Fence(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]), 20.0)
 EAST, NORTH, WEST, SOUTH = 0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi
@@ -139,3 +144,28 @@ def test_inside_the_band_no_setpoint_closes_on_the_nearest_edge(x, y, setpoint, 
     k = np.argmin(distance)
     if distance[k] < SQUARE.margin_m:
         assert angle_between(psi, inward[k]) <= 0.5 * np.pi + 1e-9
+
+
+# --- configs/geofence.yaml, offline ---
+GEOFENCE = CONFIGS / "geofence.yaml"
+
+
+@pytest.mark.parametrize("scheme", list(Scheme), ids=lambda s: s.value)
+def test_swarm_converging_on_a_target_by_the_fence_stays_inside_it(scheme):
+    """7 vehicles, seed 0: arrives, apart, clear of obstacles, never outside the fence; and the same scenario with
+    its fence removed does cross the fence line, so the fence is what kept them in."""
+    s = scenario.load(GEOFENCE)
+    polygon = s.fence.polygon_m
+    flight = simulate.fly(s, scheme, 7, 0)
+    d_min, _ = metrics.pair_extremes(flight.position_m)
+    summary = metrics.summary(flight, s, scheme, 0)
+    assert flight.arrived
+    assert np.nanmin(d_min) > s.parameters.d_safety_m
+    assert metrics.obstacle_clearance(flight.position_m, *s.obstacle_arrays).min() > 0.0
+    assert geofence.inside(flight.position_m, polygon).all()
+    assert summary["min_fence_clearance_m"] == pytest.approx(
+        geofence.signed_distance_m(flight.position_m, polygon).min(), abs=1e-6)
+    assert summary["min_fence_clearance_m"] > 0.0
+
+    unfenced = simulate.fly(dataclasses.replace(s, geofence=None), scheme, 7, 0)
+    assert not geofence.inside(unfenced.position_m, polygon).all()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import SCENARIOS
+from conftest import CONFIGS, SCENARIOS
 from gcs import cli, scenario
 from gcs.config import ConfigError
 
@@ -92,3 +92,12 @@ def test_explicit_topology_is_checked(tmp_path):
 def test_resolved_scenario_round_trips():
     s = scenario.load(SCENARIOS[1])
     assert scenario.from_dict(yaml.safe_load(yaml.safe_dump(scenario.to_dict(s)))) == s
+
+
+def test_geofence_scenario_loads_with_the_default_margin_and_round_trips():
+    s = scenario.load(CONFIGS / "geofence.yaml")
+    p = s.parameters
+    assert s.geofence.margin_m is None
+    assert s.fence.margin_m == pytest.approx(2 * p.speed_max_m_s / p.turn_rate_max_rad_s)   # 22.9 m
+    assert scenario.from_dict(yaml.safe_load(yaml.safe_dump(scenario.to_dict(s)))) == s
+    assert "geofence" not in scenario.to_dict(scenario.load(SCENARIOS[0]))   # run files as before fences
