@@ -52,9 +52,9 @@ class Processes:
                 p.stdout.close()
 
 
-def start_sim(procs, flavour, link_args, speedup, truth, vehicles=7, seed=0, extra=()):
+def start_sim(procs, flavour, link_args, speedup, truth, vehicles=7, seed=0, extra=(), config=SCENARIO1):
     """Start vehicle_sim; return (process, its READY line's links) after at most 30 s."""
-    p = procs.start("vehicle_sim", ["vehicle_sim", "--config", SCENARIO1, "--vehicles", vehicles, "--seed", seed,
+    p = procs.start("vehicle_sim", ["vehicle_sim", "--config", config, "--vehicles", vehicles, "--seed", seed,
                                     "--flavour", flavour, *link_args, "--speedup", speedup, "--log", truth, *extra],
                     stdout=subprocess.PIPE)
     ready, _, _ = select.select([p.stdout], [], [], 30)
@@ -64,11 +64,11 @@ def start_sim(procs, flavour, link_args, speedup, truth, vehicles=7, seed=0, ext
     return p, line["links"]
 
 
-def start_bridge(procs, connects, scheme, speedup, log_dir, vehicles=7, extra=()):
+def start_bridge(procs, connects, scheme, speedup, log_dir, vehicles=7, extra=(), config=SCENARIO1):
     args = ["gcs"]
     for c in connects:
         args += ["--connect", c]
-    args += ["--config", SCENARIO1, "--scheme", scheme, "--vehicles", vehicles, "--log", log_dir,
+    args += ["--config", config, "--scheme", scheme, "--vehicles", vehicles, "--log", log_dir,
              "--time-scale", speedup, "--plain", *extra]
     return procs.start("gcs_swarm", args)
 
@@ -221,20 +221,21 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
-                arrival_ids=None, during=None, timeout_s=150):
+                arrival_ids=None, during=None, timeout_s=150, config=SCENARIO1):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …), ``bridge_extra`` to gcs-swarm;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
-    restarted one). Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
+    restarted one); ``config`` the scenario file both processes read. Judged over the whole flight from
+    truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
     sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
-                       vehicles=vehicles, seed=seed, extra=sim_extra)
+                       vehicles=vehicles, seed=seed, extra=sim_extra, config=config)
     url = f"udpout:127.0.0.1:{port}"
 
     def start(name="gcs_swarm", log_dir=run):
         return start_bridge(procs, [url], scheme, speedup, log_dir, vehicles=vehicles,
-                            extra=("--no-figure", "--seed", seed, *bridge_extra))
+                            extra=("--no-figure", "--seed", seed, *bridge_extra), config=config)
 
     bridge = start()
     if during is not None:
@@ -244,11 +245,11 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     modes = vehicle_modes(url, list(range(1, vehicles + 1)), timeout_s=5.0)
     sim.terminate()                              # flushes and closes truth.csv
     wait_exit(sim, 20)
-    s = scenario.load(SCENARIO1)
+    s = scenario.load(config)
     result = judge(truth, run, s, arrival_ids)
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
-                  d_safety=s.parameters.d_safety_m, scenario=s, run=run)
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth)
     return result
 
 
