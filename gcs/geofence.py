@@ -12,7 +12,9 @@ For every edge k whose distance d_k from the vehicle is below the margin M, the 
 of u_k, the direction from the edge's nearest point to the vehicle (inward): at the band's inner edge
 (d_k = M) any heading parallel to or away from the edge passes; at the edge itself only straight inward.
 A setpoint that passes every such cone is untouched (so a fence far away changes nothing); one that does not
-becomes the nearest heading that passes them all (an end of one of the cones). Why a cone that narrows with
+becomes the nearest heading that passes them all (an end of one of the cones; nearest to the vehicle's own
+heading while that points out of the cones, so that the short turn to it never sweeps through the outward
+direction). Why a cone that narrows with
 depth, not just "no component toward the edge": a vehicle turning at ψ̇_max from a setpoint straight at the
 edge still closes in by up to a turn radius V/ψ̇_max while it turns; the narrowing cone turns it further away
 the deeper it gets, so it settles back at the margin instead of at whatever depth the turn ended.
@@ -61,6 +63,7 @@ def counter_clockwise(polygon_m) -> np.ndarray:
 
 
 def _cross(a, b):
+    """z of the cross product of 2-D vectors (..., 2) → (...), m² for vectors in m."""
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
@@ -79,7 +82,8 @@ def crossing_edges(polygon_m):
     o4 = _cross(d[j], b[i] - a[j])
     proper = (o1 * o2 < 0) & (o3 * o4 < 0)
 
-    def on(p, s0, s1, o):               # p collinear with segment s0 s1 and within its box
+    def on(p, s0, s1, o):
+        """Whether point p lies on segment s0 s1 (o: their cross product, 0 when collinear) → bool (K,)."""
         return (o == 0) & (np.minimum(s0, s1) <= p).all(-1) & (p <= np.maximum(s0, s1)).all(-1)
 
     touch = on(a[j], a[i], b[i], o1) | on(b[j], a[i], b[i], o2) | on(a[i], a[j], b[j], o3) | on(b[i], a[j], b[j], o4)
@@ -91,8 +95,9 @@ def crossing_edges(polygon_m):
 
 
 def _edges(position_m, polygon_m):
-    """Per edge: distance (..., N, V) m from each vehicle to the edge's nearest point, and the unit direction
-    (..., N, V, 2) from that point to the vehicle (the edge's inward normal where the vehicle is on it)."""
+    """Per edge of a counter-clockwise polygon (V, 2) m: distance (..., N, V) m from each vehicle (..., N, 2) m to
+    the edge's nearest point, and the unit direction (..., N, V, 2) from that point to the vehicle (the edge's
+    inward normal where the vehicle is on it)."""
     a = polygon_m
     d = np.concatenate((a[1:], a[:1])) - a                                   # (V, 2)
     rel = position_m[..., None, :] - a                                       # (..., N, V, 2)
@@ -106,7 +111,8 @@ def _edges(position_m, polygon_m):
 
 
 def inside(position_m, polygon_m):
-    """Whether each point (..., 2) lies inside the polygon (V, 2) (even-odd rule) → bool (...)."""
+    """Whether each point (..., 2) m lies inside the polygon (V, 2) m (even-odd rule) → bool (...)."""
+    position_m = np.asarray(position_m, dtype=float)
     a = np.asarray(polygon_m, dtype=float)
     b = np.concatenate((a[1:], a[:1]))
     x, y = position_m[..., None, 0], position_m[..., None, 1]
@@ -128,8 +134,9 @@ def signed_distance_m(position_m, polygon_m):
 def keep_in(position_m, heading_rad, psi_setpoint, fence: Fence):
     """The heading setpoints (..., N) rad, [0, 2π), with the fence rule of the module docstring applied.
 
-    position_m (..., N, 2) m; heading_rad (..., N) the current ψ (it picks the side to turn to when a setpoint
-    points straight out of a cone); psi_setpoint (..., N) ψ^TTA from the guidance.
+    position_m (..., N, 2) m; heading_rad (..., N) rad, the current ψ (which cone end to turn to while it
+    points out of the cones, and the side when a setpoint points straight out); psi_setpoint (..., N) rad, ψ^TTA
+    from the guidance; fence: counter-clockwise polygon and margin (``Scenario.fence``).
     """
     polygon, margin = fence.polygon_m, fence.margin_m
     distance, direction = _edges(position_m, polygon)                        # (..., N, V), (..., N, V, 2)
