@@ -1,10 +1,9 @@
 """One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
 
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
-obstacles covering where they may be (``ghosts``: anywhere on their last velocity's path from the last known
-position, up to a horizon after which an autopilot's own guided timeout has stopped it). When a stale
-vehicle is heard again it rejoins. The
-fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
+obstacles covering where they may be (``ghosts``: a chain of circles along their last velocity's path from
+the last known position, up to a horizon after which an autopilot's own guided timeout has stopped it).
+When a stale vehicle is heard again it rejoins. The fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
 the fresh vehicles, a stale neighbour leaving its slot empty; its leader is always the first fresh vehicle in
 the graph's order (vehicle 1 while it is heard; if it falls silent, vehicle 2 takes over — its own slots are
 dropped, the others' slots that named vehicle 1 stay empty — and vehicle 1 resumes when it is heard again).
@@ -42,28 +41,34 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m):
         if given is None else given
 
 
-class Ghosts(NamedTuple):
-    """Where each stale vehicle may be: a circle per vehicle (rows of fresh vehicles are unused)."""
+GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
 
-    center_m: np.ndarray       # (N, 2)
-    radius_m: np.ndarray       # (N,)
+
+class Ghosts(NamedTuple):
+    """Where each stale vehicle may be: a chain of circles per vehicle (rows of fresh vehicles are unused)."""
+
+    center_m: np.ndarray       # (N, C, 2)
+    radius_m: np.ndarray       # (N, C)
 
 
 def ghosts(state: State, age_s, vehicle_radius_m: float, horizon_s: float) -> Ghosts:
-    """The circle around every place a silent vehicle may have reached, from its last known state.
+    """Circles covering every place a silent vehicle may have reached, from its last known state.
 
     Until its guided timeout stops it, a silent vehicle flies its last command; it may also have stopped at
-    any moment since. So it is somewhere on the segment from its last position P along its last velocity V
-    for min(age, horizon) s, plus R̄: the circle centred at the segment's middle, radius
-    R̄ + |V|·min(age, horizon)/2. It grows with time, and it moves with the vehicle's last motion, so a
-    neighbour that flew beside it is not swallowed by it (a circle centred at P of radius R̄ + |V|·age
-    would be, and would chase it away from its own obstacles). Non-finite ages (never heard) count as
-    the horizon; an unknown velocity as standing still.
+    any moment since. So it is somewhere on the segment of length L = |V|·min(age, horizon) from its last
+    position P along its last velocity V, and its body within R̄ of that: GHOST_CIRCLES circles centred
+    evenly along the segment (at the middles of its equal parts), each of radius R̄ + L/(2·GHOST_CIRCLES),
+    cover it. They grow with time, move with the vehicle's last motion and stay narrow across it, so a
+    neighbour flying beside it is neither swallowed nor squeezed against an obstacle (one circle centred at
+    P of radius R̄ + |V|·age swallowed neighbours, which then fled it into a real obstacle). Non-finite ages
+    (never heard) count as the horizon; an unknown velocity as standing still.
     """
     age = np.where(np.isfinite(age_s), np.asarray(age_s, dtype=float), horizon_s)
-    half = 0.5 * np.clip(age, 0.0, horizon_s)
-    v = np.nan_to_num(guidance.velocity(state))
-    return Ghosts(state.position_m + v * half[:, None], vehicle_radius_m + np.linalg.norm(v, axis=-1) * half)
+    flown = np.clip(age, 0.0, horizon_s)[:, None, None] * np.nan_to_num(guidance.velocity(state))[:, None, :]
+    middles = (np.arange(GHOST_CIRCLES) + 0.5) / GHOST_CIRCLES                     # (C,)
+    centre = state.position_m[:, None, :] + flown * middles[:, None]
+    part = np.linalg.norm(flown[:, 0, :], axis=-1) / GHOST_CIRCLES                  # (N,)
+    return Ghosts(centre, np.repeat((vehicle_radius_m + part / 2)[:, None], GHOST_CIRCLES, axis=1))
 
 
 def predict(state: State, lead_s) -> State:
@@ -76,15 +81,15 @@ def predict(state: State, lead_s) -> State:
 def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None, ghost: Ghosts | None = None) -> Tick:
     """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,).
 
-    ghost: the circle each stale vehicle is avoided as (its last position and R̄ when not given)."""
+    ghost: the circles each stale vehicle is avoided as (its last position and R̄ when not given)."""
     p = s.parameters
     fresh = np.asarray(fresh, dtype=bool)
     n = len(fresh)
     idx = np.flatnonzero(fresh)
     base = s.obstacle_arrays
     if ghost is None:
-        ghost = Ghosts(state.position_m, np.full(n, p.vehicle_radius_m))
-    centre, radius = ghost.center_m[~fresh], ghost.radius_m[~fresh]
+        ghost = Ghosts(state.position_m[:, None, :], np.full((n, 1), p.vehicle_radius_m))
+    centre, radius = ghost.center_m[~fresh].reshape(-1, 2), ghost.radius_m[~fresh].ravel()
     keep = np.isfinite(centre).all(axis=-1) & np.isfinite(radius)     # never heard: no position to avoid
     obstacles = Obstacles(np.vstack((base.center_m, centre[keep])), np.concatenate((base.radius_m, radius[keep])))
     heading, speed = np.full(n, np.nan), np.full(n, np.nan)

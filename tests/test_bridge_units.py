@@ -66,17 +66,20 @@ def test_formation_tick_skips_stale_vehicles_and_avoids_them_where_last_seen():
 def test_ghost_covers_the_silent_vehicles_path_and_stops_growing_at_the_horizon():
     state = State(np.array([[0.0, 0.0], [100.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 0.0]))
     g = formation.ghosts(state, np.array([2.0, np.inf]), vehicle_radius_m=15.0, horizon_s=5.0)
-    np.testing.assert_allclose(g.center_m, [[10.0, 0.0], [100.0, 0.0]], atol=1e-9)
-    np.testing.assert_allclose(g.radius_m, [25.0, 15.0])            # R̄ + |V|·age/2; standing still: R̄
-    for flown_s in (0.0, 1.0, 2.0):                                   # stopped at once … flew the whole time
-        assert np.linalg.norm(np.array([10.0 * flown_s, 0.0]) - g.center_m[0]) + 15.0 <= g.radius_m[0] + 1e-9
+    np.testing.assert_allclose(g.center_m[0], [[2.5, 0.0], [7.5, 0.0], [12.5, 0.0], [17.5, 0.0]], atol=1e-9)
+    np.testing.assert_allclose(g.radius_m[0], 15.0 + 2.5)          # R̄ + L/(2·4), L = 20 m flown in 2 s
+    np.testing.assert_allclose(g.center_m[1], [[100.0, 0.0]] * 4, atol=1e-9)
+    np.testing.assert_allclose(g.radius_m[1], 15.0)                 # standing still: R̄
+    for flown_m in np.linspace(0.0, 20.0, 41):                     # stopped at once … flew the whole time
+        body = np.linalg.norm(np.array([flown_m, 0.0]) - g.center_m[0], axis=-1) + 15.0
+        assert body.min() <= g.radius_m[0, 0] + 1e-9                 # its whole body inside one circle
     late = formation.ghosts(state, np.array([60.0, 60.0]), vehicle_radius_m=15.0, horizon_s=5.0)
-    np.testing.assert_allclose(late.center_m[0], [25.0, 0.0], atol=1e-9)
-    assert late.radius_m[0] == pytest.approx(40.0)
-    # a neighbour that flew beside it, 25 m abeam at the same velocity, stays outside its circle (a circle
-    # at the last position of radius R̄ + |V|·age, 35 m, would have swallowed it: 32 m)
+    np.testing.assert_allclose(late.center_m[0, -1], [43.75, 0.0], atol=1e-9)
+    assert late.radius_m[0, 0] == pytest.approx(15.0 + 6.25)
+    # a neighbour that flew beside it, 25 m abeam at the same velocity, stays outside (one circle at the last
+    # position of radius R̄ + |V|·age, 35 m, would have swallowed it: 32 m)
     beside = np.array([10.0 * 2.0, 25.0])
-    assert np.linalg.norm(beside - g.center_m[0]) > g.radius_m[0]
+    assert (np.linalg.norm(beside - g.center_m[0], axis=-1) > g.radius_m[0]).all()
 
 
 def test_formation_fixed_topology_remaps_around_a_stale_neighbour():
