@@ -107,12 +107,12 @@ def neighbours_used(scheme: Scheme, position_m, to_target_m, near: neighbourhood
 
     nb = nearest_two(near, to_target_m)
     if not near.complete:
-        short = np.nonzero((nb == awareness.NONE).any(axis=-1))[0]
-        if short.size:
-            offset = position_m[None, :, :] - position_m[short, None, :]
+        short = np.nonzero((nb == awareness.NONE).any(axis=-1))         # (run..., vehicle) of each short row
+        if short[-1].size:
+            offset = position_m[short[:-1]] - position_m[short][:, None, :]
             distance = norm(offset)
-            distance[np.arange(short.size), short] = np.inf
-            index = np.broadcast_to(np.arange(position_m.shape[0]), distance.shape)
+            distance[np.arange(short[-1].size), short[-1]] = np.inf
+            index = np.broadcast_to(np.arange(position_m.shape[-2]), distance.shape)
             nb = nb.copy()
             nb[short] = nearest_two(neighbourhood.Neighbours(index, offset, distance, True), to_target_m[short])
     return nb
