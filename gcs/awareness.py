@@ -28,11 +28,13 @@ def gather(values, index):
     """Per-vehicle values (..., N, *rest) picked by vehicle index (..., N, K) → (..., N, K, *rest);
     NONE slots give vehicle 0's value."""
     lead = index.shape[:-2]
+    n = values.shape[len(lead)]
     rest = values.shape[len(lead) + 1:]
-    flat = values.reshape((-1, values.shape[len(lead)]) + rest)
-    rows = np.arange(flat.shape[0])[:, None]
-    picked = flat[rows, np.maximum(index, 0).reshape(flat.shape[0], -1)]
-    return picked.reshape(index.shape + rest)
+    flat = values.reshape((-1,) + rest)                                  # (runs × N, *rest)
+    picked = np.maximum(index, 0).reshape(-1, index.shape[-2] * index.shape[-1])
+    if picked.shape[0] > 1:
+        picked = picked + np.arange(0, picked.shape[0] * n, n)[:, None]  # run r starts at r·N
+    return np.take(flat, picked, axis=0).reshape(index.shape + rest)
 
 
 def two_nearest(distance_m, allowed):
