@@ -105,7 +105,7 @@ def neighbours_used(scheme: Scheme, position_m, to_target_m, near: neighbourhood
         return np.where(slots == awareness.NONE, awareness.NONE,
                         awareness.take(candidates.index, np.maximum(slots, 0)))
 
-    nb = nearest_two(near, to_target_m)
+    nb = nearest_two(neighbourhood.nearest_few(near), to_target_m)
     if not near.complete:
         short = np.nonzero((nb == awareness.NONE).any(axis=-1))         # (run..., vehicle) of each short row
         if short[-1].size:

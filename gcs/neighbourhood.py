@@ -47,14 +47,36 @@ def find(position_m, radius_m: float, k: int = NEAREST_K) -> Neighbours:
         return _stacked([find(p, radius_m, k) for p in position_m.reshape((-1,) + position_m.shape[-2:])],
                         position_m.shape[:-1])
     p = np.ascontiguousarray(position_m, dtype=float)
-    index = _candidates(cKDTree(p, balanced_tree=False, compact_nodes=False), p, radius_m, min(k, n - 1))
+    k = min(k, n - 1)
+    index = _candidates(cKDTree(p, balanced_tree=False, compact_nodes=False), p, radius_m, k)
+    pc, every = p.view(complex)[:, 0], np.arange(n)   # x + iy: one gather per candidate, same subtraction
+    if index.shape[1] == k + 1:
+        offset, distance = _measure(pc, index, every)
+    else:                                      # only the widened rows pay for their extra columns
+        offset, distance = np.zeros(index.shape + (2,)), np.full(index.shape, np.inf)
+        offset[:, :k + 1], distance[:, :k + 1] = _measure(pc, index[:, :k + 1], every)
+        wide = np.nonzero(index[:, k + 1] != NONE)[0]
+        offset[wide, k + 1:], distance[wide, k + 1:] = _measure(pc, index[wide, k + 1:], wide)
+    return Neighbours(index, offset, distance, index.shape[1] == n and not (index == NONE).any())
+
+
+def nearest_few(near: Neighbours, k: int = NEAREST_K) -> Neighbours:
+    """The first k + 1 candidates of each row. From the tree every row is its vehicles by distance
+    (NONE after its end), so these are its nearest and a widened row stays out of the SAA's way;
+    all pairs come back whole."""
+    if near.complete or near.index.shape[-1] <= k + 1:
+        return near
+    return Neighbours(near.index[..., :k + 1], near.offset_m[..., :k + 1, :], near.distance_m[..., :k + 1], False)
+
+
+def _measure(pc, index, rows):
+    """Offsets P_j − P_i (.., 2) and distances of candidates index (R, W) of rows (R,); pc = x + iy."""
     padded = index == NONE
-    pc = p.view(complex)[:, 0]                     # x + iy: one gather per candidate, same subtraction
-    offset = (np.take(pc, np.where(padded, np.arange(n)[:, None], index)) - pc[:, None]).view(float)
-    offset = offset.reshape(index.shape + (2,))
+    offset = np.take(pc, np.where(padded, rows[:, None], index)) - pc[rows, None]
+    offset = offset.view(float).reshape(index.shape + (2,))
     distance = np.hypot(offset[..., 0], offset[..., 1])
-    distance[padded | (index == np.arange(n)[:, None])] = np.inf
-    return Neighbours(index, offset, distance, index.shape[1] == n and not padded.any())
+    distance[padded | (index == rows[:, None])] = np.inf
+    return offset, distance
 
 
 def _candidates(tree, p, radius_m: float, k: int) -> np.ndarray:
@@ -89,6 +111,8 @@ def _stacked(runs: list[Neighbours], shape) -> Neighbours:
     width = max(r.index.shape[-1] for r in runs)
 
     def pad(a, fill):
+        if a.shape[1] == width:
+            return a
         return np.pad(a, [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=fill)
 
     index = np.stack([pad(r.index, NONE) for r in runs]).reshape(shape + (width,))
