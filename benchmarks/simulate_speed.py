@@ -57,8 +57,10 @@ def metrics_only(args) -> None:
         t1 = time.perf_counter()
         m = metrics.summary(flight, s, scheme, args.seed)
         t2 = time.perf_counter()
+        speed = flight.t_s[-1] / (t1 - t0)
         print(f"{scheme.value}: flight {flight.t_s[-1]:.1f} s simulated in {t1 - t0:.1f} s "
-              f"({flight.t_s[-1] / (t1 - t0):.0f}x real time), metrics {t2 - t1:.1f} s; arrived {m['arrived']}, "
+              f"({speed:.{1 if speed < 10 else 0}f}x real time, {len(flight.t_s)} steps, "
+              f"{(t1 - t0) / len(flight.t_s) * 1e3:.1f} ms a step), metrics {t2 - t1:.1f} s; arrived {m['arrived']}, "
               f"d_min {m['d_min']:.1f} m, obstacle clearance {m['min_obstacle_clearance_m']:.1f} m")
 
 
