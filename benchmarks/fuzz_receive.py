@@ -1,6 +1,7 @@
 """The long fuzz run of both receive paths (tests/test_fuzz_receive.py's properties, more frames).
 
-    PYTHONPATH=. python benchmarks/fuzz_receive.py --frames 500000     # per path: 1,000,000 in all
+    PYTHONPATH=. python benchmarks/fuzz_receive.py --frames 1000000             # per receive path
+    PYTHONPATH=. python benchmarks/fuzz_receive.py --frames 1000000 --only vehicle_sim
 """
 import argparse
 import json
@@ -16,9 +17,12 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--frames", type=int, default=500_000, help="per receive path")
     p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--only", choices=("bridge", "vehicle_sim"), help="one receive path (default both)")
     a = p.parse_args()
     out = {}
     for name, run in (("bridge", run_bridge_fuzz), ("vehicle_sim", run_sim_fuzz)):
+        if a.only not in (None, name):
+            continue
         t = time.perf_counter()
         out[name] = {**run(a.frames, a.seed), "seconds": round(time.perf_counter() - t, 1)}
         print(name, out[name], flush=True)

@@ -44,17 +44,20 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
     ignore = vehicle_clear > d_safety_m
     if velocity_m_s is not None:
         closing = awareness.gather(velocity_m_s, near.index) - velocity_m_s[..., :, None, :]
-        ignore |= (near.offset_m * closing).sum(axis=-1) >= 0.0         # d|P_j − P_i|/dt ≥ 0
+        offset = near.offset_m
+        ignore |= offset[..., 0] * closing[..., 0] + offset[..., 1] * closing[..., 1] >= 0.0   # d|P_j − P_i|/dt ≥ 0
     vehicle_clear = np.where(ignore, np.inf, vehicle_clear)
 
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + K)
     nearest = np.argmin(clear, axis=-1)
     clearance = awareness.take(clear, nearest[..., None])[..., 0]
-    is_vehicle = nearest >= obstacle_center_m.shape[0]
-    centres = np.concatenate((np.broadcast_to(obstacle_center_m, obstacle_offset.shape),
-                              position_m[..., :, None, :] + near.offset_m), axis=-2)     # (..., N, M + K, 2)
-    flat = centres.reshape((-1,) + centres.shape[-2:])
-    center = flat[np.arange(flat.shape[0]), nearest.ravel()].reshape(position_m.shape)
+    m = obstacle_center_m.shape[0]
+    is_vehicle = nearest >= m
+    slot = np.maximum(nearest - m, 0)[..., None]
+    center = position_m + np.stack((awareness.take(near.offset_m[..., 0], slot)[..., 0],
+                                    awareness.take(near.offset_m[..., 1], slot)[..., 0]), axis=-1)
+    if m:
+        center = np.where(is_vehicle[..., None], center, obstacle_center_m[np.minimum(nearest, m - 1)])
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle)
 
 
