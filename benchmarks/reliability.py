@@ -25,29 +25,35 @@ def main():
     env = {**os.environ, "RELIABILITY_RECORD": str(record), "PYTHONPATH": str(ROOT)}
     failed = defaultdict(int)
     for _ in range(a.runs):
-        out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS], cwd=ROOT,
-                             env=env, capture_output=True, text=True).stdout
+        out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rfx", "-p", "no:cacheprovider", *TESTS],
+                             cwd=ROOT, env=env, capture_output=True, text=True).stdout
         for line in out.splitlines():
-            if line.startswith("FAILED "):
+            if line.startswith(("FAILED ", "XFAIL ")):
                 failed[line.split()[1].split("::")[-1]] += 1
+    def own(rs):                            # obstacle entries of silent vehicles, flying their last command
+        cs = [r["clearance_unreachable"] for r in rs if r.get("clearance_unreachable") is not None]
+        return f"{sum(c <= 0 for c in cs)} ({min(cs):.1f})" if cs else "–"
+
     rows = defaultdict(list)
     for line in record.read_text().splitlines() if record.exists() else []:
         r = json.loads(line)
         rows[r["test"].split("::")[-1]].append(r)
     print("| fault or attack | runs | separation violations | obstacle entries | missions completed | "
-          "smallest separation (m) | NaN setpoints | setpoints outside limits | test failures |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "smallest separation (m) | smallest obstacle clearance (m) | NaN setpoints | setpoints outside limits | "
+          "test failures | a silent vehicle's own obstacle entries (smallest clearance, m) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, rs in rows.items():
         print(f"| `{name}` | {len(rs)} | {sum(r['d_min_whole'] <= r['d_safety'] for r in rs)} | "
               f"{sum(r['clearance'] <= 0 for r in rs)} | "
               f"{sum(r['code'] == 0 and r['t_arrival'] is not None for r in rs)} | "
-              f"{min(r['d_min_whole'] for r in rs):.1f} | {sum(r['nan_setpoints'] for r in rs)} | "
-              f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} |")
+              f"{min(r['d_min_whole'] for r in rs):.1f} | {min(r['clearance'] for r in rs):.1f} | "
+              f"{sum(r['nan_setpoints'] for r in rs)} | "
+              f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} | {own(rs)} |")
     if a.fuzz:
         f = json.loads(Path(a.fuzz).read_text().splitlines()[-1])
         for path, c in f.items():
-            print(f"| fuzz {path} receive path, {c['frames']:,} random/mutated frames | 1 | – | – | – | – | – | – | "
-                  "0 (no exception, no state change from a bad frame) |")
+            print(f"| fuzz {path} receive path, {c['frames']:,} random/mutated frames | 1 | – | – | – | – | – | – | – | "
+                  "0 (no exception, no state change from a bad frame) | – |")
 
 
 if __name__ == "__main__":

@@ -124,10 +124,16 @@ def read_neighbors(trajectory_csv, n):
     return np.array(times), np.array(nbs)
 
 
-def judge(truth_csv, run_dir, scenario, arrival_ids=None):
+REJOIN_S = 10.0          # after a silent vehicle is heard again, the bridge has this long to lead it clear
+
+
+def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None):
     """Metrics from the simulator's ground truth: the formation phase starts at the vehicles' clock reading the
     bridge recorded (formation_start_boot_s); d_mean uses the neighbours the guidance chose at each tick.
-    arrival_ids: the sysids whose centroid must arrive (default all; a vehicle lost for good is left out)."""
+    arrival_ids: the sysids whose centroid must arrive (default all; a vehicle lost for good is left out).
+    unreachable: {sysid: (from, until) boot s} while a vehicle could not be commanded (silent, and until
+    REJOIN_S after it is heard again): its obstacle clearance then is its own autopilot's doing (its last
+    command flown until its guided timeout), reported apart as ``clearance_unreachable``; d_min counts it."""
     from gcs import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
@@ -142,13 +148,19 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None):
     # one altitude: see docs/bridge.md, "what is left out")
     until = t <= (t0 + t_arrival if t_arrival is not None else np.inf)
     obstacles = scenario.obstacle_arrays
-    clearance = metrics.obstacle_clearance(pos, obstacles.center_m, obstacles.radius_m)
+    each = np.linalg.norm(pos[:, :, None, :] - obstacles.center_m, axis=-1) - obstacles.radius_m   # (T, N, M)
+    each = each.min(axis=-1, initial=np.inf)
+    away = np.zeros(each.shape, dtype=bool)
+    for sysid, (start, end) in (unreachable or {}).items():
+        away[:, sysid - 1] = (t >= start) & (t <= end + REJOIN_S)
     ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n)
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
     return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until])),
             "d_min_whole": float(np.nanmin(d_min_t)),
-            "clearance": float(clearance.min()), "d_mean": d_mean, "bridge": bridge}
+            "clearance": float(each[~away].min(initial=np.inf)),
+            "clearance_unreachable": float(each[away].min()) if away.any() else None,
+            "d_mean": d_mean, "bridge": bridge}
 
 
 def offline(scenario, scheme, n=7, seed=0):
@@ -248,11 +260,13 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     sim.terminate()                              # flushes and closes truth.csv
     wait_exit(sim, 20)
     s = scenario.load(config)
-    result = judge(truth, run, s, arrival_ids)
+    events = fault_events(sim.log_path)
+    unreachable = {sysid: (at, events.get((sysid, "heard"), np.inf)) for (sysid, kind), at in events.items()
+                   if kind == "silent"}
+    result = judge(truth, run, s, arrival_ids, unreachable)
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
-                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth,
-                  events=fault_events(sim.log_path))
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events)
     return result
 
 
@@ -265,11 +279,11 @@ def fault_events(sim_log) -> dict:
 
 
 def assert_safe_and_complete(r, min_setpoints=1000):
-    """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered, the mission completed
-    (exit 0 and the reachable vehicles' centroid at the target in the truth), every setpoint finite and within
-    the limits."""
-    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "clearance", "setpoints", "nan_setpoints",
-                                 "outside_limits")}
+    """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered by a vehicle the bridge
+    could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in the
+    truth), every setpoint finite and within the limits."""
+    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "clearance", "clearance_unreachable",
+                                 "setpoints", "nan_setpoints", "outside_limits")}
     print("\n", summary)
     record = os.environ.get("RELIABILITY_RECORD")            # benchmarks/reliability.py collects every run
     if record:

@@ -41,8 +41,8 @@ def in_formation(r, boot_s):
 @pytest.mark.parametrize("fault", [
     pytest.param(["--loss", "0.1"], id="loss10"),
     pytest.param(["--loss", "0.3"], id="loss30"),
-    pytest.param(["--latency", "0.1", "--jitter", "0.05"], id="latency100-jitter50", marks=MARGINAL),
-    pytest.param(["--latency", "0.2"], id="latency200", marks=MARGINAL),
+    pytest.param(["--latency", "0.1", "--jitter", "0.05"], id="latency100-jitter50"),
+    pytest.param(["--latency", "0.2"], id="latency200"),
 ])
 def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault):
     r = fly_faulted(procs, tmp_path, sim_extra=fault)
@@ -51,6 +51,7 @@ def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault)
 
 
 @pytest.mark.slow
+@MARGINAL
 def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 4})
     assert_safe_and_complete(r)

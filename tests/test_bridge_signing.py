@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from bridge_harness import MARGINAL, assert_safe_and_complete, fly_faulted
+from bridge_harness import assert_safe_and_complete, fly_faulted
 from gcs.mavlink import signing
 
 LOITER = 5
@@ -46,7 +46,6 @@ def attacker(url, key, stop, counts):
 
 
 @pytest.mark.slow
-@MARGINAL
 def test_keyed_vehicles_ignore_unsigned_forged_and_replayed_commands(procs, tmp_path):
     keyfile = tmp_path / "key"
     keyfile.write_text("swarm test passphrase\n")
