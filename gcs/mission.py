@@ -1,9 +1,19 @@
 """A live flight's lifecycle over MAVLink: preflight → launch (mode, arm, take-off) → formation loop → hold.
 
-One asyncio loop does everything: the links' readers feed telemetry and ACKs; one periodic pump (``rate``
-Hz of vehicle time) sends the GCS heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is
-a coroutine. Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero
-exit. Only the expected sysids are ever commanded.
+One asyncio loop does everything: the links' readers feed telemetry and ACKs; one pump sends the GCS
+heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a coroutine.
+
+The formation tick follows the telemetry (``rate`` Hz of vehicle time): it starts as soon as every vehicle in
+rhythm (a new position within the last ``RHYTHM_PERIODS`` periods) has delivered a new position since the
+previous tick, so a position does not wait up to a period for a free-running timer. With each vehicle at its
+own phase (real autopilots) it fires at the last one's arrival. Two bounds: ticks are at least ``FLOOR`` of a
+period apart (a burst split by the timer does not double-tick), and at most ``FALLBACK`` periods (a silent
+vehicle never stalls the loop; exactly one period would race the burst it waits for, whose arrival jitters;
+with no vehicle in rhythm the timer alone runs, at one period). A vehicle that falls silent is waited for at
+one or two ticks, then no more until it is heard again.
+
+Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. Only the
+expected sysids are ever commanded.
 """
 import asyncio
 import json
@@ -32,6 +42,8 @@ from .simulate import Flight
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
+FLOOR, FALLBACK = 0.5, 1.25       # the tick spacing's bounds, in periods
+RHYTHM_PERIODS = 2.0              # a vehicle heard within this many periods is waited for at the next tick
 
 
 class MissionError(RuntimeError):
@@ -107,6 +119,9 @@ class Mission:
         self.flight_task = None
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
+        self._awaited = set()                     # sysids whose new position the next tick still waits for
+        self._positions_in = asyncio.Event()      # set when the last of them arrives
+        self._positions_at = None                 # vehicle time it was set
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> None:
@@ -115,7 +130,14 @@ class Mission:
             if msg.get_srcSystem() in self.telemetry.expected:
                 self.commands.on_ack(msg)
             return
-        self.telemetry.handle(msg, self.clock.now())
+        now = self.clock.now()
+        v = self.telemetry.handle(msg, now)
+        if kind == "GLOBAL_POSITION_INT" and v is not None and v.position_at == now:    # a new position
+            if v.sysid in self._awaited:
+                self._awaited.remove(v.sysid)
+                if not self._awaited:
+                    self._positions_at = now
+                    self._positions_in.set()
         for watcher in list(self.watchers):
             condition, future = watcher
             if future.done():
@@ -146,7 +168,7 @@ class Mission:
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
         dt = 1.0 / self.o.rate_hz
-        next_tick, next_heartbeat = self.clock.now(), -math.inf
+        due, next_heartbeat = self.clock.now(), -math.inf
         vs = self.telemetry.vehicles
         while True:
             self.clock.pace([(s, vs[s].time_boot_s, vs[s].position_at) for s in self.sysids])
@@ -156,6 +178,8 @@ class Mission:
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
                 self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
+            on_telemetry = self._positions_in.is_set()
+            waiting = self._await_positions(now, RHYTHM_PERIODS * dt)
             self._latency = None
             started = time.perf_counter()
             try:
@@ -165,11 +189,30 @@ class Mission:
             except Exception:                     # never let one bad tick end the loop
                 log.exception("formation tick failed")
             if self.stats is not None and self._latency is not None:
-                self.stats.tick(self.clock.wall(now - next_tick), time.perf_counter() - started,
-                                self.clock.wall(self._latency))
+                self.stats.tick(self.clock.wall(now - due), time.perf_counter() - started,
+                                self.clock.wall(self._latency), on_telemetry)
             self.view.update(lambda: self._rows(now), self._title(now))
-            next_tick = max(next_tick + dt, now)
-            await self.clock.sleep_until(next_tick)
+            due = await self._next_tick(now, due, dt, waiting)
+
+    def _await_positions(self, now: float, rhythm_s: float) -> bool:
+        """The next tick waits for a new position from every vehicle heard within rhythm_s; whether any."""
+        vs = self.telemetry.vehicles
+        self._awaited = {s for s in self.sysids if vs[s].age_s(now) <= rhythm_s}
+        self._positions_in.clear()
+        return bool(self._awaited)
+
+    async def _next_tick(self, now: float, due: float, dt: float, waiting: bool) -> float:
+        """Wait for the next tick: the awaited positions in (not before FLOOR periods after this tick), or
+        FALLBACK periods after this one was due (one period with nothing to wait for); when it was due."""
+        floor = now + FLOOR * dt
+        fallback = max(due + (FALLBACK if waiting else 1.0) * dt, floor)
+        await self.clock.sleep_until(floor)
+        if not self._positions_in.is_set():
+            try:
+                await asyncio.wait_for(self._positions_in.wait(), self.clock.wall(fallback - self.clock.now()))
+            except asyncio.TimeoutError:
+                return fallback
+        return max(floor, min(self._positions_at, fallback))
 
     def _abort(self, reason: str) -> None:
         if self.flight_task and not self.flight_task.done():

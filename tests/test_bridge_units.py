@@ -4,6 +4,7 @@ real loopback socket, and the preflight timeout naming the missing sysids (a rea
 import argparse
 import asyncio
 import math
+import os
 import socket
 import subprocess
 import sys
@@ -301,3 +302,58 @@ def test_liveview_redraws_in_place_on_a_tty_and_prints_lines_otherwise():
     plain = io.StringIO()
     LiveView(plain, tty=False).update([row], "title")
     assert "\x1b" not in plain.getvalue() and "OFFBOARD" in plain.getvalue()
+
+
+class _QuietLinks:
+    """Links for a pump without a network: heartbeats and TIMESYNC requests go nowhere."""
+
+    conns = [None]
+    mav = mavlink.MAVLink(None, 254, 190)
+
+    def broadcast(self, msg):
+        pass
+
+
+def test_formation_tick_follows_the_telemetry_and_falls_back_to_the_timer():
+    """Vehicles 1, 2 report 40 ms into each period of the pump's own timer, vehicle 3 at 65 ms (its own
+    phase), then vehicle 3 falls silent: each tick starts at the last awaited arrival, not on a free-running
+    timer (which would leave every position waiting 35–60 ms), never closer than the floor, and the silent
+    vehicle stops no tick."""
+    from gcs.mission import Mission, Options
+    dt, sysids = 0.1, (1, 2, 3)
+    m = Mission(Options(connect=("none",), sysids=sysids, scenario=scenario.load(SCENARIO1), rate_hz=1 / dt),
+                stream=open(os.devnull, "w"))
+    frame = LocalFrame(-35.363261, 149.165230)
+    lat, lon = (int(round(x * 1e7)) for x in frame.latlon(0.0, 0.0))
+    ticks, arrivals = [], {s: [] for s in sysids}
+
+    async def run():
+        m.clock, m.links = Clock(1.0), _QuietLinks()
+        m.telemetry = Telemetry(sysids, frame)
+        m._tick = lambda now: ticks.append(now)
+        pump = asyncio.get_running_loop().create_task(m._pump())
+        t0 = m.clock.now()
+        for k in range(16):
+            for offset, senders in ((0.04, (1, 2)), (0.065, (3,) if k < 8 else ())):
+                await m.clock.sleep_until(t0 + k * dt + offset)
+                for s in senders:
+                    m._on_message(_from(mavlink.MAVLink_global_position_int_message(
+                        100 * k + 1, lat, lon, 614000, 30000, 0, 0, 0, 0), s), 0)
+                    arrivals[s].append(m.clock.now())
+        await m.clock.sleep(0.02)
+        pump.cancel()
+        return t0
+    t0 = asyncio.run(run())
+    ticks = np.array(ticks) - t0
+
+    def waits(s, t_from, t_to):            # how long each tick in [t_from, t_to) came after s's newest position
+        a = np.array(arrivals[s]) - t0
+        sel = ticks[(ticks >= t_from) & (ticks < t_to)]
+        return sel - a[np.searchsorted(a, sel, side="right") - 1]
+
+    heard = waits(3, 0.2, 0.8)                      # all three in rhythm: the tick follows vehicle 3, the last
+    assert len(heard) >= 5 and np.median(heard) < 0.2 * dt, heard
+    silent = waits(1, 1.2, 1.6)                     # vehicle 3 silent: resynchronised to vehicles 1 and 2
+    assert len(silent) >= 3 and np.median(silent) < 0.2 * dt, silent
+    assert np.diff(ticks).min() >= 0.45 * dt, np.diff(ticks)              # the floor: no double tick
+    assert np.count_nonzero((ticks > 0.8) & (ticks < 1.2)) >= 2, ticks    # the silence stalled nothing
