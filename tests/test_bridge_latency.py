@@ -1,0 +1,36 @@
+"""Telemetry-to-setpoint latency over loopback: vehicle_sim (5 copters at 5×) sends every position in one
+burst per period; the bridge's formation tick follows the burst (gcs.mission) instead of a timer of its own
+phase. Judged from the bridge's ``--stats``: most ticks are started by the telemetry (the structural property:
+a free-running timer starts none), and the median latency is well below half the period (a free-running
+timer leaves it anywhere in [0, period] at a phase that changes from run to run)."""
+import json
+import signal
+import time
+
+import pytest
+
+from bridge_harness import free_port, start_bridge, start_sim, wait_exit
+
+SPEEDUP, N = 5, 5
+
+
+@pytest.mark.slow
+def test_formation_tick_follows_the_telemetry_burst(procs, tmp_path):
+    port = free_port()
+    sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], SPEEDUP,
+                       tmp_path / "truth.csv", vehicles=N, extra=("--ready-after", "1"))
+    stats = tmp_path / "stats.json"
+    bridge = start_bridge(procs, [f"udpout:127.0.0.1:{port}"], "free-leader", SPEEDUP, tmp_path / "run", vehicles=N,
+                          extra=("--no-figure", "--stats", stats))
+    end = time.monotonic() + 60
+    while "formation phase" not in bridge.log_path.read_text():
+        assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
+        time.sleep(0.1)
+    time.sleep(3.0)                                            # 15 s of formation flight: ~150 ticks
+    bridge.send_signal(signal.SIGTERM)
+    wait_exit(bridge, 60)
+    s = json.loads(stats.read_text())
+    print("\n", {k: s.get(k) for k in ("ticks", "ticks_on_telemetry", "late_ticks", "latency_s")})
+    assert s["ticks"] >= 50, s
+    assert s.get("ticks_on_telemetry", 0) >= 0.5 * s["ticks"], s
+    assert s["latency_s"]["p50"] < 0.5 * s["period_s"], s     # measured ≈ 0.2 of the period (4 ms of 20)
