@@ -120,24 +120,20 @@ class Mission:
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self._awaited = set()                     # sysids whose new position the next tick still waits for
-        self._positions_in = asyncio.Event()      # set when the last of them arrives
-        self._positions_at = None                 # vehicle time it was set
+        self._positions_at = None                 # vehicle time the last of them arrived
+        self._positions_in = None                 # future the pump waits on: True when they are in, False: timer
 
     # --- incoming ---
-    def _on_message(self, msg, link_index) -> None:
+    def _on_message(self, msg, link_index) -> bool:
+        """Handle one message; True when the formation tick it completes is due now (the links then stop
+        reading, so that the tick starts before the rest of the socket's backlog is parsed)."""
         kind = msg.get_type()
         if kind == "COMMAND_ACK":
             if msg.get_srcSystem() in self.telemetry.expected:
                 self.commands.on_ack(msg)
-            return
+            return False
         now = self.clock.now()
         v = self.telemetry.handle(msg, now)
-        if kind == "GLOBAL_POSITION_INT" and v is not None and v.position_at == now:    # a new position
-            if v.sysid in self._awaited:
-                self._awaited.remove(v.sysid)
-                if not self._awaited:
-                    self._positions_at = now
-                    self._positions_in.set()
         for watcher in list(self.watchers):
             condition, future = watcher
             if future.done():
@@ -145,6 +141,14 @@ class Mission:
             elif condition():
                 future.set_result(True)
                 self.watchers.remove(watcher)
+        if kind == "GLOBAL_POSITION_INT" and v is not None and v.position_at == now and v.sysid in self._awaited:
+            self._awaited.remove(v.sysid)                                   # a new position, awaited
+            if not self._awaited:
+                self._positions_at = now
+                if self._positions_in is not None and not self._positions_in.done():
+                    self._positions_in.set_result(True)
+                    return True
+        return False
 
     async def when(self, condition, timeout_s: float, what: str) -> None:
         """Wait (vehicle time) until condition() holds, re-checked on every message; MissionError on timeout."""
@@ -178,7 +182,7 @@ class Mission:
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
                 self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
-            on_telemetry = self._positions_in.is_set()
+            on_telemetry = self._positions_at is not None
             waiting = self._await_positions(now, RHYTHM_PERIODS * dt)
             self._latency = None
             started = time.perf_counter()
@@ -198,20 +202,28 @@ class Mission:
         """The next tick waits for a new position from every vehicle heard within rhythm_s; whether any."""
         vs = self.telemetry.vehicles
         self._awaited = {s for s in self.sysids if vs[s].age_s(now) <= rhythm_s}
-        self._positions_in.clear()
+        self._positions_at = None
         return bool(self._awaited)
 
     async def _next_tick(self, now: float, due: float, dt: float, waiting: bool) -> float:
         """Wait for the next tick: the awaited positions in (not before FLOOR periods after this tick), or
-        FALLBACK periods after this one was due (one period with nothing to wait for); when it was due."""
+        FALLBACK periods after this one was due (one period with nothing to wait for); when it was due.
+        A plain future, resolved by the message handler or a timer: the pump runs in the loop's next
+        iteration (an Event's wait under wait_for would take several, each reading the sockets dry)."""
         floor = now + FLOOR * dt
         fallback = max(due + (FALLBACK if waiting else 1.0) * dt, floor)
         await self.clock.sleep_until(floor)
-        if not self._positions_in.is_set():
+        if self._positions_at is None:
+            loop = asyncio.get_running_loop()
+            future = self._positions_in = loop.create_future()
+            timer = loop.call_later(self.clock.wall(fallback - self.clock.now()),
+                                    lambda: future.done() or future.set_result(False))
             try:
-                await asyncio.wait_for(self._positions_in.wait(), self.clock.wall(fallback - self.clock.now()))
-            except asyncio.TimeoutError:
-                return fallback
+                if not await future:
+                    return fallback
+            finally:
+                timer.cancel()
+                self._positions_in = None
         return max(floor, min(self._positions_at, fallback))
 
     def _abort(self, reason: str) -> None:

@@ -53,7 +53,8 @@ class TLog:
 
 
 class Links:
-    """Several pymavlink connections seen as one: ``on_message(msg, link_index)`` for each parsed message;
+    """Several pymavlink connections seen as one: ``on_message(msg, link_index)`` for each parsed message
+    (a true result stops this read: the rest is read in the loop's next iteration);
     ``send(sysid, msg)`` on the vehicle's link; ``broadcast(msg)`` (heartbeats) on every link."""
 
     def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None, signing_key: bytes | None = None,
@@ -120,7 +121,8 @@ class Links:
             if msg.get_srcComponent() == 1 or src not in self.route:
                 self.route[src] = i
             try:
-                self.on_message(msg, i)
+                if self.on_message(msg, i):      # something is due now: let the loop run it, read the rest next
+                    break
             except Exception:                    # a handler bug is logged, the loop goes on
                 log.exception("handling %s from %d failed", msg.get_type(), src)
         self._register(i)                        # tcpin/tcp reconnects change the descriptor
