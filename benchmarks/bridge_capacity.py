@@ -4,8 +4,9 @@
 
 For each N: vehicle_sim (ArduCopter, scenario 1, --speedup 1) pinned to one core, gcs-swarm pinned to the
 other, one udp link; once the formation phase starts, the bridge flies for --seconds, then gets SIGTERM
-(hold for all) and writes ``--stats``: ticks, late ticks (started > 10 % of the period after due, or longer
-than the period), tick duration, telemetry-to-setpoint latency. The bridge's CPU over the formation window
+(hold for all) and writes ``--stats``: ticks (and how many the telemetry started), late ticks (started > 10 %
+of the period after due, or longer than the period), tick duration, telemetry-to-setpoint latency (all
+vehicles, and each tick's newest position: the bridge's own part). The bridge's CPU over the formation window
 (from /proc) per vehicle per tick is given as a ratio to the pymavlink floor (benchmarks/pymavlink_floor.py),
 measured in the same run. Every figure of a shared machine should be read as such a ratio.
 """
@@ -116,9 +117,11 @@ def main():
             lat = r["latency_s"]
             print(f"N={n:4d}: bridge {r['bridge_core']:.1%} of a core, {r['bridge_us_per_vehicle_tick']:.0f} us/vehicle/tick"
                   f" = {r['bridge_us_per_vehicle_tick'] / floor:.1f}x floor; sim {r['sim_core']:.1%};"
-                  f" ticks {r['ticks']}, late {r['late_fraction']:.1%}; tick p50 {r['tick_duration_s']['p50'] * 1e3:.1f}"
-                  f" p99 {r['tick_duration_s']['p99'] * 1e3:.1f} ms; latency p50 {lat['p50'] * 1e3:.1f}"
-                  f" p99 {lat['p99'] * 1e3:.1f} ms; RSS bridge {r['rss_bridge_mb']:.0f} MB sim {r['rss_sim_mb']:.0f} MB",
+                  f" ticks {r['ticks']} ({r['ticks_on_telemetry']} on telemetry), late {r['late_fraction']:.1%};"
+                  f" tick p50 {r['tick_duration_s']['p50'] * 1e3:.1f} p99 {r['tick_duration_s']['p99'] * 1e3:.1f} ms;"
+                  f" latency p50 {lat['p50'] * 1e3:.1f} p99 {lat['p99'] * 1e3:.1f} ms (newest position p50"
+                  f" {r['newest_latency_s']['p50'] * 1e3:.1f} p99 {r['newest_latency_s']['p99'] * 1e3:.1f} ms);"
+                  f" RSS bridge {r['rss_bridge_mb']:.0f} MB sim {r['rss_sim_mb']:.0f} MB",
                   flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")

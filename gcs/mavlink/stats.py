@@ -2,10 +2,11 @@
 
 All in wall-clock seconds. One entry per formation tick (lists of floats) and one array per tick of the
 fresh vehicles' latencies: from the receipt of each vehicle's newest GLOBAL_POSITION_INT to the end of
-that tick's sends (an upper bound for every vehicle of the tick); whether the tick was started by the
-telemetry (every awaited position in) or by the timer fallback (gcs.mission). A tick is *late* when it starts more than
-``late_fraction`` of the period after it was due, or takes longer than the period. Nothing is kept unless
-``--stats`` is given.
+that tick's sends (an upper bound for every vehicle of the tick); ``newest_latency_s``: the same for each tick's
+newest position only (the bridge's own part: the rest of a vehicle's latency is the wait for the swarm's
+later positions); whether the tick was started by the telemetry (every awaited position in) or by the timer
+fallback (gcs.mission). A tick is *late* when it starts more than ``late_fraction`` of the period after it was
+due, or takes longer than the period. Nothing is kept unless ``--stats`` is given.
 """
 import json
 
@@ -30,6 +31,7 @@ class Stats:
         late = np.asarray(self.lateness)
         dur = np.asarray(self.duration)
         lat = np.concatenate(self.latency) if self.latency else np.zeros(0)
+        newest = np.array([a.min() for a in self.latency])
 
         def pct(a, q):
             return float(np.percentile(a, q)) if len(a) else None
@@ -41,7 +43,8 @@ class Stats:
                 "lateness_s": {"p50": pct(late, 50), "p99": pct(late, 99), "max": pct(late, 100)},
                 "tick_duration_s": {"p50": pct(dur, 50), "p99": pct(dur, 99), "max": pct(dur, 100),
                                     "mean": float(dur.mean()) if len(dur) else None},
-                "latency_s": {"p50": pct(lat, 50), "p99": pct(lat, 99), "max": pct(lat, 100), "samples": len(lat)}}
+                "latency_s": {"p50": pct(lat, 50), "p99": pct(lat, 99), "max": pct(lat, 100), "samples": len(lat)},
+                "newest_latency_s": {"p50": pct(newest, 50), "p99": pct(newest, 99), "max": pct(newest, 100)}}
 
     def write(self, path) -> None:
         with open(path, "w", encoding="utf-8") as f:
