@@ -54,7 +54,8 @@ class TLog:
 
 class Links:
     """Several pymavlink connections seen as one: ``on_message(msg, link_index)`` for each parsed message
-    (a true result stops this read: the rest is read in the loop's next iteration);
+    (a true result stops this read once pymavlink's buffer is empty: the socket's rest is read in the loop's next
+    iteration);
     ``send(sysid, msg)`` on the vehicle's link; ``broadcast(msg)`` (heartbeats) on every link."""
 
     def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None, signing_key: bytes | None = None,
@@ -100,7 +101,7 @@ class Links:
             self._readers[i] = fd
 
     def _readable(self, i: int) -> None:
-        conn = self.conns[i]
+        conn, due = self.conns[i], False
         for _ in range(MAX_MESSAGES_PER_READ):
             try:
                 msg = conn.recv_msg()
@@ -121,10 +122,11 @@ class Links:
             if msg.get_srcComponent() == 1 or src not in self.route:
                 self.route[src] = i
             try:
-                if self.on_message(msg, i):      # something is due now: let the loop run it, read the rest next
-                    break
+                due = self.on_message(msg, i) or due
             except Exception:                    # a handler bug is logged, the loop goes on
                 log.exception("handling %s from %d failed", msg.get_type(), src)
+            if due and not conn.mav.buf_len():   # something is due now: let the loop run it; what is still in the
+                break                            # socket is read next (pymavlink's own buffer only wakes no select)
         self._register(i)                        # tcpin/tcp reconnects change the descriptor
 
     # --- sending ---
