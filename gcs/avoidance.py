@@ -1,6 +1,7 @@
 """Collision Avoidance Algorithm (Sec. 4.3, Eq. 10–13): fixed circular obstacles and the other vehicles.
 
-Shapes: positions (..., N, 2), per-vehicle values (..., N), obstacles (M, 2) and (M,).
+Shapes: positions (..., N, 2), per-vehicle values (..., N), obstacles (M, 2) and (M,), or (..., M, 2) and
+(..., M) with the runs' leading axes when runs flown side by side have different obstacles.
 """
 from typing import NamedTuple
 
@@ -32,10 +33,11 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
     shrinking, so a vehicle already moving apart cannot mask one closing in.
 
     to_target_m (..., N, 2) = P^f − P_i; near: each vehicle's candidate neighbours (every vehicle
-    within R̄ + d_safety among them); vehicle_radius_m R̄_j (..., N).
+    within R̄ + d_safety among them); vehicle_radius_m R̄_j (..., N); obstacles (M, 2), (M,) shared by every
+    run, or (..., M, 2), (..., M) per run (pad with centres far away, radius 0: never a threat).
     """
-    obstacle_offset = obstacle_center_m - position_m[..., :, None, :]                 # (..., N, M, 2)
-    obstacle_clear = norm(obstacle_offset) - obstacle_radius_m
+    obstacle_offset = obstacle_center_m[..., None, :, :] - position_m[..., :, None, :]  # (..., N, M, 2)
+    obstacle_clear = norm(obstacle_offset) - obstacle_radius_m[..., None, :]
     in_half_plane = all_around | ((obstacle_offset[..., 0] * to_target_m[..., None, 0]
                                    + obstacle_offset[..., 1] * to_target_m[..., None, 1]) >= 0.0)
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
@@ -51,13 +53,16 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
     clear = np.concatenate((obstacle_clear, vehicle_clear), axis=-1)                  # (..., N, M + K)
     nearest = np.argmin(clear, axis=-1)
     clearance = awareness.take(clear, nearest[..., None])[..., 0]
-    m = obstacle_center_m.shape[0]
+    m = obstacle_center_m.shape[-2]
     is_vehicle = nearest >= m
     slot = np.maximum(nearest - m, 0)[..., None]
     center = position_m + np.stack((awareness.take(near.offset_m[..., 0], slot)[..., 0],
                                     awareness.take(near.offset_m[..., 1], slot)[..., 0]), axis=-1)
     if m:
-        center = np.where(is_vehicle[..., None], center, obstacle_center_m[np.minimum(nearest, m - 1)])
+        j = np.minimum(nearest, m - 1)
+        obstacle = (obstacle_center_m[j] if obstacle_center_m.ndim == 2 else                # (..., N, 2)
+                    np.take_along_axis(obstacle_center_m, j[..., None], axis=-2))
+        center = np.where(is_vehicle[..., None], center, obstacle)
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle)
 
 

@@ -48,7 +48,7 @@ class Params:
 
 
 class Obstacles(NamedTuple):
-    """Fixed circular obstacles: centres (M, 2) and radii (M,) in m."""
+    """Fixed circular obstacles: centres (M, 2) and radii (M,) in m; or per run, (..., M, 2) and (..., M)."""
 
     center_m: np.ndarray
     radius_m: np.ndarray

@@ -34,16 +34,51 @@ def fly(s: Scenario, scheme: Scheme, n: int, seed: int) -> Flight:
 
 def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
     """Runs for several seeds at once, vectorised across runs; each is cut at its own arrival."""
+    return fly_runs([(s, seed) for seed in seeds], scheme, n)
+
+
+def batchable(a: Scenario, b: Scenario) -> bool:
+    """Whether runs of a and b can fly in one batch (``fly_runs``): the same guidance parameters, time limit
+    and fence; start, target, obstacles, arrival radius and topology may differ."""
+    return (a.parameters, a.arrival.time_limit_s, a.geofence) == (b.parameters, b.arrival.time_limit_s, b.geofence)
+
+
+_FAR_M = 1e9     # padding obstacles' centre distance, m
+
+
+def _obstacles(scenarios) -> guidance.Obstacles:
+    """The runs' fixed obstacles: (M, 2), (M,) when every run has the same, else per run (B, M, 2), (B, M)
+    padded to the most with circles of radius 0 far away (never within d_safety, so never a threat)."""
+    arrays = [s.obstacle_arrays for s in scenarios]
+    first = arrays[0]
+    if all(np.array_equal(a.center_m, first.center_m) and np.array_equal(a.radius_m, first.radius_m) for a in arrays):
+        return first
+    m = max(len(a.radius_m) for a in arrays)
+    center, radius = np.full((len(arrays), m, 2), _FAR_M), np.zeros((len(arrays), m))
+    for r, a in enumerate(arrays):
+        center[r, :len(a.radius_m)], radius[r, :len(a.radius_m)] = a.center_m, a.radius_m
+    return guidance.Obstacles(center, radius)
+
+
+def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
+    """Runs (scenario, seed) of n vehicles at once, vectorised across runs, each cut at its own arrival.
+    The scenarios must be ``batchable``; each run keeps its own start, target, obstacles and arrival radius."""
+    scenarios = [s for s, _ in runs]
+    s = scenarios[0]
+    if not all(batchable(s, other) for other in scenarios[1:]):
+        raise ValueError("runs of one batch need the same parameters, time limit and geofence")
     p, dt = s.parameters, s.parameters.dt_s
-    starts = [scenario.start_state(s, n, seed) for seed in seeds]
+    starts = [scenario.start_state(sc, n, seed) for sc, seed in runs]
     state = model.State(*(np.stack(a) for a in zip(*starts)))
     b = len(starts)
     topology = None
     if scheme is Scheme.FIXED_LEADER:
-        given = scenario.topology_indices(s, n)
-        topology = (guidance.fixed_topology(state.position_m, p.topology_two_neighbours) if given is None
-                    else np.broadcast_to(given, (b, n, 2)))
-    obstacles, fence = s.obstacle_arrays, s.fence
+        given = [scenario.topology_indices(sc, n) for sc in scenarios]
+        default = (guidance.fixed_topology(state.position_m, p.topology_two_neighbours)
+                   if any(g is None for g in given) else None)
+        topology = np.stack([default[r] if g is None else g for r, g in enumerate(given)])
+    obstacles, fence = _obstacles(scenarios), s.fence
+    radius = np.array([sc.arrival.radius_m for sc in scenarios])
     steps = int(round(s.arrival.time_limit_s / dt)) + 1
     rec = {k: np.empty((steps, b) + shape, dtype)
            for k, shape, dtype in (("position", (n, 2), float), ("heading", (n,), float), ("speed", (n,), float),
@@ -51,11 +86,11 @@ def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
     end = np.full(b, steps - 1)
     arrived = np.zeros(b, dtype=bool)
     t = np.arange(steps) * dt
-    target = s.target.position_at(t)
+    target = np.stack([sc.target.position_at(t) for sc in scenarios], axis=1)       # (T, B, 2)
     k = 0
     for k in range(steps):
-        tgt = np.broadcast_to(target[k], (b, 2))
-        now = (np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= s.arrival.radius_m) & ~arrived
+        tgt = target[k]
+        now = (np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= radius) & ~arrived
         sp = geofence.apply(fence, state, guidance.step(state, tgt, obstacles, p, scheme, topology))
         u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, sp.heading_rad, sp.speed_m_s,
                                        k_psi=p.k_psi_1_s, k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
@@ -70,5 +105,5 @@ def fly_batch(s: Scenario, scheme: Scheme, n: int, seeds) -> list[Flight]:
         state = model.step(state, u_psi, u_v, dt, p.limits)
     return [Flight(t[:e + 1], rec["position"][:e + 1, r], rec["heading"][:e + 1, r], rec["speed"][:e + 1, r],
                    rec["neighbors"][:e + 1, r].astype(int), rec["leader"][:e + 1, r], rec["turn"][:e + 1, r],
-                   target[:e + 1], bool(arrived[r]), float(t[e]) if arrived[r] else None)
+                   target[:e + 1, r], bool(arrived[r]), float(t[e]) if arrived[r] else None)
             for r, e in enumerate(end)]

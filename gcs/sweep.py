@@ -1,6 +1,7 @@
 """The paper's study (Sec. 6): scenarios × sizes × schemes × seeds, in parallel, resumable.
 
-Runs of one (scenario, scheme, size) fly as one batch across seeds; batches spread over processes.
+Runs of one (scheme, size) fly as one batch across seeds and scenarios (those whose parameters, time limit and
+fence agree: ``simulate.batchable``); batches spread over processes.
 Each run is a directory in the contract of ``gcs-swarm simulate``; ``summary.csv`` gathers them.
 """
 import csv
@@ -25,11 +26,15 @@ SUMMARY_FIELDS = ("scenario", "scheme", "vehicles", "seed", "arrived", "t_arriva
 
 @dataclass(frozen=True)
 class Batch:
-    config: str
+    runs: tuple[tuple[str, int], ...]     # (scenario file, seed)
     scheme: Scheme
     vehicles: int
-    seeds: tuple[int, ...]
     as_written: bool = False
+
+
+def _load(config, as_written: bool) -> scenario.Scenario:
+    s = scenario.load(config)
+    return scenario.as_written(s) if as_written else s
 
 
 def run_dir(out: Path, name: str, scheme: Scheme, vehicles: int, seed: int) -> Path:
@@ -38,28 +43,36 @@ def run_dir(out: Path, name: str, scheme: Scheme, vehicles: int, seed: int) -> P
 
 def plan(out: Path, configs, schemes, sizes, seeds, as_written: bool = False) -> list[Batch]:
     """The batches still to fly: a run whose metrics.json exists is done (resume)."""
-    batches = []
+    groups: list[list[tuple[str, scenario.Scenario]]] = []      # scenarios that can fly side by side
     for config in configs:
-        name = scenario.load(config).name
+        s = _load(config, as_written)
+        group = next((g for g in groups if simulate.batchable(g[0][1], s)), None)
+        if group is None:
+            groups.append([])
+            group = groups[-1]
+        group.append((str(config), s))
+    batches = []
+    for group in groups:
         for scheme in schemes:
             for n in sizes:
-                todo = tuple(k for k in seeds if not (run_dir(out, name, scheme, n, k) / "metrics.json").exists())
+                todo = tuple((config, k) for config, s in group for k in seeds
+                             if not (run_dir(out, s.name, scheme, n, k) / "metrics.json").exists())
                 if todo:
-                    batches.append(Batch(str(config), scheme, n, todo, as_written))
-    return sorted(batches, key=lambda b: -b.vehicles * len(b.seeds))   # longest first, for balance
+                    batches.append(Batch(todo, scheme, n, as_written))
+    return sorted(batches, key=lambda b: -b.vehicles * len(b.runs))   # longest first, for balance
 
 
 def fly(job: tuple[Path, Batch, bool]) -> int:
     out, batch, figure = job
-    s = scenario.load(batch.config)
-    s = scenario.as_written(s) if batch.as_written else s
-    for seed, flight in zip(batch.seeds, simulate.fly_batch(s, batch.scheme, batch.vehicles, list(batch.seeds))):
+    loaded = {config: _load(config, batch.as_written) for config, _ in batch.runs}
+    runs = [(loaded[config], seed) for config, seed in batch.runs]
+    for (s, seed), flight in zip(runs, simulate.fly_runs(runs, batch.scheme, batch.vehicles)):
         final = run_dir(out, s.name, batch.scheme, batch.vehicles, seed)
         partial = final.with_name(final.name + ".partial")
         runlog.write_run(partial, flight, s, batch.scheme, seed, figure=figure)
         if not final.exists():
             os.replace(partial, final)
-    return len(batch.seeds)
+    return len(batch.runs)
 
 
 def summarize(out: Path) -> Path:
@@ -85,7 +98,7 @@ def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), 
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     batches = plan(out, configs, schemes, sizes, list(seeds), as_written)
-    total = sum(len(b.seeds) for b in batches)
+    total = sum(len(b.runs) for b in batches)
     jobs = jobs or os.cpu_count() or 1
     with tqdm(total=total, unit="run", disable=not progress or total == 0, desc="sweep") as bar:
         work = [(out, b, figures) for b in batches]
