@@ -81,6 +81,18 @@ def test_batched_runs_match_single_runs(scenario1_path):
         assert flight.t_arrival_s == single.t_arrival_s
 
 
+def test_runs_of_different_scenarios_in_one_batch_match_single_runs_exactly():
+    """Sweep batching: 9 and 3 obstacles (padded), a fixed and a moving target, arrival radius 50 and 100 m."""
+    runs = [(scenario.load(SCENARIOS[2]), 0), (scenario.load(SCENARIOS[3]), 1)]
+    for (s, seed), flight in zip(runs, simulate.fly_runs(runs, Scheme.FREE_LEADER, 3)):
+        single = simulate.fly(s, Scheme.FREE_LEADER, 3, seed)
+        for name in ("t_s", "position_m", "heading_rad", "speed_m_s", "neighbors", "leader", "target_m"):
+            np.testing.assert_array_equal(getattr(flight, name), getattr(single, name))
+        assert (flight.arrived, flight.t_arrival_s) == (single.arrived, single.t_arrival_s)
+    with pytest.raises(ValueError):
+        simulate.fly_runs([runs[0], (scenario.as_written(runs[1][0]), 1)], Scheme.FREE_LEADER, 3)
+
+
 def test_as_written_switches_every_departure_off_and_records_it(tmp_path, scenario1_path):
     out = tmp_path / "literal"
     assert cli.main(["simulate", "--config", str(scenario1_path), "--vehicles", "3", "--as-written",
