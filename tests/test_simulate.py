@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from gcs import cli, metrics, scenario, simulate
+from gcs import cli, metrics, runlog, scenario, simulate
 from gcs.control import Scheme
 
 
@@ -91,6 +91,28 @@ def test_runs_of_different_scenarios_in_one_batch_match_single_runs_exactly():
         assert (flight.arrived, flight.t_arrival_s) == (single.arrived, single.t_arrival_s)
     with pytest.raises(ValueError):
         simulate.fly_runs([runs[0], (scenario.as_written(runs[1][0]), 1)], Scheme.FREE_LEADER, 3)
+
+
+def test_trajectory_rows_are_pythons_formatting_byte_for_byte():
+    """The vectorised writer against f"{v:.3f}" etc., on ties, near-ties, −0, tiny negatives and wide ranges."""
+    rng = np.random.default_rng(0)
+    special = np.array([0.0, -0.0, 0.0005, -0.0005, 0.125, 2.675, -1e-9, 0.000005, 999.9995, 0.5, 2.5, 1e11])
+    t_len, n = 400, 4
+    for values in (rng.uniform(-2000, 2000, (t_len, n, 4)), rng.choice(special, (t_len, n, 4)),
+                   rng.integers(-10**6, 10**6, (t_len, n, 4)) / 1000 + 0.0005,
+                   rng.integers(-10**6, 10**6, (t_len, n, 4)) / 10**5 + 0.000005,
+                   10 ** rng.uniform(-8, 11, (t_len, n, 4)) * rng.choice([-1, 1], (t_len, n, 4)),
+                   np.full((t_len, n, 4), np.nan)):
+        flight = simulate.Flight(np.arange(t_len) * 0.1, values[..., :2], values[..., 2], values[..., 3],
+                                 rng.integers(-1, n, (t_len, n, 2)), rng.random((t_len, n)) < 0.3,
+                                 np.zeros((t_len, n)), np.zeros((t_len, 2)), False, None)
+        labels = runlog._neighbor_labels(n)[flight.neighbors[..., 0] + 1, flight.neighbors[..., 1] + 1].ravel()
+        role = np.where(flight.leader, "leader", "follower").ravel()
+        expected = "".join(f"{t:.2f},{i},{x:.3f},{y:.3f},{psi:.5f},{v:.3f},{r},{s}\n" for t, i, x, y, psi, v, r, s in zip(
+            np.repeat(flight.t_s, n).tolist(), np.tile(np.arange(1, n + 1), t_len).tolist(),
+            values[..., 0].ravel().tolist(), values[..., 1].ravel().tolist(), values[..., 2].ravel().tolist(),
+            values[..., 3].ravel().tolist(), role.tolist(), labels.tolist()))
+        assert runlog._trajectory_rows(flight) == expected
 
 
 def test_as_written_switches_every_departure_off_and_records_it(tmp_path, scenario1_path):
