@@ -87,21 +87,30 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
     arrived = np.zeros(b, dtype=bool)
     t = np.arange(steps) * dt
     target = np.stack([sc.target.position_at(t) for sc in scenarios], axis=1)       # (T, B, 2)
+    flying = np.arange(b)       # the runs still in the air; an arrived run leaves the arrays (same values)
     k = 0
     for k in range(steps):
-        tgt = target[k]
-        now = (np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= radius) & ~arrived
+        rows = slice(None) if len(flying) == b else flying
+        tgt = target[k, rows]
+        now = np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= radius
         sp = geofence.apply(fence, state, guidance.step(state, tgt, obstacles, p, scheme, topology))
         u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, sp.heading_rad, sp.speed_m_s,
                                        k_psi=p.k_psi_1_s, k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
         for key, value in (("position", state.position_m), ("heading", state.heading_rad),
                            ("speed", state.speed_m_s), ("neighbors", sp.neighbors), ("leader", sp.leader),
                            ("turn", u_psi)):
-            rec[key][k] = value
-        end[now] = k
-        arrived |= now
-        if arrived.all():
-            break
+            rec[key][k, rows] = value
+        if now.any():
+            end[flying[now]] = k
+            arrived[flying[now]] = True
+            if now.all():
+                break
+            keep = ~now
+            flying, radius, state = flying[keep], radius[keep], model.State(*(a[keep] for a in state))
+            u_psi, u_v = u_psi[keep], u_v[keep]
+            topology = None if topology is None else topology[keep]
+            if obstacles.center_m.ndim > 2:
+                obstacles = guidance.Obstacles(obstacles.center_m[keep], obstacles.radius_m[keep])
         state = model.step(state, u_psi, u_v, dt, p.limits)
     return [Flight(t[:e + 1], rec["position"][:e + 1, r], rec["heading"][:e + 1, r], rec["speed"][:e + 1, r],
                    rec["neighbors"][:e + 1, r].astype(int), rec["leader"][:e + 1, r], rec["turn"][:e + 1, r],

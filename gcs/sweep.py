@@ -64,7 +64,7 @@ def plan(out: Path, configs, schemes, sizes, seeds, as_written: bool = False) ->
 
 def fly(job: tuple[Path, Batch, bool]) -> int:
     out, batch, figure = job
-    loaded = {config: _load(config, batch.as_written) for config, _ in batch.runs}
+    loaded = {config: _load(config, batch.as_written) for config in dict.fromkeys(c for c, _ in batch.runs)}
     runs = [(loaded[config], seed) for config, seed in batch.runs]
     for (s, seed), flight in zip(runs, simulate.fly_runs(runs, batch.scheme, batch.vehicles)):
         final = run_dir(out, s.name, batch.scheme, batch.vehicles, seed)
