@@ -10,13 +10,13 @@ from . import geofence, neighbourhood
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 
 
-def _pairwise(position_m):
-    """Yield (slice, distances (t, N, N)) over the time axis in bounded chunks."""
-    t, n = position_m.shape[:2]
-    step = max(1, _CHUNK_ELEMENTS // max(1, n * n))
+def _pair_distances(position_m, first, second):
+    """Yield (slice, distances (t, P)) of the pairs (first[k], second[k]) over the time axis in bounded chunks."""
+    t = position_m.shape[0]
+    step = max(1, _CHUNK_ELEMENTS // max(1, 2 * len(first)))
     for a in range(0, t, step):
         p = position_m[a:a + step]
-        yield slice(a, a + step), np.linalg.norm(p[:, None, :, :] - p[:, :, None, :], axis=-1)
+        yield slice(a, a + step), np.linalg.norm(p[:, second] - p[:, first], axis=-1)
 
 
 def pair_extremes(position_m):
@@ -34,9 +34,7 @@ def pair_extremes(position_m):
             hull = p[ConvexHull(p).vertices]
             d_max[k] = np.linalg.norm(hull[None] - hull[:, None], axis=-1).max()
         return d_min, d_max
-    iu = np.triu_indices(n, 1)
-    for sl, d in _pairwise(position_m):
-        pairs = d[:, iu[0], iu[1]]
+    for sl, pairs in _pair_distances(position_m, *np.triu_indices(n, 1)):
         d_min[sl], d_max[sl] = pairs.min(axis=1), pairs.max(axis=1)
     return d_min, d_max
 
