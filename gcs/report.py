@@ -177,19 +177,30 @@ def failures(rows, d_safety_m: float = 10.0) -> list[dict]:
             or r["min_obstacle_clearance_m"] < 0]
 
 
-def write(sweep_dir, d_desired_m=50.0, d_safety_m=10.0, example_vehicles=10, example_seed=0) -> Path:
-    """figures/, claims.json, tables.md in the sweep directory."""
+def _draw(job) -> None:
+    """One figure job of ``write``: (figure function, its arguments)."""
+    figure, args = job
+    figure(*args)
+
+
+def write(sweep_dir, d_desired_m=50.0, d_safety_m=10.0, example_vehicles=10, example_seed=0, map=map) -> Path:
+    """figures/, claims.json, tables.md in the sweep directory; ``map`` draws the figures (e.g. a process
+    pool's ``imap_unordered``, one figure per task)."""
     sweep_dir = Path(sweep_dir)
     rows = load_summary(sweep_dir / "summary.csv")
     figures = sweep_dir / "figures"
     figures.mkdir(exist_ok=True)
+    jobs = []
     for scenario in sorted({r["scenario"] for r in rows}):
-        distances_figure(rows, scenario, figures / f"{scenario}_distances.png", d_desired_m, d_safety_m)
-        packing_figure(rows, scenario, figures / f"{scenario}_packing.png")
+        jobs.append((distances_figure, (rows, scenario, figures / f"{scenario}_distances.png", d_desired_m, d_safety_m)))
+        jobs.append((packing_figure, (rows, scenario, figures / f"{scenario}_packing.png")))
         runs = {s: sweep_dir / "runs" / f"{scenario}-{s}-n{example_vehicles:02d}-s{example_seed:02d}" for s in SCHEMES}
         runs = {s: d for s, d in runs.items() if (d / "trajectory.csv").exists()}
         if runs:
-            vehicle1_figure(runs, figures / f"{scenario}_n{example_vehicles}_vehicle1.png", d_desired_m)
+            jobs.append((vehicle1_figure, (runs, figures / f"{scenario}_n{example_vehicles}_vehicle1.png", d_desired_m)))
+    jobs.sort(key=lambda job: job[0] is not vehicle1_figure)          # the slowest (it reads runs) first
+    for _ in map(_draw, jobs):
+        pass
     table = claims(rows, d_safety_m)
     (sweep_dir / "claims.json").write_text(json.dumps(table, indent=2) + "\n")
     bad = failures(rows, d_safety_m)

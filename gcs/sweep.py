@@ -4,6 +4,7 @@ Runs of one (scheme, size) fly as one batch across seeds and scenarios (those wh
 fence agree: ``simulate.batchable``); batches spread over processes.
 Each run is a directory in the contract of ``gcs-swarm simulate``; ``summary.csv`` gathers them.
 """
+import contextlib
 import csv
 import json
 import multiprocessing
@@ -100,16 +101,13 @@ def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), 
     batches = plan(out, configs, schemes, sizes, list(seeds), as_written)
     total = sum(len(b.runs) for b in batches)
     jobs = jobs or os.cpu_count() or 1
-    with tqdm(total=total, unit="run", disable=not progress or total == 0, desc="sweep") as bar:
-        work = [(out, b, figures) for b in batches]
-        if jobs == 1:
-            for item in work:
-                bar.update(fly(item))
-        else:
-            with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-                for done in pool.imap_unordered(fly, work):
-                    bar.update(done)
-    summary = summarize(out)
     p = scenario.load(configs[0]).parameters
-    report.write(out, p.d_desired_m, p.d_safety_m)
+    with contextlib.ExitStack() as stack:
+        pool = None if jobs == 1 else stack.enter_context(multiprocessing.get_context("spawn").Pool(jobs))
+        spread = map if pool is None else pool.imap_unordered
+        with tqdm(total=total, unit="run", disable=not progress or total == 0, desc="sweep") as bar:
+            for done in spread(fly, [(out, b, figures) for b in batches]):
+                bar.update(done)
+        summary = summarize(out)
+        report.write(out, p.d_desired_m, p.d_safety_m, map=spread)     # the figures in the same processes
     return summary
