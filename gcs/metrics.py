@@ -63,12 +63,12 @@ def _chain(points):
     size = np.zeros(t, dtype=int)
     for k in range(n):
         p = points[:, k]
-        while True:   # pop while the last two vertices and p do not turn counter-clockwise
-            pop = size >= 2
-            pop[pop] = _cross(chain[rows[pop], size[pop] - 2], chain[rows[pop], size[pop] - 1], p[pop]) <= 0.0
-            if not pop.any():
-                break
-            size[pop] -= 1
+        check = rows[size >= 2]
+        while check.size:   # pop while the last two vertices and p do not turn counter-clockwise
+            s = size[check]
+            check = check[_cross(chain[check, s - 2], chain[check, s - 1], p[check]) <= 0.0]
+            size[check] -= 1
+            check = check[size[check] >= 2]     # a row that did not pop would not pop again: not checked
         chain[rows, size] = p
         size += 1
     return chain, size
