@@ -10,13 +10,13 @@ from . import geofence, neighbourhood
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 
 
-def _pairwise(position_m):
-    """Yield (slice, distances (t, N, N)) over the time axis in bounded chunks."""
-    t, n = position_m.shape[:2]
-    step = max(1, _CHUNK_ELEMENTS // max(1, n * n))
+def _pair_distances(position_m, first, second):
+    """Yield (slice, distances (t, P)) of the pairs (first[k], second[k]) over the time axis in bounded chunks."""
+    t = position_m.shape[0]
+    step = max(1, _CHUNK_ELEMENTS // max(1, 2 * len(first)))
     for a in range(0, t, step):
         p = position_m[a:a + step]
-        yield slice(a, a + step), np.linalg.norm(p[:, None, :, :] - p[:, :, None, :], axis=-1)
+        yield slice(a, a + step), np.linalg.norm(p[:, second] - p[:, first], axis=-1)
 
 
 def pair_extremes(position_m):
@@ -34,9 +34,7 @@ def pair_extremes(position_m):
             hull = p[ConvexHull(p).vertices]
             d_max[k] = np.linalg.norm(hull[None] - hull[:, None], axis=-1).max()
         return d_min, d_max
-    iu = np.triu_indices(n, 1)
-    for sl, d in _pairwise(position_m):
-        pairs = d[:, iu[0], iu[1]]
+    for sl, pairs in _pair_distances(position_m, *np.triu_indices(n, 1)):
         d_min[sl], d_max[sl] = pairs.min(axis=1), pairs.max(axis=1)
     return d_min, d_max
 
@@ -65,12 +63,12 @@ def _chain(points):
     size = np.zeros(t, dtype=int)
     for k in range(n):
         p = points[:, k]
-        while True:   # pop while the last two vertices and p do not turn counter-clockwise
-            pop = size >= 2
-            pop[pop] = _cross(chain[rows[pop], size[pop] - 2], chain[rows[pop], size[pop] - 1], p[pop]) <= 0.0
-            if not pop.any():
-                break
-            size[pop] -= 1
+        check = rows[size >= 2]
+        while check.size:   # pop while the last two vertices and p do not turn counter-clockwise
+            s = size[check]
+            check = check[_cross(chain[check, s - 2], chain[check, s - 1], p[check]) <= 0.0]
+            size[check] -= 1
+            check = check[size[check] >= 2]     # a row that did not pop would not pop again: not checked
         chain[rows, size] = p
         size += 1
     return chain, size
