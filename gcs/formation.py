@@ -3,11 +3,17 @@
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
 obstacles covering where they may be (``ghosts``: a chain of circles along their last velocity's path from
 the last known position, up to a horizon after which an autopilot's own guided timeout has stopped it).
-When a stale vehicle is heard again it rejoins. The fixed scheme's graph (full indices, from the positions at the start of the formation phase) is remapped to
-the fresh vehicles, a stale neighbour leaving its slot empty; its leader is always the first fresh vehicle in
-the graph's order (vehicle 1 while it is heard; if it falls silent, vehicle 2 takes over — its own slots are
-dropped, the others' slots that named vehicle 1 stay empty — and vehicle 1 resumes when it is heard again).
-Since every follower but vehicle 2 follows lower-numbered vehicles only, this leaves no cycle without a leader.
+When a stale vehicle is heard again it rejoins.
+
+The fixed scheme's graph (``FixedGraph``) is rebuilt at every tick over the fresh vehicles, in their order,
+from their positions at the start of the formation phase, by the rule of Sec. 5.1: the first fresh vehicle
+leads (vehicle 1 while it is heard; if it falls silent, vehicle 2 takes over, and vehicle 1 resumes when
+heard again), the second follows it (and, with ``topology_two_neighbours``, its nearest other vehicle), every
+other its two nearest among the fresh vehicles before it. With every vehicle fresh this is the preassigned
+graph; a silent vehicle leaves no follower with a single neighbour, which would spiral around the fictitious
+point as the paper-notes reading of vehicle 2 does. A graph the scenario file gives (``topology``) is kept
+as written, a stale neighbour leaving its slot empty and the first fresh vehicle leading. Every follower
+follows vehicles before it only (vehicle 2 also its nearest other), so no cycle is left without a leader.
 """
 from typing import NamedTuple
 
@@ -32,13 +38,31 @@ class Tick(NamedTuple):
     turn_rate_rad_s: np.ndarray  # (N,) u_ψ of Eq. 14 (0 where stale), as the offline record keeps it
 
 
-def initial_topology(s: Scenario, scheme: Scheme, position_m):
-    """The fixed scheme's preassigned graph (N, 2) from the positions at the start; None otherwise."""
+class FixedGraph(NamedTuple):
+    """The fixed scheme's graph: the scenario's table (N, 2) of full indices, or None for Sec. 5.1's rule
+    over the positions start_m (N, 2) at the start of the formation phase."""
+
+    table: np.ndarray | None
+    start_m: np.ndarray
+    two_neighbours: bool
+
+    def over(self, idx) -> np.ndarray:
+        """The graph among the fresh vehicles idx (K,), as (K, 2) indices into idx; idx[0] leads."""
+        if self.table is None:
+            return guidance.fixed_topology(self.start_m[idx], self.two_neighbours)
+        remap = np.full(len(self.start_m) + 1, NONE)      # remap[-1] (NONE) stays NONE
+        remap[idx] = np.arange(len(idx))
+        topo = remap[self.table[idx]]
+        topo[0] = NONE                                    # failover: the first fresh vehicle leads
+        return topo
+
+
+def initial_topology(s: Scenario, scheme: Scheme, position_m) -> FixedGraph | None:
+    """The fixed scheme's graph from the positions at the start of the formation phase; None otherwise."""
     if scheme is not Scheme.FIXED_LEADER:
         return None
-    given = topology_indices(s, len(position_m))
-    return guidance.fixed_topology(np.asarray(position_m), s.parameters.topology_two_neighbours) \
-        if given is None else given
+    position_m = np.asarray(position_m, dtype=float)
+    return FixedGraph(topology_indices(s, len(position_m)), position_m, s.parameters.topology_two_neighbours)
 
 
 GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
@@ -78,7 +102,8 @@ def predict(state: State, lead_s) -> State:
     return state._replace(position_m=state.position_m + guidance.velocity(state) * lead[:, None])
 
 
-def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=None, ghost: Ghosts | None = None) -> Tick:
+def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: FixedGraph | None = None,
+         ghost: Ghosts | None = None) -> Tick:
     """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,).
 
     ghost: the circles each stale vehicle is avoided as (its last position and R̄ when not given)."""
@@ -97,12 +122,7 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology=No
     if len(idx) == 0:
         return Tick(fresh, heading, speed, neighbors, leader, turn)
     sub = State(state.position_m[idx], state.heading_rad[idx], state.speed_m_s[idx])
-    topo = None
-    if topology is not None:
-        remap = np.full(n + 1, NONE)              # remap[-1] (NONE) stays NONE
-        remap[idx] = np.arange(len(idx))
-        topo = remap[np.asarray(topology)[idx]]
-        topo[0] = NONE                            # failover: the first fresh vehicle in the graph's order leads
+    topo = None if topology is None else topology.over(idx)
     sp = geofence.apply(s.fence, sub, guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo))
     u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
                                  k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)

@@ -95,7 +95,6 @@ def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
 
 
 @pytest.mark.slow
-@MARGINAL
 def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, scheme="fixed-leader", sim_extra=["--silent", f"1@{FAULT_AT_S}"],
                     arrival_ids={2, 3, 4, 5}, timeout_s=200)

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge_harness import ENV, ROOT, SCENARIO1, free_port
-from gcs import formation, scenario
+from gcs import formation, guidance, scenario
 from gcs.control import Scheme
 from gcs.flyargs import sysid_list
 from gcs.liveview import Row, format_row
@@ -89,6 +89,13 @@ def test_formation_fixed_topology_remaps_around_a_stale_neighbour():
     fresh = np.array([False, True, True, True, True])                      # the leader went quiet
     tick = formation.step(s, Scheme.FIXED_LEADER, st, fresh, np.array(s.target.position_m), topo)
     assert not (tick.neighbors == 0).any() and np.isfinite(tick.speed_m_s[1:]).all()
+    assert tick.leader[1] and not tick.leader[2:].any()                   # vehicle 2 took over
+    # nobody is left with one neighbour (it would spiral round the fictitious point): vehicle 3 follows 2 and
+    # its nearest other, as vehicle 2 follows 1 in the full graph
+    assert (tick.neighbors[2:] >= 0).all() and set(tick.neighbors[2]) >= {1}
+    full = formation.step(s, Scheme.FIXED_LEADER, st, np.ones(5, bool), np.array(s.target.position_m), topo)
+    np.testing.assert_array_equal(np.sort(full.neighbors, axis=1),
+                                  np.sort(guidance.fixed_topology(st.position_m, True), axis=1))  # as preassigned
 
 
 def test_setpoints_are_finite_and_within_the_speed_band():
