@@ -105,6 +105,7 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
 
 
 @pytest.mark.slow
+@MARGINAL
 def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path):
     def kill_and_restart(sim, bridge, url, start):
         end = time.monotonic() + 90
