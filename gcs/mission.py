@@ -3,14 +3,7 @@
 One asyncio loop does everything: the links' readers feed telemetry and ACKs; one pump sends the GCS
 heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a coroutine.
 
-The formation tick follows the telemetry (``rate`` Hz of vehicle time): it starts as soon as every vehicle in
-rhythm (a new position within the last ``RHYTHM_PERIODS`` periods) has delivered a new position since the
-previous tick, so a position does not wait up to a period for a free-running timer. With each vehicle at its
-own phase (real autopilots) it fires at the last one's arrival. Two bounds: ticks are at least ``FLOOR`` of a
-period apart (a burst split by the timer does not double-tick), and at most ``FALLBACK`` periods (a silent
-vehicle never stalls the loop; exactly one period would race the burst it waits for, whose arrival jitters;
-with no vehicle in rhythm the timer alone runs, at one period). A vehicle that falls silent is waited for at
-one or two ticks, then no more until it is heard again.
+The formation tick follows the telemetry (``gcs.ticks``).
 
 Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. Only the
 expected sysids are ever commanded.
@@ -38,12 +31,11 @@ from .mavlink.telemetry import LocalFrame, Telemetry
 from .model import State
 from .scenario import Scenario
 from .simulate import Flight
+from .ticks import TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
-FLOOR, FALLBACK = 0.5, 1.25       # the tick spacing's bounds, in periods
-RHYTHM_PERIODS = 2.0              # a vehicle heard within this many periods is waited for at the next tick
 
 
 class MissionError(RuntimeError):
@@ -119,9 +111,7 @@ class Mission:
         self.flight_task = None
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
-        self._awaited = set()                     # sysids whose new position the next tick still waits for
-        self._positions_at = None                 # vehicle time the last of them arrived
-        self._positions_in = None                 # future the pump waits on: True when they are in, False: timer
+        self.ticks = None                         # TickSchedule, with the clock
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -141,13 +131,8 @@ class Mission:
             elif condition():
                 future.set_result(True)
                 self.watchers.remove(watcher)
-        if kind == "GLOBAL_POSITION_INT" and v is not None and v.position_at == now and v.sysid in self._awaited:
-            self._awaited.remove(v.sysid)                                   # a new position, awaited
-            if not self._awaited:
-                self._positions_at = now
-                if self._positions_in is not None and not self._positions_in.done():
-                    self._positions_in.set_result(True)
-                    return True
+        if kind == "GLOBAL_POSITION_INT" and v is not None and v.position_at == now:
+            return self.ticks.heard(v.sysid, now)
         return False
 
     async def when(self, condition, timeout_s: float, what: str) -> None:
@@ -171,7 +156,6 @@ class Mission:
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
-        dt = 1.0 / self.o.rate_hz
         due, next_heartbeat = self.clock.now(), -math.inf
         vs = self.telemetry.vehicles
         while True:
@@ -182,8 +166,7 @@ class Mission:
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
                 self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
-            on_telemetry = self._positions_at is not None
-            waiting = self._await_positions(now, RHYTHM_PERIODS * dt)
+            on_telemetry, waiting = self.ticks.expect(vs, now)
             self._latency = None
             started = time.perf_counter()
             try:
@@ -196,35 +179,7 @@ class Mission:
                 self.stats.tick(self.clock.wall(now - due), time.perf_counter() - started,
                                 self.clock.wall(self._latency), on_telemetry)
             self.view.update(lambda: self._rows(now), self._title(now))
-            due = await self._next_tick(now, due, dt, waiting)
-
-    def _await_positions(self, now: float, rhythm_s: float) -> bool:
-        """The next tick waits for a new position from every vehicle heard within rhythm_s; whether any."""
-        vs = self.telemetry.vehicles
-        self._awaited = {s for s in self.sysids if vs[s].age_s(now) <= rhythm_s}
-        self._positions_at = None
-        return bool(self._awaited)
-
-    async def _next_tick(self, now: float, due: float, dt: float, waiting: bool) -> float:
-        """Wait for the next tick: the awaited positions in (not before FLOOR periods after this tick), or
-        FALLBACK periods after this one was due (one period with nothing to wait for); when it was due.
-        A plain future, resolved by the message handler or a timer: the pump runs in the loop's next
-        iteration (an Event's wait under wait_for would take several, each reading the sockets dry)."""
-        floor = now + FLOOR * dt
-        fallback = max(due + (FALLBACK if waiting else 1.0) * dt, floor)
-        await self.clock.sleep_until(floor)
-        if self._positions_at is None:
-            loop = asyncio.get_running_loop()
-            future = self._positions_in = loop.create_future()
-            timer = loop.call_later(self.clock.wall(fallback - self.clock.now()),
-                                    lambda: future.done() or future.set_result(False))
-            try:
-                if not await future:
-                    return fallback
-            finally:
-                timer.cancel()
-                self._positions_in = None
-        return max(floor, min(self._positions_at, fallback))
+            due = await self.ticks.wait(now, due, waiting)
 
     def _abort(self, reason: str) -> None:
         if self.flight_task and not self.flight_task.done():
@@ -379,6 +334,7 @@ class Mission:
         loop = asyncio.get_running_loop()
         o = self.o
         self.clock = Clock(o.time_scale)
+        self.ticks = TickSchedule(self.clock, self.sysids, o.rate_hz)
         if o.stats_path:
             self.stats = Stats(self.clock.wall(1.0 / o.rate_hz))
         self.arrival = loop.create_future()

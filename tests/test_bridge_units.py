@@ -330,6 +330,7 @@ def test_formation_tick_follows_the_telemetry_and_falls_back_to_the_timer():
     timer (which would leave every position waiting 35–60 ms), never closer than the floor, and the silent
     vehicle stops no tick."""
     from gcs.mission import Mission, Options
+    from gcs.ticks import TickSchedule
     dt, sysids = 0.1, (1, 2, 3)
     m = Mission(Options(connect=("none",), sysids=sysids, scenario=scenario.load(SCENARIO1), rate_hz=1 / dt),
                 stream=open(os.devnull, "w"))
@@ -339,6 +340,7 @@ def test_formation_tick_follows_the_telemetry_and_falls_back_to_the_timer():
 
     async def run():
         m.clock, m.links = Clock(1.0), _QuietLinks()
+        m.ticks = TickSchedule(m.clock, m.sysids, 1 / dt)
         m.telemetry = Telemetry(sysids, frame)
         m._tick = lambda now: ticks.append(now)
         pump = asyncio.get_running_loop().create_task(m._pump())

@@ -108,6 +108,7 @@ def run_bridge_fuzz(n, seed=0):
     from gcs.mavlink.links import Links
     from gcs.mavlink.telemetry import Telemetry
     from gcs.mission import Mission, Options
+    from gcs.ticks import TickSchedule
 
     s = scenario_mod.load(SCENARIO1)
     loop = asyncio.new_event_loop()
@@ -116,6 +117,7 @@ def run_bridge_fuzz(n, seed=0):
     links.conns[0].close()
     feed = links.conns[0] = FeedConn()
     mission.links, mission.clock = links, Clock(1.0, loop)
+    mission.ticks = TickSchedule(mission.clock, mission.sysids, mission.o.rate_hz)
     mission.telemetry = Telemetry(SWARM, LocalFrame(s.origin.lat_deg, s.origin.lon_deg))
     mission.commands = Commands(links, mission.clock)
     delivered = []
