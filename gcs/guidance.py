@@ -37,6 +37,7 @@ class Params:
     obstacles_all_around: bool = False     # Eq. 10 without the half-plane T_i
     obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
     vehicles_closing_only: bool = False    # Eq. 11: only vehicles whose range is shrinking count
+    obstacle_pairs: bool = False           # Eq. 12 on touching fixed obstacles (< 2 d_safety apart) at once
 
     @property
     def turn_rate_max_rad_s(self) -> float:
@@ -149,7 +150,8 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
 
     threat = avoidance.nearest_threat(p, to_target, near, obstacles.center_m, obstacles.radius_m,
                                       radius, sense, all_around=params.obstacles_all_around,
-                                      velocity_m_s=velocity(state) if params.vehicles_closing_only else None)
+                                      velocity_m_s=velocity(state) if params.vehicles_closing_only else None,
+                                      pair_gap_m=2 * params.d_safety_m if params.obstacle_pairs else None)
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
                                      d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
                                      **speeds)

@@ -10,13 +10,14 @@ R_BAR = 5.0
 
 
 def threat_for(points, obstacles=(), radii=(), target=(100.0, 0.0), vehicle_radius=R_BAR, all_around=False,
-               velocity=None):
+               velocity=None, pair_gap=None):
     p = np.asarray(points, dtype=float)
     centres = np.asarray(obstacles, dtype=float).reshape(-1, 2)
     return avoidance.nearest_threat(p, np.asarray(target, float) - p, neighbourhood.all_pairs(p), centres,
                                     np.asarray(radii, dtype=float), np.broadcast_to(vehicle_radius, len(p)).astype(float),
                                     D_SAFETY, all_around=all_around,
-                                    velocity_m_s=None if velocity is None else np.asarray(velocity, dtype=float))
+                                    velocity_m_s=None if velocity is None else np.asarray(velocity, dtype=float),
+                                    pair_gap_m=pair_gap)
 
 
 # ---- Eq. 10: fixed obstacles ------------------------------------------------------------------------------------
@@ -101,9 +102,12 @@ def test_nearest_by_clearance_picks_a_vehicle_over_a_farther_obstacle():
 # ---- Eq. 12, 13: references -------------------------------------------------------------------------------------
 
 def avoid(psi_ref, target_bearing, *, heading=0.0, center=(10.0, 0.0), clearance=5.0, is_vehicle=False,
-          v_ref=7.0, active=True, slowdown=False):
-    """Vehicle at the origin; threat centred at ``center``. Returns (ψ^TTA, V^TTA) as floats."""
-    t = Threat(np.array([active]), np.array([center], float), np.array([clearance]), np.array([is_vehicle]))
+          v_ref=7.0, active=True, slowdown=False, pairs=()):
+    """Vehicle at the origin; threat centred at ``center``; pairs: (centre, clearance) of the fixed obstacles
+    reported as too close to it to pass between. Returns (ψ^TTA, V^TTA) as floats."""
+    pair_theta = [np.arctan2(-c[1], -c[0]) % (2 * np.pi) for c, _ in pairs]
+    t = Threat(np.array([active]), np.array([center], float), np.array([clearance]), np.array([is_vehicle]),
+               np.array([pair_theta]).reshape(1, -1), np.array([[c for _, c in pairs]]).reshape(1, -1))
     psi, v = avoidance.avoid(np.zeros((1, 2)), np.array([heading]), np.array([psi_ref]), np.array([v_ref]),
                              np.array([target_bearing]), t, d_safety_m=D_SAFETY, speed_min_m_s=V_MIN,
                              speed_max_m_s=V_MAX, obstacle_slowdown=slowdown)
@@ -177,12 +181,22 @@ def test_obstacle_slowdown_gives_v_min_only_when_turning_back_from_a_fixed_obsta
     assert v == expected
 
 
-def test_avoid_over_a_batch_equals_one_at_a_time():
+def no_pairs(rng, shape):
+    return np.zeros(shape + (0,)), np.zeros(shape + (0,))
+
+
+def some_pairs(rng, shape, m=3):
+    theta = np.where(rng.random(shape + (m,)) < 0.4, rng.uniform(0, 2 * np.pi, shape + (m,)), np.nan)
+    return theta, rng.uniform(0, 10, shape + (m,))
+
+
+@pytest.mark.parametrize("pairs", [no_pairs, some_pairs])
+def test_avoid_over_a_batch_equals_one_at_a_time(pairs):
     rng = np.random.default_rng(2)
     shape = (3, 5)
     p = rng.uniform(-20, 20, shape + (2,))
     t = Threat(rng.random(shape) < 0.7, rng.uniform(-20, 20, shape + (2,)), rng.uniform(-2, 10, shape),
-               rng.random(shape) < 0.5)
+               rng.random(shape) < 0.5, *pairs(rng, shape))
     args = [rng.uniform(0, 2 * np.pi, shape) for _ in range(2)] + [rng.uniform(2, 12, shape),
                                                                    rng.uniform(0, 2 * np.pi, shape)]
     kw = dict(d_safety_m=D_SAFETY, speed_min_m_s=V_MIN, speed_max_m_s=V_MAX)
@@ -190,3 +204,70 @@ def test_avoid_over_a_batch_equals_one_at_a_time():
     for idx in np.ndindex(shape):
         one = avoidance.avoid(p[idx][None], *[a[idx][None] for a in args], Threat(*[f[idx][None] for f in t]), **kw)
         assert (psi[idx], v[idx]) == (one[0][0], one[1][0])
+
+
+# ---- option obstacle_pairs: Eq. 12 on the two nearest colliding fixed obstacles -----------------------------------
+
+def paired(t):
+    """The reported pairs of vehicle 0: {obstacle index: (θ, clearance)}."""
+    return {int(k): (float(t.pair_theta_rad[0, k]), float(t.pair_clearance_m[0, k]))
+            for k in np.flatnonzero(np.isfinite(t.pair_theta_rad[0]))}
+
+
+def test_colliding_obstacles_too_close_to_the_nearest_to_pass_between_are_reported_with_it():
+    t = threat_for([[0.0, 0.0]], obstacles=[[12.0, 0.0], [0.0, 14.0], [-3.0, 14.0], [0.0, 90.0]],
+                   radii=[5.0, 5.0, 5.0, 5.0], all_around=True, pair_gap=20.0)   # edges 8.4 and 10.5 m from A
+    assert t.center_m[0].tolist() == [12.0, 0.0]
+    assert paired(t).keys() == {1, 2}
+    assert paired(t)[1] == pytest.approx((1.5 * np.pi, 9.0))                     # θ from C_b to P_i, |P − C_b| − R_b
+
+
+def test_pairing_is_by_the_gap_between_the_obstacles_edges():
+    args = dict(obstacles=[[12.0, 0.0], [-14.0, 0.0]], radii=[5.0, 5.0], all_around=True)   # edges 16 m apart
+    assert paired(threat_for([[0.0, 0.0]], pair_gap=20.0, **args)).keys() == {1}
+    t = threat_for([[0.0, 0.0]], pair_gap=15.0, **args)
+    assert t.active[0] and paired(t) == {}
+
+
+def test_pairs_are_off_unless_asked_and_never_around_a_vehicle_threat():
+    t = threat_for([[0.0, 0.0]], obstacles=[[12.0, 0.0], [0.0, 14.0]], radii=[5.0, 5.0], all_around=True)
+    assert t.pair_theta_rad.shape == (1, 0)
+    t = threat_for([[0.0, 0.0], [0.0, 8.0]], obstacles=[[14.0, 0.0], [14.0, 12.0]], radii=[5.0, 5.0],
+                   vehicle_radius=1.0, pair_gap=20.0)
+    assert t.is_vehicle[0] and paired(t) == {}
+
+
+# Pocket: obstacle A at +x (θ_A = π), obstacle B at +y (θ_B = 3π/2), target just north of east, into the pocket.
+POCKET = dict(center=(10.0, 0.0), clearance=5.0)
+B = ((0.0, 10.0), 6.0)
+
+
+def test_without_pairs_the_escape_from_the_nearest_heads_into_the_other():
+    psi, _ = avoid(psi_ref=0.1, target_bearing=0.1, **POCKET)
+    assert psi == pytest.approx(3 * np.pi / 4)                 # NW: toward B
+
+
+def test_with_touching_obstacles_the_escape_heads_away_from_both():
+    psi, _ = avoid(psi_ref=0.1, target_bearing=0.1, pairs=[B], **POCKET)
+    assert psi == pytest.approx(5 * np.pi / 4)                 # SW: out of the pocket
+
+
+def test_with_touching_obstacles_a_reference_away_from_the_nearest_but_into_the_other_is_replaced():
+    psi, _ = avoid(psi_ref=0.6 * np.pi, target_bearing=0.1, pairs=[B], **POCKET)    # NNW, away from A only
+    assert np.pi < psi < 1.5 * np.pi
+    psi, _ = avoid(psi_ref=1.4 * np.pi, target_bearing=0.1, pairs=[B], **POCKET)    # away from both: kept
+    assert psi == pytest.approx(1.4 * np.pi)
+
+
+def test_with_touching_obstacles_obstacles_facing_each_other_keep_the_papers_escape():
+    corridor = dict(center=(10.0, 0.0), clearance=5.0)
+    assert avoid(psi_ref=0.0, target_bearing=0.3, pairs=[((-10.0, 0.0), 5.0)], **corridor) == avoid(
+        psi_ref=0.0, target_bearing=0.3, **corridor)
+
+
+def test_with_three_touching_obstacles_the_escape_heads_away_from_all():
+    # a third obstacle to the north-west narrows the way out A and B leave (SW) to between 231° and 270°
+    psi, _ = avoid(psi_ref=0.1, target_bearing=0.1, pairs=[B, ((-10.0, 8.0), 7.0)], **POCKET)
+    assert np.degrees(psi) == pytest.approx(321.34 - 63.0, abs=0.1)         # C's α²
+    for c in [(10.0, 0.0), (0.0, 10.0), (-10.0, 8.0)]:
+        assert abs((psi - np.arctan2(-c[1], -c[0]) + np.pi) % (2 * np.pi) - np.pi) < np.pi / 2
