@@ -127,13 +127,16 @@ def read_neighbors(trajectory_csv, n):
 REJOIN_S = 10.0          # after a silent vehicle is heard again, the bridge has this long to lead it clear
 
 
-def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None):
+def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, unguided_from=None):
     """Metrics from the simulator's ground truth: the formation phase starts at the vehicles' clock reading the
     bridge recorded (formation_start_boot_s); d_mean uses the neighbours the guidance chose at each tick.
     arrival_ids: the sysids whose centroid must arrive (default all; a vehicle lost for good is left out).
     unreachable: {sysid: (from, until) boot s} while a vehicle could not be commanded (silent, and until
     REJOIN_S after it is heard again): its obstacle clearance then is its own autopilot's doing (its last
-    command flown until its guided timeout), reported apart as ``clearance_unreachable``; d_min counts it."""
+    command flown until its guided timeout), reported apart as ``clearance_unreachable``; d_min counts it.
+    unguided_from: boot s of a killed bridge's last setpoint; from then until the restarted bridge's formation
+    start nobody guided the swarm, and its separation and clearance then, its autopilots' doing, are
+    reported apart (``d_min_unguided``, ``clearance_unreachable``)."""
     from gcs import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
@@ -144,6 +147,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None):
     inside = (np.linalg.norm(pos[:, cols].mean(axis=1) - target, axis=-1) <= scenario.arrival.radius_m) & (t >= t0)
     t_arrival = float(t[np.argmax(inside)] - t0) if inside.any() else None
     d_min_t, _ = metrics.pair_extremes(pos)
+    blind = (t >= unguided_from) & (t < t0) if unguided_from is not None else np.zeros(t.shape, dtype=bool)
     # d_min over take-off, wait and formation up to arrival (after it, planes circle their LOITER points at
     # one altitude: see docs/bridge.md, "what is left out")
     until = t <= (t0 + t_arrival if t_arrival is not None else np.inf)
@@ -153,11 +157,13 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None):
     away = np.zeros(each.shape, dtype=bool)
     for sysid, (start, end) in (unreachable or {}).items():
         away[:, sysid - 1] = (t >= start) & (t <= end + REJOIN_S)
+    away |= blind[:, None]
     ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n)
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
-    return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until])),
-            "d_min_whole": float(np.nanmin(d_min_t)),
+    return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until & ~blind])),
+            "d_min_whole": float(np.nanmin(d_min_t[~blind])),
+            "d_min_unguided": float(np.nanmin(d_min_t[blind])) if blind.any() else None,
             "clearance": float(each[~away].min(initial=np.inf)),
             "clearance_unreachable": float(each[away].min()) if away.any() else None,
             "d_mean": d_mean, "bridge": bridge}
@@ -234,12 +240,12 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
-                arrival_ids=None, during=None, timeout_s=150, config=SCENARIO1):
+                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
     vehicle's first arming), ``bridge_extra`` to gcs-swarm;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
-    restarted one); ``config`` the scenario file both processes read. Judged over the whole flight from
-    truth.csv; the setpoints from flight.tlog."""
+    restarted one); ``killed``: it killed the bridge (see ``judge``'s unguided_from); ``config`` the scenario
+    file both processes read. Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
@@ -263,10 +269,12 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     events = fault_events(sim.log_path)
     unreachable = {sysid: (at, events.get((sysid, "heard"), np.inf)) for (sysid, kind), at in events.items()
                    if kind == "silent"}
-    result = judge(truth, run, s, arrival_ids, unreachable)
+    brakes = guided_timeouts(sim.log_path)
+    unguided_from = min(last for last, _ in brakes.values()) if killed and brakes else None
+    result = judge(truth, run, s, arrival_ids, unreachable, unguided_from)
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
-                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events)
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events, brakes=brakes)
     return result
 
 
@@ -278,12 +286,20 @@ def fault_events(sim_log) -> dict:
     return {(int(sysid), kinds[kind]): float(t) for sysid, kind, t in found}
 
 
+def guided_timeouts(sim_log) -> dict:
+    """{sysid: (boot s of its last velocity setpoint, boot s it braked)} for each GUID_TIMEOUT vehicle_sim
+    logged (the last per vehicle)."""
+    found = re.findall(r"vehicle (\d+): no velocity setpoint since ([\d.]+) s \(GUID_TIMEOUT\): brakes at ([\d.]+) s",
+                       Path(sim_log).read_text())
+    return {int(sysid): (float(last), float(at)) for sysid, last, at in found}
+
+
 def assert_safe_and_complete(r, min_setpoints=1000):
     """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered by a vehicle the bridge
     could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in the
     truth), every setpoint finite and within the limits."""
-    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "clearance", "clearance_unreachable",
-                                 "setpoints", "nan_setpoints", "outside_limits")}
+    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "d_min_unguided", "clearance",
+                                 "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
     print("\n", summary)
     record = os.environ.get("RELIABILITY_RECORD")            # benchmarks/reliability.py collects every run
     if record:

@@ -120,8 +120,11 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
         (bridge.log_path).rename(bridge.log_path.with_suffix(".first"))
         return start()
 
-    r = fly_faulted(procs, tmp_path, during=kill_and_restart)
+    r = fly_faulted(procs, tmp_path, during=kill_and_restart, killed=True)
     assert_safe_and_complete(r, min_setpoints=300)
+    # meanwhile each held by its own failsafe: GUID_TIMEOUT (3 s) after the last setpoint it braked to a hover
+    assert sorted(r["brakes"]) == [1, 2, 3, 4, 5], r["brakes"]
+    assert all(3.0 <= braked - last < 3.5 and braked < r["t0"] for last, braked in r["brakes"].values()), r["brakes"]
     assert r["log"].count("attaching without take-off") == 5
     sent = read_tlog(r["run"] / "flight.tlog", ["COMMAND_LONG", "COMMAND_INT"])
     commands = {m.command for _, m in sent if m.get_srcSystem() == 254}

@@ -1,4 +1,5 @@
 """ArduCopter: GUIDED setpoints with GUID_TIMEOUT, NAV_TAKEOFF, RTL/LAND/BRAKE, DISARM_DELAY, FS_GCS_ENABLE."""
+import logging
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -12,6 +13,7 @@ NEEDS_POSITION = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "SMART_RTL"}
 NOT_ARMABLE = {"RTL", "LAND", "BRAKE", "AUTO", "CIRCLE", "SMART_RTL"}
 TAKEOFF_MODES = {"GUIDED", "LOITER", "POSHOLD"}
 FS_GCS_LANDS = {4, 5, 7}        # SmartRTL→Land, Land, Brake→Land; the rest return
+log = logging.getLogger(__name__)
 
 
 class ArduCopter(Multirotor, ArduPilot):
@@ -82,6 +84,8 @@ class ArduCopter(Multirotor, ArduPilot):
             self.update_rtl(t_s)
         if (self.mode_name == "GUIDED" and self.setpoint_kind == "velocity"
                 and t_s - self.velocity_sent_s > self.params["GUID_TIMEOUT"]):
+            log.warning("vehicle %d: no velocity setpoint since %.2f s (GUID_TIMEOUT): brakes at %.2f s",
+                        self.sysid, self.velocity_sent_s, t_s)
             self.hover()                      # targets to zero: brake to a hover, stay in GUIDED
 
     def on_setpoint(self, msg, t_s):
