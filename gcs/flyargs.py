@@ -5,6 +5,13 @@ from .control import Scheme
 from .mission import ACTIONS, Options
 
 
+def positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, not {text}")
+    return value
+
+
 def sysid_list(text: str) -> list[int]:
     """``"1,3,5-9"`` → [1, 3, 5, 6, 7, 8, 9]; every id within 1..250."""
     ids = []
@@ -37,8 +44,12 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
     p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
     p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
-    p.add_argument("--ghost-horizon", type=float, default=5.0, metavar="S",
-                   help="a silent vehicle may fly its last velocity this long (its keep-out circle covers the path)")
+    p.add_argument("--setpoint-timeout", type=positive, metavar="S",
+                   help="set each vehicle's own timeout on guidance setpoints at preflight (ArduCopter GUID_TIMEOUT, "
+                        "PX4 COM_OF_LOSS_T): how long it flies the last one if this bridge dies or its link drops")
+    p.add_argument("--ghost-horizon", type=float, metavar="S",
+                   help="a silent vehicle may fly its last velocity this long (its keep-out circle covers the path; "
+                        "default: --setpoint-timeout + 2 s, else 5 s: GUID_TIMEOUT's default 3 s + braking)")
     p.add_argument("--no-predict", action="store_true",
                    help="guide from positions as received, not predicted by their age and the link delay (TIMESYNC)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase)")
@@ -75,7 +86,8 @@ def options(args, scenario):
     return Options(connect=tuple(args.connect), sysids=tuple(sysids), scenario=scenario, scheme=Scheme(args.scheme),
                    rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
-                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, ghost_horizon_s=args.ghost_horizon,
+                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, setpoint_timeout_s=args.setpoint_timeout,
+                   ghost_horizon_s=args.ghost_horizon,
                    predict=not args.no_predict, signing_key=key, require_signed=args.require_signed,
                    link_timeout_s=args.link_timeout, log_dir=args.log, stats_path=args.stats,
                    figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)

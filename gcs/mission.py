@@ -36,6 +36,8 @@ from .ticks import TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
+GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
+BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
 
 
 class MissionError(RuntimeError):
@@ -58,7 +60,9 @@ class Options:
     arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
     climb_timeout_s: float = 120.0
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
-    ghost_horizon_s: float = 5.0      # a stale vehicle may fly its last velocity this long (formation.ghosts)
+    setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
+    ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
+    #                                           (formation.ghosts); None: its setpoint timeout + BRAKING_S
     predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
     require_signed: bool = False      # and ignore unsigned telemetry
@@ -112,6 +116,8 @@ class Mission:
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
+        self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
+                                (o.setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S)
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -212,7 +218,7 @@ class Mission:
         age = np.array([v.age_s(now) for v in vs])
         fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
         state = State(position, heading, speed)
-        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.o.ghost_horizon_s)
+        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
         if self.o.predict:
             lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), self.o.stale_s) for v in vs]
             state = formation.predict(state, np.where(fresh, lead, 0.0))
@@ -290,6 +296,8 @@ class Mission:
         self.phase[s] = "streams"
         await ap.request_streams(self.o.rate_hz)
         await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
+        if self.o.setpoint_timeout_s is not None:
+            await self._set_setpoint_timeout(ap)
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
             self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
         else:
@@ -304,6 +312,14 @@ class Mission:
             await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
+
+    async def _set_setpoint_timeout(self, ap) -> None:
+        name, value = ap.setpoint_timeout_param, self.o.setpoint_timeout_s
+        if name is None:
+            self.view.note(f"vehicle {ap.sysid}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
+            return
+        await ap.set_param(name, value, self.o.arm_timeout_s)
+        self.view.note(f"vehicle {ap.sysid}: {name} set to {value:g} s")
 
     async def _fly(self) -> None:
         await self._preflight()

@@ -106,7 +106,9 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
 
 @pytest.mark.slow
 @MARGINAL
-def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path):
+@pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="GUID_TIMEOUT-3s"),
+                                                pytest.param(1.0, id="setpoint-timeout-1s")])
+def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path, setpoint_timeout_s):
     def kill_and_restart(sim, bridge, url, start):
         end = time.monotonic() + 90
         while "formation phase" not in bridge.log_path.read_text():
@@ -120,11 +122,15 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
         (bridge.log_path).rename(bridge.log_path.with_suffix(".first"))
         return start()
 
-    r = fly_faulted(procs, tmp_path, during=kill_and_restart, killed=True)
+    extra = () if setpoint_timeout_s is None else ("--setpoint-timeout", str(setpoint_timeout_s))
+    r = fly_faulted(procs, tmp_path, bridge_extra=extra, during=kill_and_restart, killed=True)
     assert_safe_and_complete(r, min_setpoints=300)
-    # meanwhile each held by its own failsafe: GUID_TIMEOUT (3 s) after the last setpoint it braked to a hover
+    # meanwhile each held by its own failsafe: GUID_TIMEOUT (3 s, or as the bridge set it) after the last
+    # setpoint it braked to a hover
+    timeout_s = setpoint_timeout_s or 3.0
     assert sorted(r["brakes"]) == [1, 2, 3, 4, 5], r["brakes"]
-    assert all(3.0 <= braked - last < 3.5 and braked < r["t0"] for last, braked in r["brakes"].values()), r["brakes"]
+    assert all(timeout_s <= braked - last < timeout_s + 0.5 and braked < r["t0"]
+               for last, braked in r["brakes"].values()), r["brakes"]
     assert r["log"].count("attaching without take-off") == 5
     sent = read_tlog(r["run"] / "flight.tlog", ["COMMAND_LONG", "COMMAND_INT"])
     commands = {m.command for _, m in sent if m.get_srcSystem() == 254}

@@ -22,7 +22,10 @@ def test_arduplane_swarm_free_leader(procs, tmp_path):
 
 @pytest.mark.slow
 def test_px4_swarm_fixed_leader(procs, tmp_path):
-    check_flight(*fly_and_judge(procs, tmp_path, "px4", "fixed-leader", speedup=12), hold_mode=PX4_LOITER)
+    flight = fly_and_judge(procs, tmp_path, "px4", "fixed-leader", speedup=12, extra=("--setpoint-timeout", "2"))
+    check_flight(*flight, hold_mode=PX4_LOITER)
+    log = flight[1]
+    assert all(f"vehicle {s}: COM_OF_LOSS_T set to 2 s" in log for s in range(1, 8)), log[-3000:]   # echoed
 
 
 @pytest.mark.slow

@@ -222,6 +222,16 @@ def _from(msg, sysid=1):
     return msg
 
 
+def test_parameter_values_are_kept_by_name_and_non_finite_ones_dropped():
+    tel = Telemetry([1], LocalFrame(-35.363261, 149.165230))
+    tel.handle(_from(mavlink.MAVLink_param_value_message(b"GUID_TIMEOUT", 1.0, mavlink.MAV_PARAM_TYPE_REAL32, 300, 7)),
+               1.0)
+    tel.handle(_from(mavlink.MAVLink_param_value_message(b"WPNAV_SPEED", math.nan, mavlink.MAV_PARAM_TYPE_REAL32, 300,
+                                                         8)), 1.0)
+    v = tel.vehicles[1]
+    assert v.params == {"GUID_TIMEOUT": 1.0} and v.dropped == 1
+
+
 def test_timesync_measures_the_link_delay_and_how_old_a_position_is():
     frame = LocalFrame(-35.363261, 149.165230)
     tel = Telemetry([1], frame)

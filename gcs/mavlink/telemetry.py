@@ -82,6 +82,7 @@ class VehicleState:
     frozen: bool = False                        # values repeat while the timestamps advance
     sample: tuple | None = None                 # last raw (lat, lon, alt, vx, vy) for freeze detection
     counts: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)  # PARAM_VALUE: name → the last value heard
     # TIMESYNC: (round trip s, vehicle clock − ours s) of the last replies
     timesync: deque = field(default_factory=lambda: deque(maxlen=TIMESYNC_WINDOW))
 
@@ -186,6 +187,12 @@ class Telemetry:
         rtt = now - msg.ts1 * 1e-9
         if 0.0 <= rtt <= TIMESYNC_MAX_RTT_S:
             v.timesync.append((rtt, msg.tc1 * 1e-9 - (msg.ts1 * 1e-9 + rtt / 2)))
+
+    def _param_value(self, v, msg, now):
+        name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
+        if not math.isfinite(msg.param_value):
+            raise ValueError(f"{name} = {msg.param_value}")
+        v.params[name.rstrip("\x00")] = float(msg.param_value)
 
     def _extended_sys_state(self, v, msg, now):
         v.landed_state = msg.landed_state

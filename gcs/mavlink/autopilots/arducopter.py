@@ -11,6 +11,7 @@ class ArduCopter(Autopilot):
     modes = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
              "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
+    setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.enter_guided(deadline_s, on_refusal)

@@ -32,6 +32,7 @@ class Autopilot:
     modes: dict = {}                       # name → custom_mode
     guided_mode = hold_mode = rtl_mode = land_mode = ""
     streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
+    setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -79,6 +80,22 @@ class Autopilot:
             if self.clock.now() >= end:
                 raise RefusedError(f"vehicle {self.sysid}: {what} refused ({result_name(result)}): {reason}")
             await self.clock.sleep(self.retry_s)
+
+    async def set_param(self, name: str, value: float, deadline_s: float) -> None:
+        """PARAM_SET (REAL32), resent once per retry_s until the vehicle's PARAM_VALUE echoes the value;
+        RefusedError at the deadline."""
+        end = self.clock.now() + deadline_s
+        while True:
+            self.links.send(self.sysid, self.links.mav.param_set_encode(self.sysid, 1, name.encode(), value,
+                                                                        mavlink.MAV_PARAM_TYPE_REAL32))
+            retry_at = min(self.clock.now() + self.retry_s, end)
+            while self.clock.now() < retry_at:
+                if math.isclose(self.state.params.get(name, math.nan), value, rel_tol=1e-6):
+                    return
+                await self.clock.sleep(0.05)
+            if self.clock.now() >= end:
+                raise RefusedError(f"vehicle {self.sysid}: {name} not set to {value:g} "
+                                   f"(it reports {self.state.params.get(name, 'nothing')})")
 
     # --- telemetry ---
     async def request_streams(self, rate_hz: float) -> None:

@@ -21,6 +21,7 @@ class PX4(Autopilot):
              "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7)}
     guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
     streams_before_guided = True
+    setpoint_timeout_param = "COM_OF_LOSS_T"         # then its offboard-loss failsafe (COM_OBL_RC_ACT)
 
     def mode_params(self, name):
         custom = self.modes[name]
