@@ -1,7 +1,8 @@
 """docs/reliability.md's table: every fault test (tests/test_bridge_faults.py, test_bridge_signing.py) run
 --runs times, each run's ground-truth judgement collected; plus the long fuzz run's result if given.
+``--load K`` keeps K busy-looping processes running meanwhile, as on a loaded CI machine.
 
-    PYTHONPATH=. python benchmarks/reliability.py --runs 3 [--fuzz fuzz.json] > table.md
+    PYTHONPATH=. python benchmarks/reliability.py --runs 3 [--load 1] [--fuzz fuzz.json] > table.md
 """
 import argparse
 import json
@@ -19,20 +20,41 @@ TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py"]
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--load", type=int, default=0, help="busy-looping processes to run beside the tests")
     p.add_argument("--fuzz", help="the JSON line printed by benchmarks/fuzz_receive.py")
     a = p.parse_args()
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.load)]
+    try:
+        record, failed = run_tests(a.runs)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    table(record, failed, a.fuzz)
+
+
+def run_tests(runs):
+    """Every fault test ``runs`` times → (the JSON lines they recorded, failures per test)."""
     record = Path(tempfile.mkdtemp()) / "runs.jsonl"
     env = {**os.environ, "RELIABILITY_RECORD": str(record), "PYTHONPATH": str(ROOT)}
     failed = defaultdict(int)
-    for _ in range(a.runs):
+    for _ in range(runs):
         out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rfx", "-p", "no:cacheprovider", *TESTS],
                              cwd=ROOT, env=env, capture_output=True, text=True).stdout
         for line in out.splitlines():
             if line.startswith(("FAILED ", "XFAIL ")):
                 failed[line.split()[1].split("::")[-1]] += 1
+    return record, failed
+
+
+def table(record, failed, fuzz):
     def own(rs):                            # obstacle entries of silent vehicles, flying their last command
         cs = [r["clearance_unreachable"] for r in rs if r.get("clearance_unreachable") is not None]
         return f"{sum(c <= 0 for c in cs)} ({min(cs):.1f})" if cs else "–"
+
+    def unguided(rs):                       # a killed bridge's swarm, flying its last setpoints until GUID_TIMEOUT
+        ds = [r["d_min_unguided"] for r in rs if r.get("d_min_unguided") is not None]
+        return f"{min(ds):.1f}" if ds else "–"
 
     rows = defaultdict(list)
     for line in record.read_text().splitlines() if record.exists() else []:
@@ -40,20 +62,21 @@ def main():
         rows[r["test"].split("::")[-1]].append(r)
     print("| fault or attack | runs | separation violations | obstacle entries | missions completed | "
           "smallest separation (m) | smallest obstacle clearance (m) | NaN setpoints | setpoints outside limits | "
-          "test failures | a silent vehicle's own obstacle entries (smallest clearance, m) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "test failures | a silent vehicle's own obstacle entries (smallest clearance, m) | "
+          "smallest separation while nobody guided (m) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, rs in rows.items():
         print(f"| `{name}` | {len(rs)} | {sum(r['d_min_whole'] <= r['d_safety'] for r in rs)} | "
               f"{sum(r['clearance'] <= 0 for r in rs)} | "
               f"{sum(r['code'] == 0 and r['t_arrival'] is not None for r in rs)} | "
               f"{min(r['d_min_whole'] for r in rs):.1f} | {min(r['clearance'] for r in rs):.1f} | "
               f"{sum(r['nan_setpoints'] for r in rs)} | "
-              f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} | {own(rs)} |")
-    if a.fuzz:
-        f = json.loads(Path(a.fuzz).read_text().splitlines()[-1])
+              f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} | {own(rs)} | {unguided(rs)} |")
+    if fuzz:
+        f = json.loads(Path(fuzz).read_text().splitlines()[-1])
         for path, c in f.items():
             print(f"| fuzz {path} receive path, {c['frames']:,} random/mutated frames | 1 | – | – | – | – | – | – | – | "
-                  "0 (no exception, no state change from a bad frame) | – |")
+                  "0 (no exception, no state change from a bad frame) | – | – |")
 
 
 if __name__ == "__main__":

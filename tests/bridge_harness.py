@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO1 = ROOT / "configs" / "scenario1.yaml"
@@ -312,7 +311,3 @@ def assert_safe_and_complete(r, min_setpoints=1000):
     assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
     assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary
 
-
-# Rows of docs/reliability.md that do not yet hold 0 violations in every run (the live obstacle and
-# separation margins are thin under these faults): they run and report, but do not gate CI yet.
-MARGINAL = pytest.mark.xfail(strict=False, reason="docs/reliability.md: not yet 0 violations in every run")

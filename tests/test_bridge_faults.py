@@ -13,8 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (MARGINAL, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
-                            wait_exit)
+from bridge_harness import assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes, wait_exit
 
 LOITER, GUIDED = 5, 4
 FAULT_AT_S = 60.0                 # after arming
@@ -51,7 +50,6 @@ def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault)
 
 
 @pytest.mark.slow
-@MARGINAL
 def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 4})
     assert_safe_and_complete(r)
@@ -81,7 +79,6 @@ def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
 
 
 @pytest.mark.slow
-@MARGINAL
 def test_silent_vehicle_comes_back_and_rejoins_the_mesh(procs, tmp_path):
     start, end = FAULT_AT_S - 10, FAULT_AT_S + 15
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{start}-{end}"])
@@ -105,7 +102,6 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
 
 
 @pytest.mark.slow
-@MARGINAL
 @pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="GUID_TIMEOUT-3s"),
                                                 pytest.param(1.0, id="setpoint-timeout-1s")])
 def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path, setpoint_timeout_s):
