@@ -6,14 +6,10 @@
 """
 import argparse
 import json
-import os
-import subprocess
-import sys
-import tempfile
-from collections import defaultdict
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from recorded_runs import run_tests
+
 TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py"]
 
 
@@ -23,31 +19,11 @@ def main():
     p.add_argument("--load", type=int, default=0, help="busy-looping processes to run beside the tests")
     p.add_argument("--fuzz", help="the JSON line printed by benchmarks/fuzz_receive.py")
     a = p.parse_args()
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.load)]
-    try:
-        record, failed = run_tests(a.runs)
-    finally:
-        for h in hogs:
-            h.kill()
-            h.wait()
-    table(record, failed, a.fuzz)
+    rows, failed = run_tests(TESTS, a.runs, a.load)
+    table(rows, failed, a.fuzz)
 
 
-def run_tests(runs):
-    """Every fault test ``runs`` times → (the JSON lines they recorded, failures per test)."""
-    record = Path(tempfile.mkdtemp()) / "runs.jsonl"
-    env = {**os.environ, "RELIABILITY_RECORD": str(record), "PYTHONPATH": str(ROOT)}
-    failed = defaultdict(int)
-    for _ in range(runs):
-        out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rfx", "-p", "no:cacheprovider", *TESTS],
-                             cwd=ROOT, env=env, capture_output=True, text=True).stdout
-        for line in out.splitlines():
-            if line.startswith(("FAILED ", "XFAIL ")):
-                failed[line.split()[1].split("::")[-1]] += 1
-    return record, failed
-
-
-def table(record, failed, fuzz):
+def table(rows, failed, fuzz):
     def own(rs):                            # obstacle entries of silent vehicles, flying their last command
         cs = [r["clearance_unreachable"] for r in rs if r.get("clearance_unreachable") is not None]
         return f"{sum(c <= 0 for c in cs)} ({min(cs):.1f})" if cs else "–"
@@ -56,10 +32,6 @@ def table(record, failed, fuzz):
         ds = [r["d_min_unguided"] for r in rs if r.get("d_min_unguided") is not None]
         return f"{min(ds):.1f}" if ds else "–"
 
-    rows = defaultdict(list)
-    for line in record.read_text().splitlines() if record.exists() else []:
-        r = json.loads(line)
-        rows[r["test"].split("::")[-1]].append(r)
     print("| fault or attack | runs | separation violations | obstacle entries | missions completed | "
           "smallest separation (m) | smallest obstacle clearance (m) | NaN setpoints | setpoints outside limits | "
           "test failures | a silent vehicle's own obstacle entries (smallest clearance, m) | "

@@ -293,6 +293,14 @@ def guided_timeouts(sim_log) -> dict:
     return {int(sysid): (float(last), float(at)) for sysid, last, at in found}
 
 
+def record_run(row: dict) -> None:
+    """Append row, named by the running test, to $RUN_RECORD if set (benchmarks/recorded_runs.py)."""
+    record = os.environ.get("RUN_RECORD")
+    if record:
+        with open(record, "a") as f:
+            f.write(json.dumps({"test": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0], **row}) + "\n")
+
+
 def assert_safe_and_complete(r, min_setpoints=1000):
     """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered by a vehicle the bridge
     could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in the
@@ -300,11 +308,7 @@ def assert_safe_and_complete(r, min_setpoints=1000):
     summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "d_min_unguided", "clearance",
                                  "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
     print("\n", summary)
-    record = os.environ.get("RELIABILITY_RECORD")            # benchmarks/reliability.py collects every run
-    if record:
-        with open(record, "a") as f:
-            f.write(json.dumps({"test": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0],
-                                "d_safety": r["d_safety"], **summary}) + "\n")
+    record_run({"d_safety": r["d_safety"], **summary})
     assert r["code"] == 0, r["log"][-3000:]
     assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
     assert r["d_min_whole"] > r["d_safety"], summary

@@ -17,7 +17,7 @@ docs/bridge.md.
 """
 import pytest
 
-from bridge_harness import fly_and_judge
+from bridge_harness import fly_and_judge, record_run
 
 LOITER = 5
 ARRIVAL_REL_TOL = {"free-leader": 0.25, "fixed-leader": 0.20, "no-leader": 0.50}
@@ -27,6 +27,9 @@ D_MEAN_REL_TOL = 0.35
 def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):
     print(f"\n{off['scheme']} live t_arrival {live['t_arrival']} d_mean {live['d_mean']:.1f} d_min {live['d_min']:.1f} "
           f"clearance {live['clearance']:.1f} | offline {off['t_arrival_s']} {off['d_mean']:.1f} {off['d_min']:.1f}")
+    record_run({"code": code, "t_arrival": live["t_arrival"], "d_mean": live["d_mean"], "d_min": live["d_min"],
+                "clearance": live["clearance"], "offline_t_arrival": off["t_arrival_s"],
+                "offline_d_mean": off["d_mean"]})
     assert code == 0, log[-3000:]
     assert live["t_arrival"] is not None, "no arrival in the ground truth"
     assert live["d_min"] > s.parameters.d_safety_m
