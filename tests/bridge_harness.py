@@ -307,6 +307,7 @@ def assert_safe_and_complete(r, min_setpoints=1000):
     truth), every setpoint finite and within the limits."""
     summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "d_min_unguided", "clearance",
                                  "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
+    summary["reason"] = r["bridge"]["bridge"].get("reason", "")
     print("\n", summary)
     record_run({"d_safety": r["d_safety"], **summary})
     assert r["code"] == 0, r["log"][-3000:]
