@@ -44,16 +44,16 @@ def table(rows, failed, fuzz):
               f"{min(r['d_min_whole'] for r in rs):.1f} | {min(r['clearance'] for r in rs):.1f} | "
               f"{sum(r['nan_setpoints'] for r in rs)} | "
               f"{sum(r['outside_limits'] for r in rs)} | {failed.get(name, 0)} | {own(rs)} | {unguided(rs)} |")
-    for name, rs in rows.items():
-        for r in rs:
-            if r["code"] != 0 or r["t_arrival"] is None:
-                print(f"\n`{name}`: a run ended with exit code {r['code']}, arrival {r['t_arrival']}: "
-                      f"{r.get('reason') or 'no reason recorded'}")
     if fuzz:
         f = json.loads(Path(fuzz).read_text().splitlines()[-1])
         for path, c in f.items():
             print(f"| fuzz {path} receive path, {c['frames']:,} random/mutated frames | 1 | – | – | – | – | – | – | – | "
                   "0 (no exception, no state change from a bad frame) | – | – |")
+    for name, rs in rows.items():
+        for r in rs:
+            if r["code"] != 0 or r["t_arrival"] is None:
+                print(f"\n`{name}`: a run ended with exit code {r['code']}, arrival {r['t_arrival']}: "
+                      f"{r.get('reason') or 'no reason recorded'}")
 
 
 if __name__ == "__main__":
