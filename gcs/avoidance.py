@@ -19,8 +19,8 @@ class Threat(NamedTuple):
     center_m: np.ndarray      # (..., N, 2) its centre
     clearance_m: np.ndarray   # (..., N) |P_i − C_j*| − R_j*
     is_vehicle: np.ndarray    # (..., N) bool: C_j* is another vehicle (Ō_i), not a fixed obstacle (O_i)
-    # the other colliding fixed obstacles too close to a fixed C_j* to pass between (``nearest_threat``'s option
-    # ``pair_gap_m``), per obstacle (..., N, M), or (..., N, 0) without the option:
+    # the other fixed obstacles too close to a fixed C_j* to pass between, colliding or not (``nearest_threat``'s
+    # option ``pair_gap_m``), per obstacle (..., N, M), or (..., N, 0) without the option:
     pair_theta_rad: np.ndarray    # the bearing θ_bi from each to P_i; NaN where not such an obstacle
     pair_clearance_m: np.ndarray  # its |P_i − C_b| − R_b
 
@@ -35,15 +35,15 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
     Options (off = as the paper writes it): ``all_around`` drops the half-plane test of Eq. 10;
     ``velocity_m_s`` (..., N, 2), when given, keeps in Ō_i only the vehicles whose range to i is
     shrinking, so a vehicle already moving apart cannot mask one closing in; ``pair_gap_m``, when given and
-    C_j* is a fixed obstacle: the other colliding fixed obstacles less than pair_gap_m from it, edge to edge
-    (too close to pass between), are reported too, for ``avoid`` to act on them together.
+    C_j* is a fixed obstacle: the other fixed obstacles less than pair_gap_m from it, edge to edge (too close
+    to pass between), are reported too, colliding or not, for ``avoid`` to act on them together.
 
     to_target_m (..., N, 2) = P^f − P_i; near: each vehicle's candidate neighbours (every vehicle
     within R̄ + d_safety among them); vehicle_radius_m R̄_j (..., N); obstacles (M, 2), (M,) shared by every
     run, or (..., M, 2), (..., M) per run (pad with centres far away, radius 0: never a threat).
     """
     obstacle_offset = obstacle_center_m[..., None, :, :] - position_m[..., :, None, :]  # (..., N, M, 2)
-    obstacle_clear = norm(obstacle_offset) - obstacle_radius_m[..., None, :]
+    obstacle_clear = edge_clear = norm(obstacle_offset) - obstacle_radius_m[..., None, :]
     in_half_plane = all_around | ((obstacle_offset[..., 0] * to_target_m[..., None, 0]
                                    + obstacle_offset[..., 1] * to_target_m[..., None, 1]) >= 0.0)
     obstacle_clear = np.where(in_half_plane & (obstacle_clear <= d_safety_m), obstacle_clear, np.inf)
@@ -73,11 +73,11 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
                       else np.take_along_axis(obstacle_radius_m, j, axis=-1))
             gap = (norm(obstacle_center_m[..., None, :, :] - center[..., :, None, :])
                    - obstacle_radius_m[..., None, :] - radius[..., None])                     # (..., N, M) edge to edge
-            paired = (gap < pair_gap_m) & (np.arange(m) != nearest[..., None]) & ~is_vehicle[..., None]
-            paired &= np.isfinite(obstacle_clear)
+            paired = ((gap < pair_gap_m) & (np.arange(m) != nearest[..., None])
+                      & (np.isfinite(clearance) & ~is_vehicle)[..., None])
             pair_theta = np.where(paired, wrap_2pi(np.arctan2(-obstacle_offset[..., 1], -obstacle_offset[..., 0])),
                                   np.nan)
-            pair_clear = np.where(paired, obstacle_clear, 0.0)
+            pair_clear = np.where(paired, edge_clear, 0.0)
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle,
                   pair_theta, pair_clear)
 
@@ -99,10 +99,12 @@ def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threa
     fixed obstacle also gets V_min when |ψ^TTA − ψ| > π/2, so the turn fits inside d_safety.
     Where the threat reports fixed obstacles too close to C_j* to pass between (``nearest_threat``'s
     ``pair_gap_m``; off = as written), Eq. 12 acts on them and C_j* at once: ψ̃ is kept only if it heads away
-    from every one (|ψ̃ − θ| < π/2 each), and the escape is the candidate of any (each its own {θ, α¹, α²})
-    closest to θ_i,f among those heading away from every one; the paper's choice when none does (obstacles
-    facing each other across the vehicle). A single nearest threat flip-flops in the pocket that touching
-    obstacles make, each escape heading into the other.
+    from every one (|ψ̃ − θ| < π/2 each), and the escape is the candidate of any (each its own {θ, α¹, α²},
+    α¹,² the tangents θ ± π/2 for one beyond d_safety) closest to θ_i,f among those heading away from every one;
+    the paper's choice when none does (obstacles facing each other across the vehicle). A single nearest
+    threat flip-flops in the pocket that touching obstacles make, each escape heading into the other; and
+    counting the neighbour only once it collides too picks the side through the closed gap while it does not
+    and the other side once it does, a livelock at the gap.
     """
     theta = bearing(threat.center_m, position_m)
     candidates = _escapes(theta, threat.clearance_m, d_safety_m)
@@ -128,8 +130,9 @@ def avoid(position_m, heading_rad, psi_ref, v_ref, target_bearing, threat: Threa
 
 
 def _escapes(theta, clearance_m, d_safety_m):
-    """Eq. 12's candidates {θ, α¹, α²} (..., N, 3)."""
-    spread = 0.5 * np.pi * clearance_m / d_safety_m
+    """Eq. 12's candidates {θ, α¹, α²} (..., N, 3); beyond d_safety (an obstacle acted on with C_j*, not itself
+    colliding) α¹,² are the tangents θ ± π/2, not angles that wrap round."""
+    spread = 0.5 * np.pi * np.minimum(clearance_m, d_safety_m) / d_safety_m
     return wrap_2pi(np.stack((theta, theta + spread, theta - spread), axis=-1))
 
 

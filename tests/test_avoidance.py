@@ -214,7 +214,7 @@ def paired(t):
             for k in np.flatnonzero(np.isfinite(t.pair_theta_rad[0]))}
 
 
-def test_colliding_obstacles_too_close_to_the_nearest_to_pass_between_are_reported_with_it():
+def test_obstacles_too_close_to_the_nearest_to_pass_between_are_reported_with_it():
     t = threat_for([[0.0, 0.0]], obstacles=[[12.0, 0.0], [0.0, 14.0], [-3.0, 14.0], [0.0, 90.0]],
                    radii=[5.0, 5.0, 5.0, 5.0], all_around=True, pair_gap=20.0)   # edges 8.4 and 10.5 m from A
     assert t.center_m[0].tolist() == [12.0, 0.0]
@@ -227,6 +227,13 @@ def test_pairing_is_by_the_gap_between_the_obstacles_edges():
     assert paired(threat_for([[0.0, 0.0]], pair_gap=20.0, **args)).keys() == {1}
     t = threat_for([[0.0, 0.0]], pair_gap=15.0, **args)
     assert t.active[0] and paired(t) == {}
+
+
+def test_a_paired_obstacle_is_reported_before_it_collides_and_never_without_a_threat():
+    wall = dict(obstacles=[[12.0, 0.0], [12.0, 25.0]], radii=[5.0, 15.0], all_around=True, pair_gap=20.0)
+    t = threat_for([[0.0, 0.0]], **wall)            # the second's edge is 17.7 m away, beyond d_safety
+    assert paired(t).keys() == {1} and paired(t)[1][1] == pytest.approx(np.hypot(12, 25) - 15)
+    assert paired(threat_for([[-30.0, 0.0]], **wall)) == {}          # nothing within d_safety
 
 
 def test_pairs_are_off_unless_asked_and_never_around_a_vehicle_threat():
@@ -257,6 +264,13 @@ def test_with_touching_obstacles_a_reference_away_from_the_nearest_but_into_the_
     assert np.pi < psi < 1.5 * np.pi
     psi, _ = avoid(psi_ref=1.4 * np.pi, target_bearing=0.1, pairs=[B], **POCKET)    # away from both: kept
     assert psi == pytest.approx(1.4 * np.pi)
+
+
+def test_a_paired_obstacle_far_beyond_d_safety_offers_its_tangents_not_wrapped_angles():
+    # B due north, 41.27 m clear: unclamped, its α would be θ_B ± (2π + 0.2), wrapping to almost θ_B and
+    # admissible (258.5°, nearer the target than A's 225°); clamped they are the tangents 0 and π
+    psi, _ = avoid(psi_ref=0.1, target_bearing=0.1, pairs=[((0.0, 10.0), 41.27)], **POCKET)
+    assert psi == pytest.approx(5 * np.pi / 4)
 
 
 def test_with_touching_obstacles_obstacles_facing_each_other_keep_the_papers_escape():

@@ -1,10 +1,11 @@
 import csv
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS
+from conftest import CONFIGS, SCENARIOS
 from gcs import cli, metrics, runlog, scenario, simulate
 from gcs.control import Scheme
 
@@ -121,7 +122,7 @@ def test_as_written_switches_every_departure_off_and_records_it(tmp_path, scenar
                      "--out", str(out), "--no-figure"]) == 0
     p = scenario.load(out / "scenario.yaml").parameters
     assert (p.topology_two_neighbours, p.avoid_distance_m, p.obstacles_all_around, p.obstacle_slowdown,
-            p.vehicles_closing_only) == (False, None, False, False, False)
+            p.vehicles_closing_only, p.obstacle_pairs) == (False, None, False, False, False, False)
     assert scenario.load(scenario1_path).parameters.vehicles_closing_only      # the file keeps them on
 
 
@@ -135,3 +136,21 @@ def test_a_hundred_vehicles_arrive_apart_and_clear_of_obstacles(scenario1_path):
     assert flight.arrived
     assert d_min.min() > s.parameters.d_safety_m
     assert metrics.obstacle_clearance(flight.position_m, *obstacles).min() > 0.0
+
+
+def test_in_the_pocket_obstacle_pairs_lead_every_run_out_where_the_single_threat_escape_enters_obstacles():
+    """configs/pocket.yaml: two circles against scenario 1's first obstacle (as a silent vehicle's keep-out
+    can lie). With obstacle_pairs every run of 6 seeds arrives without entering an obstacle (measured clearance
+    ≥ 5.8 m over 10 seeds); with it off (the paper's single nearest threat) runs enter an obstacle or never
+    arrive (9 of 10 seeds, all of the 3 flown here; in the sweep, 32–36 of 60 runs per scheme entered)."""
+    s = scenario.load(CONFIGS / "pocket.yaml")
+    s = dataclasses.replace(s, arrival=dataclasses.replace(s.arrival, time_limit_s=300.0))   # they arrive < 200 s
+    single = dataclasses.replace(s, parameters=dataclasses.replace(s.parameters, obstacle_pairs=False))
+    ob = s.obstacle_arrays
+
+    def failures(sc, seeds):
+        flights = simulate.fly_batch(sc, Scheme.FREE_LEADER, 5, range(seeds))
+        return sum(not f.arrived or metrics.obstacle_clearance(f.position_m, ob.center_m, ob.radius_m).min() <= 0
+                   for f in flights)
+    assert failures(s, 6) == 0
+    assert failures(single, 3) >= 2
