@@ -69,17 +69,24 @@ def nearest_threat(position_m, to_target_m, near: Neighbours, obstacle_center_m,
         j = np.minimum(nearest, m - 1)
         center = np.where(is_vehicle[..., None], center, _obstacle_center(obstacle_center_m, j))
         if pair_gap_m is not None:
-            radius = (obstacle_radius_m[j] if obstacle_radius_m.ndim == 1
-                      else np.take_along_axis(obstacle_radius_m, j, axis=-1))
-            gap = (norm(obstacle_center_m[..., None, :, :] - center[..., :, None, :])
-                   - obstacle_radius_m[..., None, :] - radius[..., None])                     # (..., N, M) edge to edge
-            paired = ((gap < pair_gap_m) & (np.arange(m) != nearest[..., None])
-                      & (np.isfinite(clearance) & ~is_vehicle)[..., None])
-            pair_theta = np.where(paired, wrap_2pi(np.arctan2(-obstacle_offset[..., 1], -obstacle_offset[..., 0])),
-                                  np.nan)
-            pair_clear = np.where(paired, edge_clear, 0.0)
+            close = _gaps(obstacle_center_m, obstacle_radius_m) < pair_gap_m                   # (..., M, M)
+            close = close[j] if close.ndim == 2 else np.take_along_axis(close, j[..., None], axis=-2)
+            paired = close & (np.isfinite(clearance) & ~is_vehicle)[..., None]                # (..., N, M)
+            pair_theta, pair_clear = np.full(paired.shape, np.nan), np.zeros(paired.shape)
+            rows = np.nonzero(paired.any(axis=-1))
+            if rows[0].size:
+                off = obstacle_offset[rows]                                                   # (R, M, 2)
+                pair_theta[rows] = np.where(paired[rows], wrap_2pi(np.arctan2(-off[..., 1], -off[..., 0])), np.nan)
+                pair_clear[rows] = np.where(paired[rows], edge_clear[rows], 0.0)
     return Threat(np.isfinite(clearance), center, np.where(np.isfinite(clearance), clearance, 0.0), is_vehicle,
                   pair_theta, pair_clear)
+
+
+def _gaps(obstacle_center_m, obstacle_radius_m):
+    """Edge-to-edge distance between every two obstacles (..., M, M); inf from one to itself."""
+    gap = (norm(obstacle_center_m[..., :, None, :] - obstacle_center_m[..., None, :, :])
+           - obstacle_radius_m[..., :, None] - obstacle_radius_m[..., None, :])
+    return np.where(np.eye(gap.shape[-1], dtype=bool), np.inf, gap)
 
 
 def _obstacle_center(obstacle_center_m, j):
