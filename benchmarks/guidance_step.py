@@ -57,7 +57,8 @@ def main() -> None:
     args = parser.parse_args()
     scheme = Scheme(args.scheme)
     params = Params(avoid_distance_m=30.0, vehicle_radius_m=15.0, obstacles_all_around=True,
-                    obstacle_slowdown=True, vehicles_closing_only=True, topology_two_neighbours=True)
+                    obstacle_slowdown=True, vehicles_closing_only=True, topology_two_neighbours=True,
+                    obstacle_pairs=True)
     obstacles = Obstacles(np.array([[300.0, 300.0], [900.0, 500.0], [500.0, 1200.0]]), np.array([60.0, 90.0, 40.0]))
     print(f"{'N':>7} {'case':>8} {'ours ms':>9} {'all-pairs ms':>13} {'ratio':>7} {'ours us/vehicle':>16}"
           + (f" {'cluster/spread':>15}" if args.cluster else ""))
