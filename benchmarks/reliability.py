@@ -24,7 +24,7 @@ def main():
 
 
 def table(rows, failed, fuzz):
-    def own(rs):                            # obstacle entries of silent vehicles, flying their last command
+    def own(rs):                            # obstacle entries while the bridge could not command the vehicle
         cs = [r["clearance_unreachable"] for r in rs if r.get("clearance_unreachable") is not None]
         return f"{sum(c <= 0 for c in cs)} ({min(cs):.1f})" if cs else "–"
 
@@ -34,7 +34,7 @@ def table(rows, failed, fuzz):
 
     print("| fault or attack | runs | separation violations | obstacle entries | missions completed | "
           "smallest separation (m) | smallest obstacle clearance (m) | NaN setpoints | setpoints outside limits | "
-          "test failures | a silent vehicle's own obstacle entries (smallest clearance, m) | "
+          "test failures | obstacle entries while not commandable: silent, or nobody guiding (smallest clearance, m) | "
           "smallest separation while nobody guided (m) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, rs in rows.items():
