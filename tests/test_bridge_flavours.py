@@ -1,6 +1,6 @@
 """ArduPlane and PX4 swarms, and one TCP link per vehicle (like SITL instances on 5760, 5770, …).
 
-Same judgement and tolerances as test_bridge_arducopter (per scheme: arrival within 25 % free-leader,
+Same judgement and tolerances as test_bridge_arducopter (per scheme: arrival within 30 % free-leader,
 20 % fixed-leader; d_mean within 35 % of the offline simulator, from the simulator's ground truth), except
 the plane: its swarm starts the formation phase after a TAKEOFF-mode climb on the initial headings at
 cruise speed (not from the seeded start), so its arrival time may differ by 25 % (measured 123–131 s
