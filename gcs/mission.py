@@ -297,7 +297,9 @@ class Mission:
         await ap.request_streams(self.o.rate_hz)
         await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
         if self.o.setpoint_timeout_s is not None:
-            await self._set_setpoint_timeout(ap)
+            name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
+            self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
+                           f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
             self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
         else:
@@ -312,14 +314,6 @@ class Mission:
             await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
-
-    async def _set_setpoint_timeout(self, ap) -> None:
-        name, value = ap.setpoint_timeout_param, self.o.setpoint_timeout_s
-        if name is None:
-            self.view.note(f"vehicle {ap.sysid}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
-            return
-        await ap.set_param(name, value, self.o.arm_timeout_s)
-        self.view.note(f"vehicle {ap.sysid}: {name} set to {value:g} s")
 
     async def _fly(self) -> None:
         await self._preflight()

@@ -81,6 +81,13 @@ class Autopilot:
                 raise RefusedError(f"vehicle {self.sysid}: {what} refused ({result_name(result)}): {reason}")
             await self.clock.sleep(self.retry_s)
 
+    async def set_setpoint_timeout(self, value_s: float, deadline_s: float) -> str | None:
+        """Set the vehicle's own timeout on guidance setpoints (``set_param``); its name, or None when the
+        flavour has none."""
+        if self.setpoint_timeout_param is not None:
+            await self.set_param(self.setpoint_timeout_param, value_s, deadline_s)
+        return self.setpoint_timeout_param
+
     async def set_param(self, name: str, value: float, deadline_s: float) -> None:
         """PARAM_SET (REAL32), resent once per retry_s until the vehicle's PARAM_VALUE echoes the value;
         RefusedError at the deadline."""
