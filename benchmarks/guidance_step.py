@@ -13,10 +13,11 @@ import time
 
 import numpy as np
 
-from gcs import guidance, neighbourhood
-from gcs.control import Scheme
+from gcs import guidance
+from gcs.guidance import neighbourhood
+from gcs.guidance.control import Scheme
 from gcs.guidance import Obstacles, Params
-from gcs.model import State
+from gcs.guidance.model import State
 
 BASELINE_MAX = 3000            # all-pairs arrays of 3000² × 2 doubles are ~140 MB each
 

@@ -11,8 +11,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs import metrics, runlog, scenario, simulate
-from gcs.control import Scheme
+from gcs.study import metrics, runlog, simulate
+from gcs import scenario
+from gcs.guidance.control import Scheme
 
 ROOT = Path(__file__).resolve().parents[1]
 

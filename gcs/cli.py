@@ -7,9 +7,11 @@ import sys
 
 from pathlib import Path
 
-from . import demo, flyargs, mission, runlog, scenario, simulate, sweep
+from .live import demo, flyargs, mission
+from .study import runlog, simulate, sweep
+from . import scenario
 from .config import ConfigError
-from .control import Scheme
+from .guidance.control import Scheme
 
 EXIT_CONFIG = 2
 AS_WRITTEN_HELP = "switch off the scenario's named departures from the paper (docs/results.md)"

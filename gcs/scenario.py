@@ -11,10 +11,11 @@ from typing import Optional
 
 import numpy as np
 
-from . import config, geofence as fence_rule
+from . import config
+from .guidance import geofence as fence_rule
 from .config import ConfigError, check, field
 from .guidance import Obstacles, Params
-from .model import State
+from .guidance.model import State
 
 Point = tuple[float, float]
 

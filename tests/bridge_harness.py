@@ -140,7 +140,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     unguided_from: boot s of a killed bridge's last setpoint; from then until the restarted bridge's formation
     start nobody guided the swarm, and its separation and clearance then, its autopilots' doing, are
     reported apart (``d_min_unguided``, ``clearance_unreachable``)."""
-    from gcs import metrics
+    from gcs.study import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
     t0 = min(bridge["bridge"]["formation_start_boot_s"].values())
@@ -174,8 +174,8 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
 
 
 def offline(scenario, scheme, n=7, seed=0):
-    from gcs import metrics, simulate
-    from gcs.control import Scheme
+    from gcs.study import metrics, simulate
+    from gcs.guidance.control import Scheme
     flight = simulate.fly(scenario, Scheme(scheme), n, seed)
     return metrics.summary(flight, scenario, Scheme(scheme), seed)
 

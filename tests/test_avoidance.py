@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from gcs import avoidance, neighbourhood
-from gcs.avoidance import Threat
+from gcs.guidance import avoidance, neighbourhood
+from gcs.guidance.avoidance import Threat
 
 D_SAFETY, V_MIN, V_MAX = 10.0, 2.0, 12.0
 R_BAR = 5.0

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from gcs import awareness, neighbourhood
-from gcs.angles import wrap_2pi, wrap_pi
+from gcs.guidance import awareness, neighbourhood
+from gcs.guidance.angles import wrap_2pi, wrap_pi
 
 NONE = awareness.NONE
 

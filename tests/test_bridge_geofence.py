@@ -4,7 +4,7 @@ import pytest
 
 from bridge_harness import assert_safe_and_complete, fly_faulted, read_truth
 from conftest import CONFIGS
-from gcs import geofence
+from gcs.guidance import geofence
 
 
 @pytest.mark.slow

@@ -14,10 +14,11 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge_harness import ENV, ROOT, SCENARIO1, free_port
-from gcs import formation, guidance, scenario
-from gcs.control import Scheme
-from gcs.flyargs import sysid_list
-from gcs.liveview import Row, format_row
+from gcs.live import formation
+from gcs import guidance, scenario
+from gcs.guidance.control import Scheme
+from gcs.live.flyargs import sysid_list
+from gcs.live.liveview import Row, format_row
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4, from_heartbeat
 from gcs.mavlink.autopilots.arduplane import compass_deg
 from gcs.mavlink.autopilots.base import compass_rad
@@ -25,7 +26,7 @@ from gcs.mavlink.clock import Clock
 from gcs.mavlink.commands import ACCEPTED, NO_ACK, SUPERSEDED, Command, Commands
 from gcs.mavlink.links import Links
 from gcs.mavlink.telemetry import LocalFrame, Telemetry, VehicleState
-from gcs.model import State
+from gcs.guidance.model import State
 
 
 def test_sysid_list_ranges_and_limits():
@@ -311,7 +312,7 @@ def test_embedded_demo_scenario_is_scenario1():
 
 def test_liveview_redraws_in_place_on_a_tty_and_prints_lines_otherwise():
     import io
-    from gcs.liveview import LiveView
+    from gcs.live.liveview import LiveView
     row = Row(1, "px4", "OFFBOARD", True, "formation", "follower", "2;3", 5.0, 100.0, 0.1)
     tty = io.StringIO()
     view = LiveView(tty, tty=True, redraw_every_s=0.0)
@@ -339,8 +340,8 @@ def test_formation_tick_follows_the_telemetry_and_falls_back_to_the_timer():
     phase), then vehicle 3 falls silent: each tick starts at the last awaited arrival, not on a free-running
     timer (which would leave every position waiting 35–60 ms), never closer than the floor, and the silent
     vehicle stops no tick."""
-    from gcs.mission import Mission, Options
-    from gcs.ticks import TickSchedule
+    from gcs.live.mission import Mission, Options
+    from gcs.live.ticks import TickSchedule
     dt, sysids = 0.1, (1, 2, 3)
     m = Mission(Options(connect=("none",), sysids=sysids, scenario=scenario.load(SCENARIO1), rate_hz=1 / dt),
                 stream=open(os.devnull, "w"))

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from gcs import control
-from gcs.control import Scheme
+from gcs.guidance import control
+from gcs.guidance.control import Scheme
 
 V_R, V_MIN, V_MAX, DT = 5.0, 2.0, 12.0, 0.1
 TARGET = np.array([1000.0, 500.0])

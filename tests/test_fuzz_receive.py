@@ -107,8 +107,8 @@ def run_bridge_fuzz(n, seed=0):
     from gcs.mavlink.commands import Commands
     from gcs.mavlink.links import Links
     from gcs.mavlink.telemetry import Telemetry
-    from gcs.mission import Mission, Options
-    from gcs.ticks import TickSchedule
+    from gcs.live.mission import Mission, Options
+    from gcs.live.ticks import TickSchedule
 
     s = scenario_mod.load(SCENARIO1)
     loop = asyncio.new_event_loop()

@@ -9,9 +9,11 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from conftest import CONFIGS
-from gcs import geofence, metrics, scenario, simulate
-from gcs.angles import wrap_pi
-from gcs.control import Scheme
+from gcs.guidance import geofence
+from gcs.study import metrics, simulate
+from gcs import scenario
+from gcs.guidance.angles import wrap_pi
+from gcs.guidance.control import Scheme
 
 SQUARE = geofence.Fence(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0], [0.0, 100.0]]), 20.0)
 EAST, NORTH, WEST, SOUTH = 0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi

@@ -2,11 +2,12 @@
 import numpy as np
 import pytest
 
-from gcs import avoidance, guidance, tfa, neighbourhood
-from gcs.awareness import NONE
-from gcs.control import Scheme
+from gcs.guidance import avoidance, tfa, neighbourhood
+from gcs import guidance
+from gcs.guidance.awareness import NONE
+from gcs.guidance.control import Scheme
 from gcs.guidance import Obstacles, Params
-from gcs.model import State
+from gcs.guidance.model import State
 
 NO_OBSTACLES = Obstacles(np.zeros((0, 2)), np.zeros(0))
 TOL = 1e-9

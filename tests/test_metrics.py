@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from gcs import metrics
+from gcs.study import metrics
 
 
 @pytest.mark.parametrize("n", [3, 4, 7, 20])

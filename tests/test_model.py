@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from gcs import model
-from gcs.model import Limits, State
+from gcs.guidance import model
+from gcs.guidance.model import Limits, State
 
 LIMITS = Limits(speed_min_m_s=2.0, speed_max_m_s=12.0, turn_rate_max_rad_s=np.radians(60.0))
 

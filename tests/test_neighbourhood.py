@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
-from gcs import guidance, neighbourhood
-from gcs.control import Scheme
+from gcs import guidance
+from gcs.guidance import neighbourhood
+from gcs.guidance.control import Scheme
 from gcs.guidance import Obstacles, Params
-from gcs.model import State
+from gcs.guidance.model import State
 
 
 def swarm(n, seed, spread_m):

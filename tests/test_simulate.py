@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from conftest import CONFIGS, SCENARIOS
-from gcs import cli, metrics, runlog, scenario, simulate
-from gcs.control import Scheme
+from gcs import cli, scenario
+from gcs.study import metrics, runlog, simulate
+from gcs.guidance.control import Scheme
 
 
 def read_trajectory(path):

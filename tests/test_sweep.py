@@ -3,7 +3,8 @@ import csv
 import pytest
 
 from conftest import CONFIGS
-from gcs import cli, report
+from gcs import cli
+from gcs.study import report
 
 
 def sweep(out, *extra):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs import tfa
+from gcs.guidance import tfa
 
 D_BAR = 50.0
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs import tracking
+from gcs.guidance import tracking
 
 RATE_MAX = np.radians(60.0)
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs import model, tracking
-from gcs.angles import wrap_2pi
+from gcs.guidance import model, tracking
+from gcs.guidance.angles import wrap_2pi
 
 VELOCITY, GOTO, ORBIT = 0, 1, 2      # nav kinds
 ORBIT_GAIN = 1.0                     # how hard an orbit converges on its circle (dimensionless)

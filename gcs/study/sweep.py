@@ -14,8 +14,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from . import report, runlog, scenario, simulate
-from .control import Scheme
+from . import report, runlog, simulate
+from .. import scenario
+from ..guidance.control import Scheme
 
 SIZES = (3, 4, 5, 7, 10, 20)
 SEEDS = 10

@@ -19,12 +19,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import geofence, guidance, tracking
-from .awareness import NONE
-from .control import Scheme
-from .guidance import Obstacles
-from .model import State
-from .scenario import Scenario, topology_indices
+from ..guidance import geofence, tracking
+from .. import guidance
+from ..guidance.awareness import NONE
+from ..guidance.control import Scheme
+from ..guidance import Obstacles
+from ..guidance.model import State
+from ..scenario import Scenario, topology_indices
 
 
 class Tick(NamedTuple):

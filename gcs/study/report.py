@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .control import Scheme  # noqa: E402
+from ..guidance.control import Scheme  # noqa: E402
 
 SCHEMES = [s.value for s in Scheme]
 COLORS = dict(zip(SCHEMES, ("tab:blue", "tab:orange", "tab:green")))

@@ -1,7 +1,7 @@
 """Arguments of the live form ``gcs-swarm --connect URL … --config FILE`` (no subcommand)."""
 import argparse
 
-from .control import Scheme
+from ..guidance.control import Scheme
 from .mission import ACTIONS, Options
 
 
@@ -78,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def options(args, scenario):
     """Mission options from parsed arguments."""
-    from .mavlink.signing import load_key
+    from ..mavlink.signing import load_key
     if args.require_signed and not args.signing_key:
         raise ValueError("--require-signed needs --signing-key")
     key = load_key(args.signing_key) if args.signing_key else None

@@ -6,9 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import geofence, guidance, model, scenario, tracking
-from .control import Scheme
-from .scenario import Scenario
+from ..guidance import geofence, model, tracking
+from .. import guidance, scenario
+from ..guidance.control import Scheme
+from ..scenario import Scenario
 
 
 @dataclass

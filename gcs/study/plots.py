@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from .scenario import Scenario  # noqa: E402
+from ..scenario import Scenario  # noqa: E402
 
 
 def trajectories(flight, s: Scenario, path, title: str = "", marker_every_s: float = 20.0) -> None:

@@ -5,7 +5,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
-from . import geofence, neighbourhood
+from ..guidance import geofence, neighbourhood
 
 _CHUNK_ELEMENTS = 4_000_000  # pairwise distances held at once
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import avoidance, awareness, control, neighbourhood, tfa
 from .angles import norm, wrap_2pi
-from .config import field
+from ..config import field
 from .control import Scheme
 from .model import Limits, State
 

@@ -10,7 +10,8 @@ import sys
 from importlib import resources
 from pathlib import Path
 
-from . import mission, scenario
+from . import mission
+from .. import scenario
 
 log = logging.getLogger(__name__)
 

@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import metrics, plots, scenario
+from . import metrics, plots
+from .. import scenario
 
 TRAJECTORY_HEADER = "t,id,x,y,psi,v,role,neighbors"
 

@@ -20,17 +20,18 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import formation, liveview, metrics, runlog
-from .control import Scheme
-from .mavlink import autopilots
-from .mavlink.clock import Clock
-from .mavlink.commands import Commands
-from .mavlink.links import LinkError, Links
-from .mavlink.stats import Stats
-from .mavlink.telemetry import LocalFrame, Telemetry
-from .model import State
-from .scenario import Scenario
-from .simulate import Flight
+from . import formation, liveview
+from ..study import metrics, runlog
+from ..guidance.control import Scheme
+from ..mavlink import autopilots
+from ..mavlink.clock import Clock
+from ..mavlink.commands import Commands
+from ..mavlink.links import LinkError, Links
+from ..mavlink.stats import Stats
+from ..mavlink.telemetry import LocalFrame, Telemetry
+from ..guidance.model import State
+from ..scenario import Scenario
+from ..study.simulate import Flight
 from .ticks import TickSchedule
 
 log = logging.getLogger(__name__)
