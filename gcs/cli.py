@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .live import demo, flyargs, mission
-from .study import runlog, simulate, sweep
+from .study import fields, runlog, simulate, sweep
 from . import scenario
 from .config import ConfigError
 from .guidance.control import Scheme
@@ -36,17 +36,42 @@ def _check(args) -> int:
     return 0
 
 
-def _ints(text: str) -> list[int]:
-    return [int(x) for x in text.split(",") if x]
+def _listed(kind):
+    """argparse type for a comma-separated list of ``kind`` (a bad item exits 2 naming the option)."""
+    def parse(text: str):
+        try:
+            items = [kind(x) for x in text.split(",") if x]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad item in {text!r}") from None
+        if not items:
+            raise argparse.ArgumentTypeError("must list at least one")
+        return items
+    return parse
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
 
 
 def _sweep(args) -> int:
-    configs = [Path(c) for c in args.configs] if args.configs else sorted(Path(args.configs_dir).glob("scenario*.yaml"))
+    if args.random_fields is not None:
+        if args.configs or args.scenarios:
+            raise ConfigError("--random-fields", "flies the fields of --config; --configs and --scenarios do not apply")
+        base = scenario.load(args.config)
+        options = fields.options(args, args.sizes)
+        configs = fields.write(Path(args.out) / "fields",
+                               fields.generate(base, args.random_fields, args.field_seed, options))
+    else:
+        configs = ([Path(c) for c in args.configs] if args.configs
+                   else sorted(Path(args.configs_dir).glob("scenario*.yaml")))
     if args.scenarios:
         names = set(args.scenarios.split(","))
         configs = [c for c in configs if c.stem in names]
-    summary = sweep.sweep(args.out, configs, [Scheme(s) for s in args.schemes.split(",")], _ints(args.sizes),
-                          range(args.seeds), jobs=args.jobs, figures=args.figures, as_written=args.as_written)
+    summary = sweep.sweep(args.out, configs, args.schemes, args.sizes, range(args.seeds), jobs=args.jobs,
+                          figures=args.figures, as_written=args.as_written)
     print(summary)
     return 0
 
@@ -87,12 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--configs-dir", default="configs", help="where scenario*.yaml live")
     sw.add_argument("--configs", nargs="*", help="explicit scenario files instead of --configs-dir")
     sw.add_argument("--scenarios", default="", help="names to keep, e.g. scenario1,scenario3")
-    sw.add_argument("--schemes", default=",".join(s.value for s in Scheme))
-    sw.add_argument("--sizes", default=",".join(map(str, sweep.SIZES)))
-    sw.add_argument("--seeds", type=int, default=sweep.SEEDS, help="seeds 0..K-1")
-    sw.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    sw.add_argument("--schemes", type=_listed(Scheme), default=list(Scheme),
+                    help="comma-separated (default: all three)")
+    sw.add_argument("--sizes", type=_listed(_positive), default=list(sweep.SIZES),
+                    help="swarm sizes, comma-separated (default: " + ",".join(map(str, sweep.SIZES)) + ")")
+    sw.add_argument("--seeds", type=_positive, default=sweep.SEEDS, help="seeds 0..K-1")
+    sw.add_argument("--jobs", type=_positive, default=None, help="processes (default: all cores)")
     sw.add_argument("--figures", action="store_true", help="also draw each run's trajectories.png")
     sw.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
+    fields.add_arguments(sw)
     sw.set_defaults(run=_sweep)
 
     dm = sub.add_parser("demo", help="fly the bundled simulator's swarm over loopback MAVLink, live")

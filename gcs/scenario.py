@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+import yaml
 
 from . import config
 from .guidance import geofence as fence_rule
@@ -173,6 +174,11 @@ def to_dict(s: Scenario) -> dict:
     if s.geofence is None:
         del data["geofence"]
     return data
+
+
+def to_yaml(s: Scenario) -> str:
+    """The scenario file of s (``load`` reads it back as s)."""
+    return yaml.safe_dump(to_dict(s), sort_keys=False)
 
 
 def topology_indices(s: Scenario, n: int):

@@ -4,7 +4,9 @@ import pytest
 
 from conftest import CONFIGS
 from gcs import cli
+from gcs.guidance.control import Scheme
 from gcs.study import report
+from gcs.study import sweep as study
 
 
 def sweep(out, *extra):
@@ -39,3 +41,14 @@ def test_reduced_paper_sweep_keeps_every_requirement(tmp_path):
     # term), slower than scenario 4's moving target; so it arrives only while still converging.
     late = [(r["scenario"], r["scheme"], r["vehicles"], r["seed"]) for r in rows if not r["arrived"]]
     assert late == [("scenario4", "no-leader", 3.0, 0.0)]
+
+
+def test_large_batches_split_evenly_and_every_run_is_planned_once(tmp_path):
+    batches = study.plan(tmp_path, [CONFIGS / "scenario1.yaml", CONFIGS / "scenario2.yaml"], [Scheme.NO_LEADER],
+                         [50, 200], range(10))
+    for n in (50, 200):
+        mine = [b for b in batches if b.vehicles == n]
+        assert all(n * len(b.runs) <= study.BATCH_VEHICLES_MAX for b in mine)
+        assert max(len(b.runs) for b in mine) - min(len(b.runs) for b in mine) <= 1
+        assert sorted(r for b in mine for r in b.runs) == sorted(
+            (str(CONFIGS / f"scenario{i}.yaml"), k) for i in (1, 2) for k in range(10))

@@ -3,7 +3,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from . import metrics, plots
 from .. import scenario
@@ -98,7 +97,7 @@ def write_run(out_dir, flight, s, scheme, seed: int, figure: bool = True) -> dic
     summary = metrics.summary(flight, s, scheme, seed)
     write_trajectory(out / "trajectory.csv", flight)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    (out / "scenario.yaml").write_text(yaml.safe_dump(scenario.to_dict(s), sort_keys=False), encoding="utf-8")
+    (out / "scenario.yaml").write_text(scenario.to_yaml(s), encoding="utf-8")
     if figure:
         title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles · seed {seed}"
         plots.trajectories(flight, s, out / "trajectories.png", title)

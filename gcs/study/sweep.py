@@ -1,7 +1,8 @@
 """The paper's study (Sec. 6): scenarios × sizes × schemes × seeds, in parallel, resumable.
 
 Runs of one (scheme, size) fly as one batch across seeds and scenarios (those whose parameters, time limit and
-fence agree: ``simulate.batchable``); batches spread over processes.
+fence agree: ``simulate.batchable``), split where it would hold more than BATCH_VEHICLES_MAX vehicles;
+batches spread over processes.
 Each run is a directory in the contract of ``gcs-swarm simulate``; ``summary.csv`` gathers them.
 """
 import contextlib
@@ -20,6 +21,7 @@ from ..guidance.control import Scheme
 
 SIZES = (3, 4, 5, 7, 10, 20)
 SEEDS = 10
+BATCH_VEHICLES_MAX = 1_000   # vehicles flown in one batch (memory: ~0.3 MB per vehicle over a 600 s flight)
 SUMMARY_FIELDS = ("scenario", "scheme", "vehicles", "seed", "arrived", "t_arrival_s", "duration_s",
                   "d_min", "d_max", "d_mean", "d_mean_near_obstacles", "d_mean_clear_of_obstacles",
                   "packing_density_min", "packing_density_mean",
@@ -57,10 +59,10 @@ def plan(out: Path, configs, schemes, sizes, seeds, as_written: bool = False) ->
     for group in groups:
         for scheme in schemes:
             for n in sizes:
-                todo = tuple((config, k) for config, s in group for k in seeds
-                             if not (run_dir(out, s.name, scheme, n, k) / "metrics.json").exists())
-                if todo:
-                    batches.append(Batch(todo, scheme, n, as_written))
+                todo = [(config, k) for config, s in group for k in seeds
+                        if not (run_dir(out, s.name, scheme, n, k) / "metrics.json").exists()]
+                parts = min(len(todo), -(-n * len(todo) // BATCH_VEHICLES_MAX))     # as even as they come
+                batches += [Batch(tuple(todo[i::parts]), scheme, n, as_written) for i in range(parts)]
     return sorted(batches, key=lambda b: -b.vehicles * len(b.runs))   # longest first, for balance
 
 
