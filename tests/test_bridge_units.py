@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge_harness import ENV, ROOT, SCENARIO1, free_port
-from gcs.live import formation
+from gcs.study import formation
 from gcs import guidance, scenario
 from gcs.guidance.control import Scheme
 from gcs.live.flyargs import sysid_list

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import formation, liveview
+from . import liveview
+from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
 from ..mavlink import autopilots
@@ -214,17 +215,10 @@ class Mission:
             return
         t = now - self.t0
         target = self._target(t)
-        position, heading, speed = self.telemetry.arrays(self.sysids)
-        vs = [self.telemetry.vehicles[s] for s in self.sysids]
-        age = np.array([v.age_s(now) for v in vs])
-        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
-        state = State(position, heading, speed)
-        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
-        if self.o.predict:
-            lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), self.o.stale_s) for v in vs]
-            state = formation.predict(state, np.where(fresh, lead, 0.0))
-        arrived = formation.arrived(self.s, position, fresh, target)
-        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology, ghosts)
+        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.sysids, now, target,
+                                                        self.topology, self.o.stale_s, self.ghost_horizon_s,
+                                                        self.o.predict)
+        fresh = tick.fresh
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:

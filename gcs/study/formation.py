@@ -1,4 +1,5 @@
-"""One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
+"""One formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.study.simulate``; flown live
+(``gcs.live.mission``) and re-run from a flight log (``gcs.study.replay``).
 
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
 obstacles covering where they may be (``ghosts``: a chain of circles along their last velocity's path from
@@ -130,6 +131,30 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi
     neighbors[idx] = np.where(sp.neighbors == NONE, NONE, idx[np.maximum(sp.neighbors, 0)])
     return Tick(fresh, heading, speed, neighbors, leader, turn)
+
+
+def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
+                   topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
+                   fresh=None) -> tuple[State, Tick, bool]:
+    """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
+    (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
+
+    Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
+    commanded). Stale vehicles are avoided as ``ghosts``; with ``predict`` the fresh ones are guided from where
+    they will be when the setpoint takes effect with ``predicted`` (``predict``: the sample's age plus the uplink delay, at most
+    stale_s). Arrival is judged on the measured positions."""
+    position, heading, speed = telemetry.arrays(sysids)
+    vs = [telemetry.vehicles[k] for k in sysids]
+    age = np.array([v.age_s(now) for v in vs])
+    if fresh is None:
+        fresh = (age <= stale_s) & ~np.array([v.frozen for v in vs])
+    fresh = np.asarray(fresh, dtype=bool)
+    state = State(position, heading, speed)
+    ghost = ghosts(state, age, s.parameters.vehicle_radius_m, ghost_horizon_s)
+    if predicted:
+        lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
+        state = predict(state, np.where(fresh, lead, 0.0))
+    return state, step(s, scheme, state, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:
