@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .live import demo, flyargs, mission
-from .study import runlog, simulate, sweep
+from .study import replay, runlog, simulate, sweep
 from . import scenario
 from .config import ConfigError
 from .guidance.control import Scheme
@@ -22,7 +22,23 @@ def _simulate(args) -> int:
     s = scenario.as_written(s) if args.as_written else s
     scheme = Scheme(args.scheme)
     flight = simulate.fly(s, scheme, args.vehicles, args.seed)
-    summary = runlog.write_run(args.out, flight, s, scheme, args.seed, figure=not args.no_figure)
+    summary = runlog.write_run(args.out, flight, s, scheme, args.seed, figure=not args.no_figure,
+                               replay_html=not args.no_figure)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _replay(args) -> int:
+    s = scenario.load(args.config)
+    scheme = Scheme(args.scheme)
+    try:
+        r = replay.replay(args.log, s, scheme, args.sysids, predicted=not args.no_predict, stale_s=args.stale,
+                          ghost_horizon_s=args.ghost_horizon, scale=args.time_scale,
+                          allow_truncated=args.allow_truncated)
+    except replay.LogError as exc:
+        print(f"gcs-swarm replay: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    summary = replay.write(args.out, r, s, scheme, args.log, figure=not args.no_figure)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -72,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--vehicles", type=int, default=7)
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--out", required=True, help="run directory to write")
-    sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
+    sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
     sim.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
     sim.set_defaults(run=_simulate)
 
@@ -94,6 +110,23 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--figures", action="store_true", help="also draw each run's trajectories.png")
     sw.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
     sw.set_defaults(run=_sweep)
+
+    rp = sub.add_parser("replay", help="a flight log (tlog) in, the run directory out; the guidance re-run from it")
+    rp.add_argument("log", help="tlog: ours (flight.tlog), MAVProxy's, QGroundControl's")
+    rp.add_argument("--config", required=True, help="the scenario the flight flew (its origin is the frame)")
+    rp.add_argument("--out", required=True, help="run directory to write")
+    rp.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value,
+                    help="the scheme the bridge flew (to re-run its guidance)")
+    rp.add_argument("--sysids", type=flyargs.sysid_list, help="the vehicles, e.g. 1,3,5-9 (default: every one "
+                    "with positions in the log)")
+    rp.add_argument("--no-predict", action="store_true", help="the bridge flew with --no-predict")
+    rp.add_argument("--stale", type=float, default=1.5, metavar="S", help="the bridge's --stale (default 1.5)")
+    rp.add_argument("--ghost-horizon", type=float, metavar="S", help="the bridge's --ghost-horizon")
+    rp.add_argument("--time-scale", type=float, metavar="K",
+                    help="vehicle s per wall s (default: measured from the vehicles' time_boot_ms)")
+    rp.add_argument("--allow-truncated", action="store_true", help="replay a cut log's complete messages")
+    rp.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
+    rp.set_defaults(run=_replay)
 
     dm = sub.add_parser("demo", help="fly the bundled simulator's swarm over loopback MAVLink, live")
     demo.add_arguments(dm)

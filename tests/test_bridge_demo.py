@@ -22,7 +22,8 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
             p.wait()
     log = (tmp_path / "demo.out").read_text()
     assert code == 0, log[-3000:]
-    for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "truth.csv"):
+    for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
+                 "truth.csv"):
         assert (out / name).stat().st_size > 0, name
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"

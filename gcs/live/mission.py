@@ -38,8 +38,6 @@ from .ticks import TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
-GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
-BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
 
 
 class MissionError(RuntimeError):
@@ -64,7 +62,7 @@ class Options:
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
-    #                                           (formation.ghosts); None: its setpoint timeout + BRAKING_S
+    #                                           (formation.ghosts); None: formation.ghost_horizon_s
     predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
     require_signed: bool = False      # and ignore unsigned telemetry
@@ -119,7 +117,7 @@ class Mission:
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
-                                (o.setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S)
+                                formation.ghost_horizon_s(o.setpoint_timeout_s))
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -394,7 +392,8 @@ class Mission:
                   "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
-        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
+        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
+                                   replay_html=self.o.figure)
         summary["bridge"] = bridge
         (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary

@@ -68,6 +68,14 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m) -> FixedGraph | No
 
 
 GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
+GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
+BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
+
+
+def ghost_horizon_s(setpoint_timeout_s: float | None = None) -> float:
+    """How long a silent vehicle may fly its last velocity: its setpoint timeout (ArduCopter's default
+    unless set), then BRAKING_S to a hover."""
+    return (setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S
 
 
 class Ghosts(NamedTuple):

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import metrics, plots
+from . import metrics, plots, replay_html as html
 from .. import scenario
 
 TRAJECTORY_HEADER = "t,id,x,y,psi,v,role,neighbors"
@@ -91,15 +91,22 @@ def write_trajectory(path, flight) -> None:
         f.write(_trajectory_rows(flight))
 
 
-def write_run(out_dir, flight, s, scheme, seed: int, figure: bool = True) -> dict:
-    """Write the run directory and return its metrics."""
+def write_metrics(out_dir, summary: dict) -> None:
+    (Path(out_dir) / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
+
+
+def write_run(out_dir, flight, s, scheme, seed: int, figure: bool = True, replay_html: bool = False) -> dict:
+    """Write the run directory and return its metrics; with replay_html also replay.html (``replay_html``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = metrics.summary(flight, s, scheme, seed)
     write_trajectory(out / "trajectory.csv", flight)
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_metrics(out, summary)
     (out / "scenario.yaml").write_text(yaml.safe_dump(scenario.to_dict(s), sort_keys=False), encoding="utf-8")
     if figure:
         title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles · seed {seed}"
         plots.trajectories(flight, s, out / "trajectories.png", title)
+    if replay_html:
+        title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles"
+        html.write(out / "replay.html", flight, s, title)
     return summary

@@ -1,0 +1,312 @@
+"""Any flight log in, the paper's run directory out (``gcs-swarm replay LOG.tlog --config FILE --out DIR``).
+
+A tlog (ours, MAVProxy's, QGroundControl's: 8-byte big-endian µs timestamps and raw packets, read with
+pymavlink's log reader) is replayed message by message through the bridge's own ``Telemetry`` (the same unit
+conversions, reordered packets dropped, the same scenario frame: ArduPilot's geodesy from the scenario origin
+for every flavour, as the bridge guides; PX4's own projection is ~1 m/km away).
+
+Where the log holds this project's setpoints (SET_POSITION_TARGET_LOCAL_NED, velocity + yaw, mask 2503, sent to
+the vehicles by a ground station), each tick is one burst of them, one per commanded vehicle, and the guidance
+is re-run at it (``formation.from_telemetry``) from the telemetry logged before it, the vehicles commanded in
+it counting as fresh; the recorded setpoint (ψ = atan2(vn, ve), V = |v|) is compared with the recomputed one
+(clipped to the speed band as the autopilot adapters clip it). The log's clock is the ground's wall clock; the
+bridge's is vehicle time, ``time_scale`` × wall (measured from the vehicles' time_boot_ms unless given), so
+ages and the prediction lead (``from_telemetry``'s ``predicted``) are rebuilt from it and agree with the
+bridge's to about its pacing (sub-millisecond); with ``predicted=False`` (a bridge run with ``--no-predict``)
+the inputs are the bridge's exactly. The trajectory records the measured positions (the live record keeps the
+predicted ones). The formation phase starts one tick before the first moving setpoint (the bridge's t0). Its
+time axis is the rebuilt clock; the bridge's own record keeps its paced clock, which drifts from it by up to
+about 2 s over a loaded 10x flight.
+
+Without such setpoints (a flight guided by something else) the ticks are a regular grid at the scenario's
+``dt_s`` over the time every vehicle has a position, and the neighbours are those the guidance would choose.
+
+Bad logs raise ``LogError`` (exit 2): a truncated or damaged file, none of the wanted vehicles in it, or
+positions far outside the scenario's frame.
+"""
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil
+
+from . import formation, metrics, runlog
+from .simulate import Flight
+from ..guidance import geofence
+from ..guidance.control import Scheme
+from ..mavlink.telemetry import LocalFrame, Telemetry
+from ..scenario import Scenario
+
+VEL_YAW_MASK = 2503            # the bridge's velocity + yaw setpoint (gcs.mavlink.autopilots.base)
+MAV_FRAME_LOCAL_NED = 1
+MOVING_SETPOINT_M_S = 1e-3     # a slower setpoint is the bridge's hover while the others climb
+SAME_HEADING_RAD = 1e-4        # float32 on the wire: ψ and V agree to ~1e-6; beyond these they differ
+SAME_SPEED_M_S = 1e-4
+SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
+FAR_M = 5000.0                 # positions farther than this beyond every scenario feature: another frame
+KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED")
+
+
+class LogError(ValueError):
+    """A log that cannot be replayed; the message says why."""
+
+
+@dataclass
+class Logged:
+    """The log's messages that matter, in order: wall time s, message."""
+
+    wall_s: np.ndarray
+    messages: list
+    vehicles: list               # sysids with positions, sorted
+
+
+def read(path, sysids=None, allow_truncated: bool = False) -> Logged:
+    """The messages of a tlog; LogError if it is truncated (unless allowed) or has none of ``sysids``."""
+    path = Path(path)
+    if not path.is_file():
+        raise LogError(f"{path}: no such file")
+    size = path.stat().st_size
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
+    wall, messages, good, end, bad = [], [], 0, 0, 0
+    try:
+        while True:
+            msg = log.recv_msg()
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                bad += 1
+                continue
+            good, end = good + 1, log.f.tell()
+            if msg.get_type() in KEPT:
+                wall.append(msg._timestamp)
+                messages.append(msg)
+    except Exception as e:                       # pymavlink raises many kinds on a damaged file
+        raise LogError(f"{path}: unreadable after {good} messages ({e})") from e
+    finally:
+        log.close()
+    if good == 0:
+        raise LogError(f"{path}: no MAVLink message in {size} bytes (not a tlog?)")
+    if end < size and not allow_truncated:
+        raise LogError(f"{path}: truncated or damaged: the last {size - end} of {size} bytes hold no complete "
+                       f"message (after {good} good ones; --allow-truncated replays those)")
+    heard = sorted({m.get_srcSystem() for m in messages if m.get_type() == "GLOBAL_POSITION_INT"})
+    if not heard:
+        raise LogError(f"{path}: no GLOBAL_POSITION_INT from any vehicle")
+    wanted = heard if sysids is None else sorted(set(sysids) & set(heard))
+    if not wanted:
+        raise LogError(f"{path}: none of the vehicles {_ids(sysids)} in the log; it has positions from "
+                       f"{_ids(heard)} (--sysids)")
+    return Logged(np.array(wall), messages, wanted)
+
+
+def _ids(sysids) -> str:
+    return ",".join(map(str, sorted(sysids)))
+
+
+def time_scale(logged: Logged) -> float:
+    """Vehicle seconds per wall second: the median over vehicles of Δtime_boot / Δwall over the log."""
+    first, last = {}, {}
+    for w, m in zip(logged.wall_s, logged.messages):
+        if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() in logged.vehicles:
+            first.setdefault(m.get_srcSystem(), (w, m.time_boot_ms * 1e-3))
+            last[m.get_srcSystem()] = (w, m.time_boot_ms * 1e-3)
+    ratios = [(last[s][1] - first[s][1]) / (last[s][0] - first[s][0]) for s in first
+              if last[s][0] - first[s][0] > 0 and last[s][1] > first[s][1]]
+    return float(np.median(ratios)) if ratios else 1.0
+
+
+@dataclass
+class Burst:
+    """One formation tick of the bridge in the log: its setpoints, one per commanded vehicle."""
+
+    first: int                   # index of its first message
+    setpoints: dict              # sysid → (ψ rad, V m/s) recorded
+
+
+def bursts(logged: Logged) -> list[Burst]:
+    """The bridge's ticks: runs of velocity + yaw setpoints, one per vehicle in increasing sysid order (as the
+    bridge sends them), split where the sysid does not increase, or where a vehicle's message came between
+    after a gap of most of a tick period (the usual spacing of one vehicle's setpoints; ticks are at least half
+    a period apart): the bridge's own log has nothing between one tick's setpoints (however long the machine
+    kept it from running), a relaying MAVProxy's log may. Hover bursts before the formation phase (every speed
+    0) are left out."""
+    found = [(k, m) for k, m in enumerate(logged.messages)
+             if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.type_mask == VEL_YAW_MASK
+             and m.coordinate_frame == MAV_FRAME_LOCAL_NED and m.target_system in logged.vehicles
+             and m.get_srcSystem() not in logged.vehicles]
+    if not found:
+        return []
+    wall = logged.wall_s
+    spacing = [np.diff([wall[k] for k, m in found if m.target_system == s]) for s in logged.vehicles]
+    spacing = np.concatenate([d for d in spacing if d.size] or [np.zeros(1)])
+    gap = SAME_TICK_PERIODS * float(np.median(spacing))
+    out, last = [], -1
+    for k, m in found:
+        burst = out[-1] if out else None
+        if (burst is None or m.target_system <= max(burst.setpoints)
+                or (wall[k] - wall[last] > gap and any(x.get_srcSystem() in logged.vehicles
+                                                       for x in logged.messages[last + 1:k]))):
+            burst = Burst(k, {})
+            out.append(burst)
+        burst.setpoints[m.target_system] = (math.atan2(m.vx, m.vy) % (2 * math.pi), math.hypot(m.vx, m.vy))
+        last = k
+    moving = [b for b in out if max(v for _, v in b.setpoints.values()) > MOVING_SETPOINT_M_S]
+    return out[out.index(moving[0]):] if moving else []
+
+
+@dataclass
+class Replay:
+    flight: Flight
+    sysids: list
+    time_scale: float
+    boot_s: np.ndarray            # (T,) the newest time_boot heard at each tick (the vehicles' clock, s)
+    setpoints: np.ndarray | None  # (R, 7) t, id, ψ recorded, ψ recomputed, V recorded, V recomputed, tick
+    from_setpoints: bool          # the ticks are the bridge's (else a regular grid)
+
+
+def check_frame(logged: Logged, s: Scenario, frame: LocalFrame, path) -> None:
+    """LogError when some vehicle's positions lie far (FAR_M) outside the box of the scenario's features."""
+    o = s.obstacle_arrays
+    features = [np.asarray(s.target.position_m, float)[None], np.asarray(s.start.center_m, float)[None],
+                o.center_m - o.radius_m[:, None], o.center_m + o.radius_m[:, None]]
+    if s.geofence is not None:
+        features.append(np.asarray(s.geofence.polygon_m, float))
+    box = np.vstack(features)
+    lo, hi = box.min(axis=0) - FAR_M, box.max(axis=0) + FAR_M
+    for sysid in logged.vehicles:
+        lat_lon = np.array([(m.lat * 1e-7, m.lon * 1e-7) for m in logged.messages
+                            if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == sysid
+                            and (m.lat, m.lon) != (0, 0)])
+        if not len(lat_lon):
+            continue
+        p = np.median(frame.enu(lat_lon[:, 0], lat_lon[:, 1]), axis=0)
+        if (p < lo).any() or (p > hi).any():
+            raise LogError(f"{path}: vehicle {sysid} flew about {np.linalg.norm(p) / 1000:.0f} km from the "
+                           f"scenario's origin ({s.origin.lat_deg:.6f}, {s.origin.lon_deg:.6f}): not this "
+                           f"scenario's frame (--config)")
+
+
+def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = True, stale_s: float = 1.5,
+           ghost_horizon_s: float | None = None, scale: float | None = None,
+           allow_truncated: bool = False) -> Replay:
+    """Replay a tlog against scenario s (see the module's docstring)."""
+    logged = read(path, sysids, allow_truncated)
+    ghost_horizon_s = formation.ghost_horizon_s() if ghost_horizon_s is None else ghost_horizon_s
+    frame = LocalFrame(s.origin.lat_deg, s.origin.lon_deg, "ardupilot")
+    check_frame(logged, s, frame, path)
+    scale = time_scale(logged) if scale is None else scale
+    ticks = bursts(logged)
+    telemetry = Telemetry(logged.vehicles, frame)
+    now = (logged.wall_s - logged.wall_s[0]) * scale          # vehicle clock of each message
+    vehicles, index = logged.vehicles, {v: i for i, v in enumerate(logged.vehicles)}
+    if ticks:
+        at = [b.first for b in ticks]
+        period = float(np.median(np.diff(now[at]))) if len(at) > 1 else s.parameters.dt_s
+        t0 = now[at[0]] - period
+        closing = np.searchsorted(now, now[at[-1]] + period)      # the tick after the last setpoints: arrival
+        due = at + ([int(closing)] if closing < len(now) else [])
+    else:
+        everyone = max(now[next(k for k, m in enumerate(logged.messages) if m.get_type() == "GLOBAL_POSITION_INT"
+                                and m.get_srcSystem() == v)] for v in vehicles)
+        grid = np.arange(everyone + 0.5 * s.parameters.dt_s, now[-1], s.parameters.dt_s)   # between samples
+        due, t0 = list(np.searchsorted(now, grid, side="right")), everyone
+    due_at = {}
+    for n, k in enumerate(due):
+        due_at.setdefault(k, n)
+    sent = {}                                                  # our TIMESYNC ts1 → the replay clock's
+    rows, compared, topology = [], [], None
+    for k, msg in enumerate(logged.messages):
+        if k in due_at and all(telemetry.vehicles[v].position_m is not None for v in vehicles):
+            n = due_at[k]
+            burst = ticks[n] if ticks and n < len(ticks) else None
+            fresh = None if burst is None else np.array([v in burst.setpoints for v in vehicles])
+            if n == 0:
+                topology = formation.initial_topology(s, scheme, telemetry.arrays(vehicles)[0])
+            t, boot = now[k] - t0, max(telemetry.vehicles[v].time_boot_s for v in vehicles)
+            target = np.asarray(s.target.position_at(t), dtype=float)
+            state, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
+                                                      stale_s, ghost_horizon_s, predicted and burst is not None,
+                                                      fresh)
+            position, heading, speed = telemetry.arrays(vehicles)
+            rows.append((t, position, heading, speed, tick, target, boot))
+            if burst is not None:
+                p = s.parameters
+                for v, (psi, speed_rec) in burst.setpoints.items():
+                    i = index[v]
+                    compared.append((t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
+                                     np.clip(tick.speed_m_s[i], p.speed_min_m_s, p.speed_max_m_s), n))
+        src, kind = msg.get_srcSystem(), msg.get_type()
+        if kind == "TIMESYNC" and src not in index:
+            if msg.tc1 == 0:                                   # our request: the replay clock's stamp instead
+                sent[msg.ts1] = telemetry.timesync_request(now[k])[1]
+            continue
+        if kind == "TIMESYNC" and msg.tc1 != 0:
+            if msg.ts1 not in sent:
+                continue                                       # an answer to somebody else
+            msg.ts1 = sent[msg.ts1]
+        if src in index:
+            telemetry.handle(msg, now[k])
+    if not rows:
+        raise LogError(f"{path}: no time at which every vehicle ({_ids(vehicles)}) has a position")
+    flight = _flight(s, rows)
+    return Replay(flight, vehicles, scale, np.array([r[6] for r in rows]),
+                  np.array(compared, dtype=float).reshape(-1, 7) if ticks else None, bool(ticks))
+
+
+def _flight(s: Scenario, rows) -> Flight:
+    t = np.array([r[0] for r in rows])
+    position = np.stack([r[1] for r in rows])
+    pick = [np.stack([getattr(r[4], k) for r in rows]) for k in ("neighbors", "leader", "turn_rate_rad_s")]
+    target = np.stack([r[5] for r in rows])
+    inside = np.linalg.norm(position.mean(axis=1) - target, axis=-1) <= s.arrival.radius_m
+    arrived = bool(inside.any())
+    return Flight(t, position, np.stack([r[2] for r in rows]), np.stack([r[3] for r in rows]), pick[0].astype(int),
+                  pick[1], pick[2], target, arrived, float(t[np.argmax(inside)]) if arrived else None)
+
+
+def setpoint_summary(r: Replay) -> dict | None:
+    """Recorded against recomputed setpoints: counts, the largest differences and the first ticks that differ."""
+    if r.setpoints is None:
+        return None
+    c = r.setpoints
+    d_psi = np.abs(np.remainder(c[:, 3] - c[:, 2] + math.pi, 2 * math.pi) - math.pi)
+    d_v = np.abs(c[:, 5] - c[:, 4])
+    differ = (d_psi > SAME_HEADING_RAD) | (d_v > SAME_SPEED_M_S)
+    first = [{"t_s": round(float(c[k, 0]), 3), "id": int(c[k, 1]), "heading_deg": round(math.degrees(d_psi[k]), 4),
+              "speed_m_s": round(float(d_v[k]), 4)} for k in np.flatnonzero(differ)[:10]]
+    return {"compared": int(len(c)), "ticks": int(len(np.unique(c[:, 6]))), "differ": int(differ.sum()),
+            "max_heading_diff_deg": round(math.degrees(float(d_psi.max(initial=0.0))), 6),
+            "max_speed_diff_m_s": round(float(d_v.max(initial=0.0)), 6),
+            "tolerance": {"heading_rad": SAME_HEADING_RAD, "speed_m_s": SAME_SPEED_M_S}, "first_differing": first}
+
+
+def violations(flight: Flight, s: Scenario) -> dict:
+    """The safety rules over the replayed ticks: separation (a pair within d_safety), obstacle entries (a
+    vehicle inside an obstacle) and, with a fence, leaving it: how many ticks broke each and when first."""
+    p, pos, t = s.parameters, flight.position_m, flight.t_s
+    d_min_t, _ = metrics.pair_extremes(pos)
+    o = s.obstacle_arrays
+    rules = {"separation": d_min_t <= p.d_safety_m,
+             "obstacle_entry": metrics.obstacle_clearance(pos, o.center_m, o.radius_m) < 0.0}
+    if s.fence is not None:
+        rules["geofence_exit"] = (geofence.signed_distance_m(pos, s.fence.polygon_m) < 0.0).any(axis=1)
+    return {name: {"ticks": int(broken.sum()), "first_t_s": round(float(t[np.argmax(broken)]), 3) if broken.any()
+                   else None} for name, broken in rules.items()}
+
+
+def write(out_dir, r: Replay, s: Scenario, scheme: Scheme, log_path, figure: bool = True) -> dict:
+    """The run directory (``runlog.write_run``) plus, in metrics.json, ``replay``: the log, the rule
+    violations and the setpoint comparison; ``setpoints.csv`` with every recorded and recomputed setpoint."""
+    out = Path(out_dir)
+    summary = runlog.write_run(out, r.flight, s, scheme, 0, figure=figure, replay_html=figure)
+    summary.pop("seed")
+    summary["replay"] = {"log": str(log_path), "sysids": r.sysids, "time_scale": round(r.time_scale, 4),
+                         "ticks": "bridge setpoints" if r.from_setpoints else f"grid every {s.parameters.dt_s:g} s",
+                         "time_boot_s": [round(float(r.boot_s[0]), 3), round(float(r.boot_s[-1]), 3)],
+                         "violations": violations(r.flight, s), "setpoints": setpoint_summary(r)}
+    runlog.write_metrics(out, summary)
+    if r.setpoints is not None:
+        np.savetxt(out / "setpoints.csv", r.setpoints[:, :6], delimiter=",", fmt=["%.3f", "%d"] + ["%.6f"] * 4,
+                   header="t,id,psi_recorded,psi_recomputed,v_recorded,v_recomputed", comments="")
+    return summary

@@ -1,0 +1,108 @@
+"""``gcs-swarm replay`` on real flight logs: one live flight (vehicle_sim, MAVProxy relaying it, the bridge on
+MAVProxy's --out, all real processes over loopback UDP) leaves two tlogs, the bridge's flight.tlog and
+MAVProxy's own; both replay to metrics within 1 m of vehicle_sim's ground truth, and the guidance re-run from
+the bridge's log gives the setpoints it sent (the bridge flies with --no-predict, so the replay's inputs are
+the bridge's exactly)."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bridge_harness import ENV, ROOT, SCENARIO1, Processes, free_port, read_truth, start_bridge, start_sim, wait_exit
+
+N, SPEEDUP = 5, 10
+
+
+def _mavproxy():
+    pytest.importorskip("MAVProxy")
+    script = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"])
+    if script is None:
+        pytest.skip("mavproxy.py not installed")
+    return script
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    script = _mavproxy()
+    tmp = tmp_path_factory.mktemp("replay_flight")
+    procs = Processes(tmp)
+    truth, run = tmp / "truth.csv", tmp / "run"
+    sim_port, bridge_port = free_port(), free_port()
+    try:
+        start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{sim_port}"], SPEEDUP, truth, vehicles=N)
+        mavproxy = subprocess.Popen(
+            [sys.executable, script, f"--master=udpout:127.0.0.1:{sim_port}", f"--out=udpout:127.0.0.1:{bridge_port}",
+             "--default-modules=link", "--daemon", f"--state-basedir={tmp}", f"--logfile={tmp / 'mavproxy.tlog'}"],
+            stdin=subprocess.DEVNULL, stdout=open(tmp / "mavproxy.out", "w"), stderr=subprocess.STDOUT, cwd=tmp)
+        procs.procs.append(mavproxy)
+        bridge = start_bridge(procs, [f"udpin:127.0.0.1:{bridge_port}"], "free-leader", SPEEDUP, run, vehicles=N,
+                              extra=("--no-predict", "--no-figure"))
+        code = wait_exit(bridge, 120)
+        assert code == 0, bridge.log_path.read_text()[-3000:]
+    finally:
+        procs.stop_all()                            # vehicle_sim flushes truth.csv, MAVProxy its tlog
+    return tmp, run, truth
+
+
+def replay(tmp, log, name, *extra):
+    out = tmp / name
+    p = subprocess.run([sys.executable, "-m", "gcs", "replay", str(log), "--config", str(SCENARIO1), "--out", str(out),
+                        "--no-figure", *extra], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads((out / "metrics.json").read_text())
+
+
+def truth_over(truth, m):
+    """d_min and the smallest obstacle clearance in the ground truth over the replay's span (vehicle clock)."""
+    from gcs import scenario
+    from gcs.study import metrics
+    t, pos = read_truth(truth)
+    start, end = m["replay"]["time_boot_s"]
+    pos = pos[(t >= start) & (t <= end)]
+    o = scenario.load(SCENARIO1).obstacle_arrays
+    return np.nanmin(metrics.pair_extremes(pos)[0]), metrics.obstacle_clearance(pos, o.center_m, o.radius_m).min()
+
+
+def check_against_truth(m, truth):
+    d_min, clearance = truth_over(truth, m)
+    print({"replay": (m["d_min"], m["min_obstacle_clearance_m"]), "truth": (d_min, clearance)})
+    assert abs(m["d_min"] - d_min) <= 1.0 and abs(m["min_obstacle_clearance_m"] - clearance) <= 1.0
+    assert m["vehicles"] == N and m["arrived"]
+    assert m["replay"]["violations"]["separation"]["ticks"] == 0
+    assert m["replay"]["violations"]["obstacle_entry"]["ticks"] == 0
+
+
+@pytest.mark.slow
+def test_replay_of_the_bridge_log_matches_truth_and_recomputes_its_setpoints(flight):
+    tmp, run, truth = flight
+    m = replay(tmp, run / "flight.tlog", "replay_bridge", "--no-predict")
+    check_against_truth(m, truth)
+    sp = m["replay"]["setpoints"]
+    bridge_ticks = len(np.genfromtxt(run / "trajectory.csv", delimiter=",", skip_header=1, usecols=0)) // N
+    print(sp)
+    assert m["replay"]["ticks"] == "bridge setpoints"
+    assert sp["ticks"] == bridge_ticks - 1                   # its last tick saw the arrival and sent nothing
+    assert sp["compared"] >= N * bridge_ticks * 0.95          # a vehicle stale at a tick gets no setpoint
+    assert sp["differ"] == 0, sp["first_differing"]
+    rows = (tmp / "replay_bridge" / "trajectory.csv").read_text().splitlines()
+    assert rows[0] == "t,id,x,y,psi,v,role,neighbors" and len(rows) == 1 + N * bridge_ticks
+
+
+@pytest.mark.slow
+def test_a_tlog_written_by_mavproxy_replays(flight):
+    tmp, run, truth = flight
+    log = tmp / "mavproxy.tlog"
+    assert log.stat().st_size > 0
+    m = replay(tmp, log, "replay_mavproxy", "--no-predict")
+    check_against_truth(m, truth)
+    sp = m["replay"]["setpoints"]
+    print(sp)
+    # MAVProxy logs the vehicles' messages as it relays them, a little before the bridge read them: at most
+    # ticks the telemetry the replay guides from is the bridge's, and so are the setpoints
+    # (77 % of the setpoints equal in a run here, 90 % within 1.2°): at least half must be
+    assert m["replay"]["ticks"] == "bridge setpoints" and sp["ticks"] > 0
+    assert sp["differ"] <= 0.5 * sp["compared"], sp
