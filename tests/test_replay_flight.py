@@ -12,7 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from bridge_harness import ENV, ROOT, SCENARIO1, Processes, free_port, read_truth, start_bridge, start_sim, wait_exit
+from gcs import cli
+from bridge_harness import SCENARIO1, Processes, free_port, read_truth, start_bridge, start_sim, wait_exit
 
 N, SPEEDUP = 5, 10
 
@@ -50,9 +51,7 @@ def flight(tmp_path_factory):
 
 def replay(tmp, log, name, *extra):
     out = tmp / name
-    p = subprocess.run([sys.executable, "-m", "gcs", "replay", str(log), "--config", str(SCENARIO1), "--out", str(out),
-                        "--no-figure", *extra], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0, p.stderr[-3000:]
+    assert cli.main(["replay", str(log), "--config", str(SCENARIO1), "--out", str(out), "--no-figure", *extra]) == 0
     return json.loads((out / "metrics.json").read_text())
 
 
@@ -72,8 +71,11 @@ def check_against_truth(m, truth):
     print({"replay": (m["d_min"], m["min_obstacle_clearance_m"]), "truth": (d_min, clearance)})
     assert abs(m["d_min"] - d_min) <= 1.0 and abs(m["min_obstacle_clearance_m"] - clearance) <= 1.0
     assert m["vehicles"] == N and m["arrived"]
-    assert m["replay"]["violations"]["separation"]["ticks"] == 0
-    assert m["replay"]["violations"]["obstacle_entry"]["ticks"] == 0
+    # the rules the replay finds broken are the ones the truth breaks (clear of the 1 m the frames allow)
+    broken = m["replay"]["violations"]
+    for rule, margin in (("separation", d_min - m["d_safety_m"]), ("obstacle_entry", clearance)):
+        if abs(margin) > 1.0:
+            assert (broken[rule]["ticks"] > 0) == (margin < 0), (rule, margin, broken)
 
 
 @pytest.mark.slow

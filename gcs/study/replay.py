@@ -10,13 +10,13 @@ the vehicles by a ground station), each tick is one burst of them, one per comma
 is re-run at it (``formation.from_telemetry``) from the telemetry logged before it, the vehicles commanded in
 it counting as fresh; the recorded setpoint (ψ = atan2(vn, ve), V = |v|) is compared with the recomputed one
 (clipped to the speed band as the autopilot adapters clip it). The log's clock is the ground's wall clock; the
-bridge's is vehicle time, ``time_scale`` × wall (measured from the vehicles' time_boot_ms unless given), so
-ages and the prediction lead (``from_telemetry``'s ``predicted``) are rebuilt from it and agree with the
-bridge's to about its pacing (sub-millisecond); with ``predicted=False`` (a bridge run with ``--no-predict``)
-the inputs are the bridge's exactly. The trajectory records the measured positions (the live record keeps the
-predicted ones). The formation phase starts one tick before the first moving setpoint (the bridge's t0). Its
-time axis is the rebuilt clock; the bridge's own record keeps its paced clock, which drifts from it by up to
-about 2 s over a loaded 10x flight.
+bridge's is vehicle time (``gcs.mavlink.clock``: ``time_scale`` × wall, paced to the vehicles), read back from
+the stamps of its TIMESYNC requests (``ground_clock``), else rebuilt by the same ``Clock`` driven by the log's
+timestamps (``time_scale`` measured from the vehicles' time_boot_ms unless given). The ages and the prediction lead (``from_telemetry``'s ``predicted``) come from it and are close to the bridge's, not
+equal (a position off by a few decimetres at the demo's speeds); with ``predicted=False`` (a bridge flown with
+``--no-predict``) the inputs are the bridge's exactly. The trajectory records the measured positions (the live record keeps the
+predicted ones). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
+time axis is the rebuilt clock.
 
 Without such setpoints (a flight guided by something else) the ticks are a regular grid at the scenario's
 ``dt_s`` over the time every vehicle has a position, and the neighbours are those the guidance would choose.
@@ -25,6 +25,7 @@ Bad logs raise ``LogError`` (exit 2): a truncated or damaged file, none of the w
 positions far outside the scenario's frame.
 """
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +36,7 @@ from . import formation, metrics, runlog
 from .simulate import Flight
 from ..guidance import geofence
 from ..guidance.control import Scheme
+from ..mavlink.clock import Clock
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..scenario import Scenario
 
@@ -114,6 +116,62 @@ def time_scale(logged: Logged) -> float:
     ratios = [(last[s][1] - first[s][1]) / (last[s][0] - first[s][0]) for s in first
               if last[s][0] - first[s][0] > 0 and last[s][1] > first[s][1]]
     return float(np.median(ratios)) if ratios else 1.0
+
+
+class _LogTime:
+    """A loop-like clock for ``Clock``: the wall time of the message being replayed."""
+    wall_s = 0.0
+
+    def time(self) -> float:
+        return self.wall_s
+
+
+def vehicle_clock(logged: Logged, scale: float) -> np.ndarray:
+    """The bridge's vehicle clock at each message: its own ``Clock`` (wall × scale, paced to the vehicles),
+    driven by the log's wall clock and the positions' time_boot as they arrive."""
+    wall = _LogTime()
+    clock, heard = Clock(scale, loop=wall), {}
+    now = np.empty(len(logged.messages))
+    for k, (w, m) in enumerate(zip(logged.wall_s, logged.messages)):
+        wall.wall_s = w
+        if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() in logged.vehicles:
+            heard[m.get_srcSystem()] = (m.time_boot_ms * 1e-3, clock.now())
+            clock.pace([(sysid, boot, at) for sysid, (boot, at) in heard.items()])
+        now[k] = clock.now()
+    return now
+
+
+def ground_clock(logged: Logged, scale: float) -> np.ndarray:
+    """The ground station's clock at each message: the ts1 of its own TIMESYNC requests (the bridge stamps
+    them with its vehicle clock, once a second), linear between them and beyond them at the end segments'
+    rates; ``vehicle_clock`` when the log has fewer than two."""
+    requests = [k for k, m in enumerate(logged.messages) if m.get_type() == "TIMESYNC" and m.tc1 == 0
+                and m.get_srcSystem() not in logged.vehicles]
+    if requests:
+        sender = Counter(logged.messages[k].get_srcSystem() for k in requests).most_common(1)[0][0]
+        requests = [k for k in requests if logged.messages[k].get_srcSystem() == sender]
+    wall, stamp = logged.wall_s[requests], np.array([logged.messages[k].ts1 * 1e-9 for k in requests])
+    if len(requests) < 2 or not (np.diff(wall) > 0).all():
+        return vehicle_clock(logged, scale)
+    w = logged.wall_s
+    now = np.interp(w, wall, stamp)
+    for end, a, b in ((w < wall[0], 0, 1), (w > wall[-1], -2, -1)):
+        rate = (stamp[b] - stamp[a]) / (wall[b] - wall[a])
+        now[end] = stamp[a if a == 0 else b] + (w[end] - wall[a if a == 0 else b]) * rate
+    return now
+
+
+def next_round(logged: Logged, after: int) -> int | None:
+    """The index just past the message by which every vehicle has sent a position since index ``after`` (when
+    the bridge's next tick ran, ``gcs.live.ticks``); None if the log ends first."""
+    waiting = set(logged.vehicles)
+    for k in range(after + 1, len(logged.messages)):
+        m = logged.messages[k]
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            waiting.discard(m.get_srcSystem())
+            if not waiting:
+                return k + 1 if k + 1 < len(logged.messages) else None
+    return None
 
 
 @dataclass
@@ -198,14 +256,14 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
     scale = time_scale(logged) if scale is None else scale
     ticks = bursts(logged)
     telemetry = Telemetry(logged.vehicles, frame)
-    now = (logged.wall_s - logged.wall_s[0]) * scale          # vehicle clock of each message
+    now = ground_clock(logged, scale)
     vehicles, index = logged.vehicles, {v: i for i, v in enumerate(logged.vehicles)}
     if ticks:
         at = [b.first for b in ticks]
         period = float(np.median(np.diff(now[at]))) if len(at) > 1 else s.parameters.dt_s
         t0 = now[at[0]] - period
-        closing = np.searchsorted(now, now[at[-1]] + period)      # the tick after the last setpoints: arrival
-        due = at + ([int(closing)] if closing < len(now) else [])
+        closing = next_round(logged, at[-1])                       # the tick after the last setpoints: arrival
+        due = at + ([closing] if closing is not None else [])
     else:
         everyone = max(now[next(k for k, m in enumerate(logged.messages) if m.get_type() == "GLOBAL_POSITION_INT"
                                 and m.get_srcSystem() == v)] for v in vehicles)
