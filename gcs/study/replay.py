@@ -279,13 +279,12 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             n = due_at[k]
             burst = ticks[n] if ticks and n < len(ticks) else None
             fresh = None if burst is None else np.array([v in burst.setpoints for v in vehicles])
-            if n == 0:
+            if not rows:
                 topology = formation.initial_topology(s, scheme, telemetry.arrays(vehicles)[0])
             t, boot = now[k] - t0, max(telemetry.vehicles[v].time_boot_s for v in vehicles)
             target = np.asarray(s.target.position_at(t), dtype=float)
-            state, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
-                                                      stale_s, ghost_horizon_s, predicted and burst is not None,
-                                                      fresh)
+            _, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
+                                                  stale_s, ghost_horizon_s, predicted and burst is not None, fresh)
             position, heading, speed = telemetry.arrays(vehicles)
             rows.append((t, position, heading, speed, tick, target, boot))
             if burst is not None:
