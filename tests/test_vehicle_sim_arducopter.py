@@ -246,7 +246,7 @@ def test_bad_input_never_crashes_it(sim):
     assert sim.command(2, 183, 1, 1500) == UNSUPPORTED                        # DO_SET_SERVO: not simulated
     sim.mav.command_long_send(42, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     assert sim.recv("COMMAND_ACK", cond=lambda m: m.command == 400, sim_s=2) is None   # not ours: ignored
-    assert sim.command(2, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == DENIED
+    assert sim.command(2, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, math.nan) == UNSUPPORTED   # neither 1 nor 0
     assert sim.heartbeat(2) is not None and sim.proc.poll() is None
 
 

@@ -3,6 +3,11 @@
 The base class answers HEARTBEAT, the parameter protocol, stream-rate requests, REQUEST_MESSAGE, arming
 and mode commands; a flavour (``vehicle_sim.flavours``) subclasses it with its autopilot's numbers, modes
 and quirks. Every COMMAND_LONG/COMMAND_INT gets one COMMAND_ACK (UNSUPPORTED for what is not simulated).
+
+Command parameters follow the MAVLink command protocol: NaN in a float parameter, INT32_MAX in COMMAND_INT's
+x/y, means "unused / use the current value" (MAVSDK sends every parameter it does not set as NaN). A handler
+reads its parameters through ``Command`` and names the default of each optional one; a NaN where the
+command needs a value is DENIED (``Command.value`` raises ValueError), so no NaN reaches the vehicle.
 """
 import logging
 import math
@@ -20,6 +25,7 @@ ACCEPTED, TEMP_REJECTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESUL
     mavlink.MAV_RESULT_DENIED
 UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
 FORCE_ARM, FORCE_DISARM = 2989, 21196
+INT32_MAX = 2**31 - 1
 CRITICAL, WARNING, INFO = mavlink.MAV_SEVERITY_CRITICAL, mavlink.MAV_SEVERITY_WARNING, mavlink.MAV_SEVERITY_INFO
 
 
@@ -30,6 +36,28 @@ class Command(NamedTuple):
     is_int: bool
     src_system: int
     src_component: int
+
+    def given(self, k: int) -> bool:
+        """Param k (1..7) carries a value: not NaN, and for COMMAND_INT's x/y (5, 6) not INT32_MAX."""
+        v = self.p[k - 1]
+        return v != INT32_MAX if self.is_int and k in (5, 6) else not math.isnan(v)
+
+    def value(self, k: int, default=None) -> float:
+        """Param k, or ``default`` when unused; unused with no default: ValueError (the command is DENIED)."""
+        if self.given(k):
+            return self.p[k - 1]
+        if default is None:
+            raise ValueError(f"param{k} unused (NaN) but command {self.id} needs it")
+        return default
+
+    def truncated(self, k: int, default=None) -> int:
+        """Param k as C's integer cast reads it, toward zero (ArduPilot, PX4's mode fields); inf: OverflowError."""
+        return int(self.value(k, default))
+
+    def rounded(self, k: int, default=None) -> int:
+        """Param k as lroundf reads it, halves away from zero (PX4's arm/disarm fields)."""
+        v = self.value(k, default)
+        return int(math.copysign(math.floor(abs(v) + 0.5), v))
 
 
 class Home(NamedTuple):
@@ -71,6 +99,7 @@ class Vehicle:
     prearm_text = "PreArm: Need Position Estimate"
     auto_disarm_param = None             # seconds on the ground armed without taking off
     arm_failed_result = FAILED
+    unused_interval_us = None            # SET_MESSAGE_INTERVAL with param2 NaN: None = DENIED
     rtl_mode = land_mode = None
 
     def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
@@ -156,7 +185,7 @@ class Vehicle:
         return result
 
     def mode_from_do_set_mode(self, c: Command):
-        return int(c.p[1]) if int(c.p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+        return c.truncated(2) if c.truncated(1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
 
     def mode_allows_arming(self) -> bool:
         return True
@@ -333,14 +362,14 @@ class Vehicle:
         return self.set_mode(self.modes[self.land_mode], t_s) if self.land_mode else UNSUPPORTED
 
     def cmd_set_message_interval(self, c, t_s):
-        msg_id = int(c.p[0])
+        msg_id = c.truncated(1)
         if msg_id not in telemetry.SENDABLE or msg_id in (telemetry.HOME_POSITION, telemetry.AUTOPILOT_VERSION):
             return DENIED
-        self.streams.set_interval(msg_id, float(c.p[1]), t_s)
+        self.streams.set_interval(msg_id, c.value(2, self.unused_interval_us), t_s)
         return ACCEPTED
 
     def cmd_request_message(self, c, t_s):
-        msg_id = int(c.p[0])
+        msg_id = c.truncated(1)
         if msg_id not in telemetry.SENDABLE:
             return DENIED
         self.send_message(msg_id, t_s)
@@ -353,17 +382,21 @@ class Vehicle:
     def cmd_get_home_position(self, c, t_s):
         return ACCEPTED if self.send_message(telemetry.HOME_POSITION, t_s) else FAILED
 
+    def arm_request(self, c: Command):
+        """COMPONENT_ARM_DISARM → (1 arm, 0 disarm, None neither: UNSUPPORTED; forced), as the firmware reads it."""
+        raise NotImplementedError
+
     def cmd_arm_disarm(self, c, t_s):
-        force = int(c.p[1]) in (FORCE_ARM, FORCE_DISARM)
-        if int(c.p[0]) == 1:
+        action, force = self.arm_request(c)
+        if action == 1:
             return self.arm(t_s, force)
-        if int(c.p[0]) == 0:
+        if action == 0:
             if self.armed and self.airborne and not force:
                 self.statustext(self.disarm_refused_text, CRITICAL)
                 return self.arm_failed_result
             self.disarm(t_s, "Disarming motors")
             return ACCEPTED
-        return DENIED
+        return UNSUPPORTED
 
     disarm_refused_text = "Disarm: vehicle is flying"
     mode_not_armable_text = "Arm: Mode not armable"

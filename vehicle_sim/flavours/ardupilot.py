@@ -4,7 +4,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import telemetry as tm
-from ..vehicle import ACCEPTED, DENIED, FAILED, UNSUPPORTED, Vehicle
+from ..vehicle import ACCEPTED, DENIED, FAILED, FORCE_ARM, FORCE_DISARM, UNSUPPORTED, Vehicle
 
 # REQUEST_DATA_STREAM ids → what ArduPilot sends in that group (the subset simulated here)
 STREAM_GROUPS = {
@@ -38,14 +38,22 @@ class ArduPilot(Vehicle):
         enable, timeout = self.gcs_failsafe_params
         return self.params[enable] != 0, self.params[timeout], int(self.params["SYSID_MYGCS"])
 
+    def arm_request(self, c):
+        """GCS_MAVLINK::handle_command_component_arm_disarm: param1 exactly 1 arms, exactly 0 disarms (NaN:
+        UNSUPPORTED); param2 2989 or 21196 forces arming, 21196 forces disarming (NaN: not forced)."""
+        if c.p[0] == 1.0:
+            return 1, c.p[1] in (FORCE_ARM, FORCE_DISARM)
+        return (0, c.p[1] == FORCE_DISARM) if c.p[0] == 0.0 else (None, False)
+
     def cmd_do_reposition(self, c, t_s):
-        """COMMAND_INT only (as COMMAND_LONG: UNSUPPORTED); GUIDED, or the CHANGE_MODE flag, else FAILED."""
+        """COMMAND_INT only (as COMMAND_LONG: UNSUPPORTED); GUIDED, or the CHANGE_MODE flag, else FAILED.
+        Needs x, y, z (INT32_MAX or NaN: DENIED, as location_from_command_t); p2 flags NaN: none."""
         if not c.is_int:
             return UNSUPPORTED
         lat_deg, lon_deg = c.p[4] * 1e-7, c.p[5] * 1e-7
         if not (abs(lat_deg) <= 90 and abs(lon_deg) <= 180 and math.isfinite(c.p[6])):
             return DENIED
-        if not (int(c.p[1]) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE or self.mode_name == "GUIDED"):
+        if not (c.truncated(2, 0) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE or self.mode_name == "GUIDED"):
             return FAILED
         if self.mode_name != "GUIDED" and self.set_mode(self.modes["GUIDED"], t_s) != ACCEPTED:
             return FAILED

@@ -6,7 +6,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import telemetry as tm
 from ..params import INT32, Spec
-from ..vehicle import ACCEPTED, CRITICAL, TEMP_REJECTED, Vehicle
+from ..vehicle import ACCEPTED, CRITICAL, FORCE_DISARM, TEMP_REJECTED, Vehicle
 from .multirotor import Multirotor
 
 
@@ -41,6 +41,7 @@ class PX4(Multirotor, Vehicle):
     mode_not_armable_text = "Arming denied: mode not armable"
     disarm_refused_text = "Disarming denied: not landed"
     arm_failed_result = TEMP_REJECTED
+    unused_interval_us = 0.0             # MavlinkReceiver: a NaN interval is neither < 0 nor > 0: default rate
     auto_disarm_param = "COM_DISARM_PRFLT"
     rtl_mode, land_mode = "AUTO.RTL", "AUTO.LAND"
     COMMANDS = {**Vehicle.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff"}
@@ -74,9 +75,17 @@ class PX4(Multirotor, Vehicle):
         return flags
 
     def mode_from_do_set_mode(self, c):
-        if not int(c.p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        """Commander's (uint8_t) casts of p1 base mode, p2 main mode, p3 sub mode (NaN: 0, only AUTO has subs)."""
+        if not c.truncated(1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return None
-        return px4_mode(int(c.p[1]), int(c.p[2]))
+        return px4_mode(c.truncated(2), c.truncated(3, 0))
+
+    def arm_request(self, c):
+        """Commander: lroundf(param1) 1 arms, 0 disarms, else UNSUPPORTED (NaN is undefined in C: UNSUPPORTED
+        here); lroundf(param2) == 21196 forces, but a command from MAVLink (from_external) is always checked
+        before arming, so it forces only a disarm."""
+        action = c.rounded(1, -1)
+        return (action, action == 0 and c.rounded(2, 0) == FORCE_DISARM) if action in (0, 1) else (None, False)
 
     def gcs_failsafe_settings(self):
         return self.params["NAV_DLL_ACT"] != 0, self.params["COM_DL_LOSS_T"], None
