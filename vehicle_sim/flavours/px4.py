@@ -75,10 +75,12 @@ class PX4(Multirotor, Vehicle):
         return flags
 
     def mode_from_do_set_mode(self, c):
-        """Commander's (uint8_t) casts of p1 base mode, p2 main mode, p3 sub mode (NaN: 0, only AUTO has subs)."""
+        """Commander's (uint8_t) casts of p1 base mode, p2 main mode, p3 sub mode (NaN: 0, only AUTO has subs;
+        AUTO with sub mode 0 is AUTO.MISSION)."""
         if not c.truncated(1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return None
-        return px4_mode(c.truncated(2), c.truncated(3, 0))
+        main, sub = c.truncated(2), c.truncated(3, 0)
+        return px4_mode(main, sub or (4 if main == 4 else 0))
 
     def arm_request(self, c):
         """Commander: lroundf(param1) 1 arms, 0 disarms, else UNSUPPORTED (NaN is undefined in C: UNSUPPORTED
