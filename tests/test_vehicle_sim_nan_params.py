@@ -128,6 +128,20 @@ def test_px4_reads_nan_as_px4_does():
             sim.recv("GLOBAL_POSITION_INT", 1, sim_s=0.3)
         assert sim.command(1, MODE, *p(CUSTOM, 6, NAN)) == ACCEPTED           # sub mode unused outside AUTO
         assert sim.command(1, MODE, *p(CUSTOM, 4, 3)) == ACCEPTED             # Hold, as MAVSDK's offboard stop
+        here = sim.position(1)
+        home_amsl_mm = here.alt - here.relative_alt
+        goto = xy(NAN, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, x=here.lat + 3600, y=here.lon,
+                  z=(home_amsl_mm + 5000) / 1000)                              # MAVSDK's goto_location: 40 m N
+        assert sim.command(1, REPOSITION, *goto, is_int=True) == ACCEPTED    # speed NaN: MPC_XY_CRUISE
+        en_route = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.lat > here.lat + 450 and m.relative_alt > 4500,
+                            sim_s=20)
+        assert en_route is not None and en_route.vx > 100                   # heading north, up to 5 m
+        assert sim.command(1, REPOSITION, *xy(NAN, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE),
+                           is_int=True) == ACCEPTED                          # nothing given: stop here
+        t0 = en_route.time_boot_ms
+        stopped = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.time_boot_ms > t0 + 5000, sim_s=10)
+        assert abs(stopped.vx) < 30 and stopped.lat < here.lat + 3000       # short of the goto target
+        assert stopped.relative_alt == pytest.approx(5000, abs=500)          # the goto's altitude (AMSL)
         assert sim.command(1, ARM, *p(0)) == TEMP_REJECTED                   # flying; NaN param2: not forced
         assert sim.command(1, RTL, *p()) == ACCEPTED
         lands_and_disarms(sim, land)

@@ -113,7 +113,4 @@ class ArduCopter(Multirotor, ArduPilot):
         return ACCEPTED
 
     def reposition(self, target_m, alt_m, radius_m, t_s):
-        self.hover()
-        self.swarm.go_to(self.i, target_m, self.cruise_m_s())
-        self.swarm.hold_altitude(self.i, alt_m)
-        self.setpoint_kind = "position"
+        self.fly_to(target_m, alt_m, self.cruise_m_s())

@@ -44,6 +44,13 @@ class Multirotor:
                 s.stop(i)
                 s.climb_at(i, -self.land_speed_m_s())
 
+    def fly_to(self, target_m, alt_m, speed_m_s):
+        """Fly to an ENU point and altitude above home, and hold there (position target: never times out)."""
+        self.hover()
+        self.swarm.go_to(self.i, target_m, speed_m_s)
+        self.swarm.hold_altitude(self.i, alt_m)
+        self.setpoint_kind = "position"
+
     def apply_setpoint(self, msg, t_s):
         """Fly a SET_POSITION_TARGET_*; an invalid one stops the vehicle (ArduCopter's rule)."""
         pose = self.pose()

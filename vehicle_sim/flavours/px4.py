@@ -44,7 +44,8 @@ class PX4(Multirotor, Vehicle):
     unused_interval_us = 0.0             # MavlinkReceiver: a NaN interval is neither < 0 nor > 0: default rate
     auto_disarm_param = "COM_DISARM_PRFLT"
     rtl_mode, land_mode = "AUTO.RTL", "AUTO.LAND"
-    COMMANDS = {**Vehicle.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff"}
+    COMMANDS = {**Vehicle.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff",
+                mavlink.MAV_CMD_DO_REPOSITION: "cmd_do_reposition"}
     setpoint_heard_s = -math.inf
     takeoff_alt_m = None
 
@@ -150,6 +151,28 @@ class PX4(Multirotor, Vehicle):
         self.takeoff_alt_m = (alt_amsl - self.home.alt_amsl_m if math.isfinite(alt_amsl)
                               and alt_amsl > self.home.alt_amsl_m else self.params["MIS_TAKEOFF_ALT"])
         return self.set_mode(self.modes["AUTO.TAKEOFF"], t_s)
+
+    def cmd_do_reposition(self, c, t_s):
+        """Commander: p2 flag CHANGE_MODE switches to AUTO.LOITER (refused: TEMPORARILY_REJECTED). Navigator, armed
+        in AUTO.LOITER: p5/p6 lat/lon (NaN, COMMAND_INT's INT32_MAX: keep the target), p7 AMSL as sent whatever
+        the frame (NaN: current), p1 speed (NaN or ≤ 0: MPC_XY_CRUISE); all three unused: stop here."""
+        if c.truncated(2, 0) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
+            if self.set_mode(self.modes["AUTO.LOITER"], t_s) != ACCEPTED:
+                return TEMP_REJECTED
+        if not (self.armed and self.mode_name == "AUTO.LOITER"):
+            return ACCEPTED
+        s, i = self.swarm, self.i
+        alt_m = c.value(7, self.home.alt_amsl_m + float(s.alt_m[i])) - self.home.alt_amsl_m
+        speed_m_s = c.value(1, 0.0)
+        if c.given(5) and c.given(6):
+            scale = 1e-7 if c.is_int else 1.0
+            xy = self.sensors.enu(c.p[4] * scale, c.p[5] * scale)
+            self.fly_to((float(xy[0]), float(xy[1])), alt_m, speed_m_s if speed_m_s > 0 else self.cruise_m_s())
+        elif c.given(7):
+            s.hold_altitude(i, alt_m)
+        else:
+            self.hover()
+        return ACCEPTED
 
     def update_flavour(self, t_s):
         s, i, mode = self.swarm, self.i, self.mode_name
