@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from gcs.guidance import model
-from gcs.guidance.model import Limits, State
+from gcs.guidance.model import Envelope, State
 
-LIMITS = Limits(speed_min_m_s=2.0, speed_max_m_s=12.0, turn_rate_max_rad_s=np.radians(60.0))
+LIMITS = Envelope(speed_min_m_s=2.0, speed_max_m_s=12.0, turn_rate_max_rad_s=np.radians(60.0))
 
 
 def one(x, y, heading, speed):
@@ -78,3 +78,42 @@ def test_model_steps_a_batch_elementwise():
                                   state.speed_m_s[idx][None]), u_psi[idx][None], u_v[idx][None], 0.1, LIMITS)
         for b, s in zip(batch, single):
             np.testing.assert_array_equal(b[idx], s[0])
+
+
+COPTER = Envelope(0.0, 12.0, np.radians(60.0), lateral_accel_max_m_s2=2.5, longitudinal_accel_max_m_s2=1.5)
+
+
+def test_lateral_acceleration_limits_the_turn_rate_at_speed():
+    """ψ̇ ≤ a_lat/V: a multirotor at 10 m/s with 2.5 m/s² turns at 14.3 °/s, not 60; slowly at the full 60."""
+    assert np.degrees(COPTER.turn_rate_at(10.0)) == pytest.approx(14.32, abs=0.01)
+    assert np.degrees(COPTER.turn_rate_at(1.0)) == pytest.approx(60.0)
+    s = model.step(one(0.0, 0.0, 0.0, 10.0), np.array([5.0]), np.zeros(1), 0.1, COPTER)
+    assert s.heading_rad[0] == pytest.approx(0.025, abs=1e-12)              # 2.5 / 10 rad/s for 0.1 s
+
+
+@pytest.mark.parametrize("u_v, expected", [(100.0, 5.15), (-100.0, 4.85), (1.0, 5.1)])
+def test_longitudinal_acceleration_limits_the_speed_change(u_v, expected):
+    s = model.step(one(0.0, 0.0, 0.0, 5.0), np.zeros(1), np.array([u_v]), 0.1, COPTER)
+    assert s.speed_m_s[0] == pytest.approx(expected)
+
+
+def test_default_envelope_flies_eq_1_bit_for_bit():
+    """Infinite accelerations (the scenario files' default) change nothing: the same floats as Table 1 alone."""
+    rng = np.random.default_rng(3)
+    state = State(rng.normal(0, 100, (50, 2)), rng.uniform(0, 2 * np.pi, 50), rng.uniform(2, 12, 50))
+    u_psi, u_v = rng.normal(0, 2, 50), rng.normal(0, 5, 50)
+    new = model.step(state, u_psi, u_v, 0.1, LIMITS)
+    turn = np.clip(u_psi, -LIMITS.turn_rate_max_rad_s, LIMITS.turn_rate_max_rad_s)
+    assert np.array_equal(new.speed_m_s, np.clip(state.speed_m_s + u_v * 0.1, 2.0, 12.0))
+    assert np.array_equal(new.heading_rad, np.mod(state.heading_rad + turn * 0.1, 2 * np.pi))
+
+
+def test_tighter_envelope_is_what_both_allow():
+    plane = Envelope(9.0, 22.0, np.radians(30.0), lateral_accel_max_m_s2=5.0)
+    both = LIMITS.tighter(plane)
+    assert (both.speed_min_m_s, both.speed_max_m_s) == (9.0, 12.0)
+    assert both.turn_rate_max_rad_s == pytest.approx(np.radians(30.0))
+    assert (both.lateral_accel_max_m_s2, both.longitudinal_accel_max_m_s2) == (5.0, np.inf)
+    assert plane.tighter(LIMITS) == both
+    with pytest.raises(ValueError):
+        Envelope(0.0, 5.0, 1.0).tighter(Envelope(6.0, 9.0, 1.0))

@@ -120,7 +120,7 @@ class Swarm:
         course, speed_cmd, speed_min = self._course_and_speed()
         u_psi, u_v = tracking.commands(self.heading_rad, self.speed_m_s, course, speed_cmd, k_psi=a.k_psi_1_s,
                                        k_v=a.k_v_1_s, turn_rate_max_rad_s=a.turn_rate_max_rad_s)
-        limits = model.Limits(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
+        limits = model.Envelope(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
         new = model.step(model.State(self.position_m, self.heading_rad, self.speed_m_s), u_psi, u_v, dt_s, limits)
         position = np.where(air[:, None], new.position_m, self.position_m)
         if a.wind_drifts:

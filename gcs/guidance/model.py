@@ -2,23 +2,15 @@
 
     ẋ = V cos ψ,  ẏ = V sin ψ,  V̇ = u_V,  ψ̇ = u_ψ                                   (1)
 
-The same model moves the aircraft of the offline simulator and of ``vehicle_sim``.
+The same model moves the aircraft of the offline simulator and of ``vehicle_sim``, within the airframe's
+``Envelope`` (speed band, turn rate, lateral and longitudinal acceleration).
 """
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from .angles import wrap_2pi
-
-
-@dataclass(frozen=True)
-class Limits:
-    """What the airframe can do: speed band and turn rate (SI units)."""
-
-    speed_min_m_s: float
-    speed_max_m_s: float
-    turn_rate_max_rad_s: float
+from .envelope import Envelope
 
 
 class State(NamedTuple):
@@ -29,15 +21,18 @@ class State(NamedTuple):
     speed_m_s: np.ndarray
 
 
-def step(state: State, u_psi, u_v, dt_s: float, limits: Limits) -> State:
+def step(state: State, u_psi, u_v, dt_s: float, envelope: Envelope) -> State:
     """Advance Eq. 1 by ``dt_s`` with the commands held constant over the step.
 
-    u_psi (..., N) rad/s and u_v (..., N) m/s² are clipped to what the airframe can do (turn rate
-    within ±ψ̇_max, speed within [V_min, V_max]); the position follows the exact circular arc of
-    the constant turn rate, at the mean of the old and new speed.
+    u_psi (..., N) rad/s and u_v (..., N) m/s² are clipped to what the airframe can do: |u_V| ≤ a_lon, the
+    speed within [V_min, V_max], then |u_ψ| ≤ min(ψ̇_max, a_lat/V̄) at the step's mean speed V̄; the position
+    follows the exact circular arc of the constant turn rate, at the mean of the old and new speed.
     """
-    turn_rate = np.clip(u_psi, -limits.turn_rate_max_rad_s, limits.turn_rate_max_rad_s)
-    speed = np.clip(state.speed_m_s + u_v * dt_s, limits.speed_min_m_s, limits.speed_max_m_s)
+    accel = envelope.longitudinal_accel_max_m_s2
+    speed = np.clip(state.speed_m_s + np.clip(u_v, -accel, accel) * dt_s, envelope.speed_min_m_s,
+                    envelope.speed_max_m_s)
+    turn_max = envelope.turn_rate_at(0.5 * (state.speed_m_s + speed))
+    turn_rate = np.clip(u_psi, -turn_max, turn_max)
     half_turn = 0.5 * turn_rate * dt_s
     chord = 0.5 * (state.speed_m_s + speed) * dt_s * np.sinc(half_turn / np.pi)
     course = state.heading_rad + half_turn

@@ -12,7 +12,8 @@ from . import avoidance, awareness, control, neighbourhood, tfa
 from .angles import norm, wrap_2pi
 from ..config import field
 from .control import Scheme
-from .model import Limits, State
+from .envelope import Envelope
+from .model import State
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,9 @@ class Params:
     k_psi_1_s: float = field(2.0, minimum=0)               # Eq. 14
     k_v_1_s: float = field(1.0, minimum=0)                 # Eq. 15
     vehicle_radius_m: float = field(5.0, minimum=0, exclusive=False)  # R̄_j of Eq. 11
+    # The airframe's accelerations (not in the paper; None: unlimited, Eq. 1 as written): envelope.Envelope
+    lateral_accel_max_m_s2: float | None = field(None, minimum=0)       # a_lat: ψ̇ ≤ a_lat/V
+    longitudinal_accel_max_m_s2: float | None = field(None, minimum=0)  # a_lon: |V̇| ≤ a_lon
     # Named departures from the literal paper (false = as written); docs/results.md says why.
     topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle
     avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
@@ -44,8 +48,12 @@ class Params:
         return float(np.radians(self.turn_rate_max_deg_s))
 
     @property
-    def limits(self) -> Limits:
-        return Limits(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s)
+    def envelope(self) -> Envelope:
+        """The airframe's envelope: Table 1's speed band and turn rate, and the acceleration limits if given."""
+        inf = float("inf")
+        return Envelope(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
+                        inf if self.lateral_accel_max_m_s2 is None else self.lateral_accel_max_m_s2,
+                        inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2)
 
 
 class Obstacles(NamedTuple):

@@ -112,7 +112,7 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
             topology = None if topology is None else topology[keep]
             if obstacles.center_m.ndim > 2:
                 obstacles = guidance.Obstacles(obstacles.center_m[keep], obstacles.radius_m[keep])
-        state = model.step(state, u_psi, u_v, dt, p.limits)
+        state = model.step(state, u_psi, u_v, dt, p.envelope)
     return [Flight(t[:e + 1], rec["position"][:e + 1, r], rec["heading"][:e + 1, r], rec["speed"][:e + 1, r],
                    rec["neighbors"][:e + 1, r].astype(int), rec["leader"][:e + 1, r], rec["turn"][:e + 1, r],
                    target[:e + 1, r], bool(arrived[r]), float(t[e]) if arrived[r] else None)

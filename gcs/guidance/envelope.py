@@ -1,0 +1,52 @@
+"""What an airframe can do, as one value: speed band, turn rate and acceleration limits (SI units).
+
+The paper's Eq. 1 vehicle is limited only by its speed band [V_min, V_max] and turn rate ψ̇_max (Table 1). A
+real airframe is also limited by its accelerations: a lateral limit a_lat bounds the turn rate at speed V to
+
+    ψ̇ ≤ min(ψ̇_max, a_lat / V)                 (a multirotor at 10 m/s with 2.5 m/s² turns at 14 °/s, not 60)
+
+and a longitudinal limit a_lon bounds |V̇|. V_min may be 0 for an aircraft that can hover and must be > 0 for a
+fixed wing. The same value moves the offline vehicle (``model.step``) and bounds what the safety filter
+(``safety``) assumes, so the vehicle can do no more than the filter plans with; ``tighter`` intersects the
+scenario's envelope with the one an autopilot reports, to fly within both.
+"""
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Speed band (m/s), turn-rate limit (rad/s) and acceleration limits (m/s², +inf: none). A field may be a
+    per-vehicle array (..., N) where vehicles differ (``vehicle_sim``: V_min 0 on the ground)."""
+
+    speed_min_m_s: float
+    speed_max_m_s: float
+    turn_rate_max_rad_s: float
+    lateral_accel_max_m_s2: float = math.inf
+    longitudinal_accel_max_m_s2: float = math.inf
+
+    def __post_init__(self):
+        if not np.all((0.0 <= np.asarray(self.speed_min_m_s)) & (self.speed_min_m_s <= np.asarray(self.speed_max_m_s))):
+            raise ValueError(f"speed band [{self.speed_min_m_s}, {self.speed_max_m_s}] m/s is empty or negative")
+        if not all(np.all(np.asarray(x) > 0) for x in (self.turn_rate_max_rad_s, self.lateral_accel_max_m_s2,
+                                                         self.longitudinal_accel_max_m_s2)):
+            raise ValueError("turn rate and acceleration limits must be > 0")
+
+    def turn_rate_at(self, speed_m_s):
+        """ψ̇ limit (rad/s) at speed V (m/s, any shape): min(ψ̇_max, a_lat/V); ψ̇_max at V = 0."""
+        v = np.asarray(speed_m_s, dtype=float)
+        with np.errstate(divide="ignore"):
+            return np.minimum(self.turn_rate_max_rad_s, self.lateral_accel_max_m_s2 / v)
+
+    def turn_radius_m(self, speed_m_s):
+        """The tightest turn's radius V / ψ̇(V) in m at speed V (m/s)."""
+        return np.asarray(speed_m_s, dtype=float) / self.turn_rate_at(speed_m_s)
+
+    def tighter(self, other: "Envelope") -> "Envelope":
+        """What both envelopes allow: the narrower speed band and the smaller of each limit. Raises ValueError
+        when the speed bands do not overlap (no speed both allow)."""
+        return Envelope(np.maximum(self.speed_min_m_s, other.speed_min_m_s),
+                        *(np.minimum(getattr(self, f.name), getattr(other, f.name)) for f in dataclasses.fields(self)[1:]))
