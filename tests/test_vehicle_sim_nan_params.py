@@ -136,8 +136,8 @@ def test_px4_reads_nan_as_px4_does():
         en_route = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.lat > here.lat + 450 and m.relative_alt > 4500,
                             sim_s=20)
         assert en_route is not None and en_route.vx > 100                   # heading north, up to 5 m
-        assert sim.command(1, REPOSITION, *xy(NAN, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE),
-                           is_int=True) == ACCEPTED                          # nothing given: stop here
+        assert sim.command(1, REPOSITION, *xy(NAN, mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, z=math.inf),
+                           is_int=True) == ACCEPTED                          # nothing finite given: stop here
         t0 = en_route.time_boot_ms
         stopped = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.time_boot_ms > t0 + 5000, sim_s=10)
         assert abs(stopped.vx) < 30 and stopped.lat < here.lat + 3000       # short of the goto target

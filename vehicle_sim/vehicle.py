@@ -4,8 +4,9 @@ The base class answers HEARTBEAT, the parameter protocol, stream-rate requests, 
 and mode commands; a flavour (``vehicle_sim.flavours``) subclasses it with its autopilot's numbers, modes
 and quirks. Every COMMAND_LONG/COMMAND_INT gets one COMMAND_ACK (UNSUPPORTED for what is not simulated).
 
-Command parameters follow the MAVLink command protocol: NaN in a float parameter, INT32_MAX in COMMAND_INT's
-x/y, means "unused / use the current value" (MAVSDK sends every parameter it does not set as NaN). A handler
+Command parameters follow the MAVLink command protocol: NaN in a float parameter (±inf is no value either),
+INT32_MAX in COMMAND_INT's x/y, means "unused / use the current value" (MAVSDK sends every parameter it does
+not set as NaN). A handler
 reads its parameters through ``Command`` and names the default of each optional one; a NaN where the
 command needs a value is DENIED (``Command.value`` raises ValueError), so no NaN reaches the vehicle.
 """
@@ -38,20 +39,21 @@ class Command(NamedTuple):
     src_component: int
 
     def given(self, k: int) -> bool:
-        """Param k (1..7) carries a value: not NaN, and for COMMAND_INT's x/y (5, 6) not INT32_MAX."""
+        """Param k (1..7) carries a value: finite (NaN is "unused"; ±inf is no value either), and for
+        COMMAND_INT's x/y (5, 6) not INT32_MAX."""
         v = self.p[k - 1]
-        return v != INT32_MAX if self.is_int and k in (5, 6) else not math.isnan(v)
+        return v != INT32_MAX if self.is_int and k in (5, 6) else math.isfinite(v)
 
     def value(self, k: int, default=None) -> float:
         """Param k, or ``default`` when unused; unused with no default: ValueError (the command is DENIED)."""
         if self.given(k):
             return self.p[k - 1]
         if default is None:
-            raise ValueError(f"param{k} unused (NaN) but command {self.id} needs it")
+            raise ValueError(f"param{k} is {self.p[k - 1]} but command {self.id} needs a value")
         return default
 
     def truncated(self, k: int, default=None) -> int:
-        """Param k as C's integer cast reads it, toward zero (ArduPilot, PX4's mode fields); inf: OverflowError."""
+        """Param k as C's integer cast reads it, toward zero (ArduPilot, PX4's mode fields)."""
         return int(self.value(k, default))
 
     def rounded(self, k: int, default=None) -> int:
