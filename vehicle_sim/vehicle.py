@@ -6,9 +6,9 @@ and quirks. Every COMMAND_LONG/COMMAND_INT gets one COMMAND_ACK (UNSUPPORTED for
 
 Command parameters follow the MAVLink command protocol: NaN in a float parameter (±inf is no value either),
 INT32_MAX in COMMAND_INT's x/y, means "unused / use the current value" (MAVSDK sends every parameter it does
-not set as NaN). A handler
-reads its parameters through ``Command`` and names the default of each optional one; a NaN where the
-command needs a value is DENIED (``Command.value`` raises ValueError), so no NaN reaches the vehicle.
+not set as NaN). A handler reads its parameters through ``Command`` and names the default of each optional
+one; a NaN where the command needs a value is DENIED (``Command.value`` raises ValueError), so no NaN
+reaches the vehicle.
 """
 import logging
 import math
