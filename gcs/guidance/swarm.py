@@ -3,7 +3,8 @@
 Arrays in, arrays out: the same step serves the offline simulator and the MAVLink bridge. Leading
 axes beyond the vehicle axis are runs flown side by side (same scenario, same scheme).
 """
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -54,6 +55,17 @@ class Params:
         return Envelope(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
                         inf if self.lateral_accel_max_m_s2 is None else self.lateral_accel_max_m_s2,
                         inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2)
+
+    def within(self, envelope: Envelope) -> "Params":
+        """These parameters flying a (scalar) envelope instead: its speed band, turn rate and accelerations."""
+        def limit(x):
+            return None if math.isinf(x) else float(x)
+        turn = envelope.turn_rate_max_rad_s
+        return replace(self, speed_min_m_s=float(envelope.speed_min_m_s), speed_max_m_s=float(envelope.speed_max_m_s),
+                       turn_rate_max_deg_s=(self.turn_rate_max_deg_s if turn == self.turn_rate_max_rad_s
+                                            else float(np.degrees(turn))),
+                       lateral_accel_max_m_s2=limit(envelope.lateral_accel_max_m_s2),
+                       longitudinal_accel_max_m_s2=limit(envelope.longitudinal_accel_max_m_s2))
 
 
 class Obstacles(NamedTuple):

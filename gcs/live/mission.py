@@ -14,7 +14,7 @@ import logging
 import math
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from . import formation, liveview
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
+from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
@@ -39,6 +40,7 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
 GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
 BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
+PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 
 
 class MissionError(RuntimeError):
@@ -109,6 +111,7 @@ class Mission:
         self.t0 = None                            # vehicle clock at the start of the formation phase
         self.start_boot_s = {}
         self.topology = None
+        self.vehicle_envelopes: dict[int, Envelope | None] = {}   # what each vehicle's parameters say it can do
         self.last_tick = None
         self.arrival = None                       # future: formation time of arrival
         self.t_arrival = None
@@ -240,7 +243,36 @@ class Mission:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
             self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.sysids) if fresh[k]])
 
+    async def _read_envelope(self, s: int, ap) -> None:
+        envelope, heard = await ap.read_envelope(PARAM_READ_S)
+        self.vehicle_envelopes[s] = envelope
+        said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
+        self.view.note(f"vehicle {s}: {describe(envelope)} ({said})" if envelope is not None else
+                       f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "
+                       "the scenario's envelope stands for it")
+
+    def _fly_within_envelopes(self) -> None:
+        """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
+        vehicle's: the narrowest speed band and the smallest of each limit in the swarm."""
+        known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None}
+        envelope = self.s.parameters.envelope
+        for s, e in known.items():
+            try:
+                envelope = envelope.tighter(e)
+            except ValueError:
+                raise MissionError(f"vehicle {s} flies {e.speed_min_m_s:g}-{e.speed_max_m_s:g} m/s: no speed in "
+                                   f"the band flown so far, {envelope.speed_min_m_s:g}-{envelope.speed_max_m_s:g} m/s"
+                                   ) from None
+        params = self.s.parameters.within(envelope)
+        self.s = replace(self.s, parameters=params)
+        for ap in self.autopilots.values():
+            ap.limits = params
+        self.view.note(f"envelope flown: {describe(envelope)}")
+        if not params.speed_min_m_s <= params.speed_ref_m_s <= params.speed_max_m_s:
+            self.view.note(f"speed_ref_m_s {params.speed_ref_m_s:g} lies outside the envelope's speed band")
+
     def _start_formation(self, now: float) -> None:
+        self._fly_within_envelopes()
         position, _, _ = self.telemetry.arrays(self.sysids)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
         self.t0 = now
@@ -297,6 +329,7 @@ class Mission:
         self.phase[s] = "streams"
         await ap.request_streams(self.o.rate_hz)
         await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
+        await self._read_envelope(s, ap)
         if self.o.setpoint_timeout_s is not None:
             name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
             self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
@@ -397,13 +430,32 @@ class Mission:
         bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
-                  "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
+                  "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz,
+                  "envelope": envelope_json(self.s.parameters.envelope),
+                  "vehicle_envelopes": {s: envelope_json(e) for s, e in self.vehicle_envelopes.items()}}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
         summary["bridge"] = bridge
         (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary
+
+
+def describe(e: Envelope) -> str:
+    return (f"envelope {e.speed_min_m_s:g}-{e.speed_max_m_s:g} m/s, turn {math.degrees(e.turn_rate_max_rad_s):g} °/s, "
+            f"a_lat {e.lateral_accel_max_m_s2:.3g} m/s², a_lon {e.longitudinal_accel_max_m_s2:.3g} m/s²")
+
+
+def envelope_json(e: Envelope | None) -> dict | None:
+    """The envelope as metrics.json shows it (SI, turn rate in °/s; null where unlimited or not heard)."""
+    if e is None:
+        return None
+    def value(x):
+        return None if math.isinf(x) else round(float(x), 6)
+    return {"speed_min_m_s": value(e.speed_min_m_s), "speed_max_m_s": value(e.speed_max_m_s),
+            "turn_rate_max_deg_s": value(math.degrees(e.turn_rate_max_rad_s)),
+            "lateral_accel_max_m_s2": value(e.lateral_accel_max_m_s2),
+            "longitudinal_accel_max_m_s2": value(e.longitudinal_accel_max_m_s2)}
 
 
 def fly(o: Options, stream=None) -> int:

@@ -1,9 +1,12 @@
 """ArduCopter: GUIDED → arm → NAV_TAKEOFF right after the arm (a copter armed on the ground disarms itself
 after DISARM_DELAY) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every tick, well inside
 GUID_TIMEOUT. Hold = LOITER."""
+import math
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .base import Autopilot
+from ...guidance.envelope import Envelope
+from .base import GRAVITY_M_S2, Autopilot
 
 
 class ArduCopter(Autopilot):
@@ -12,6 +15,15 @@ class ArduCopter(Autopilot):
              "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
     setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
+    envelope_params = ("WPNAV_SPEED", "WPNAV_ACCEL", "ANGLE_MAX")
+
+    @staticmethod
+    def envelope(wpnav_speed_cm_s, wpnav_accel_cm_s2, angle_max_cdeg):
+        """GUIDED velocity targets are capped at WPNAV_SPEED and slewed at WPNAV_ACCEL (AC_PosControl, as set by
+        mode_guided.cpp), within the lean ANGLE_MAX allows; it can hover (V_min 0) and has no turn-rate limit
+        of its own: a velocity turn is an acceleration, ψ̇ ≤ a/V."""
+        accel = min(wpnav_accel_cm_s2 / 100.0, GRAVITY_M_S2 * math.tan(math.radians(angle_max_cdeg / 100.0)))
+        return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, accel, accel)
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.enter_guided(deadline_s, on_refusal)

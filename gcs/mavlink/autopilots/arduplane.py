@@ -6,10 +6,16 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .base import Autopilot
+from ...guidance.envelope import Envelope
+from .base import GRAVITY_M_S2, Autopilot
 
 RESEND_S = 1.0
 HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S = 1.0, 0.1
+# ArduPlane SITL 4.7 turned at ~65 % of the coordinated rate g·tanφ/V that GUIDED_CHANGE_HEADING's
+# acceleration (param3) allows: 90° in ~7 s at 15 m/s asked for 5 m/s² (19 °/s coordinated, 12-13 °/s flown;
+# ../shared/data/ardupilot-sitl). The bridge plans with what is flown and asks for that much more.
+TURN_EFFICIENCY = 0.65
+MIN_HEADING_ACCEL_M_S2 = 0.05            # ArduPlane floors param3 here
 
 
 def compass_deg(psi_rad: float) -> float:
@@ -25,6 +31,20 @@ class ArduPlane(Autopilot):
     sent_heading_deg = sent_speed_m_s = None
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
+    # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
+    envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
+                       ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN")
+
+    @staticmethod
+    def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s):
+        """Airspeed within AIRSPEED_MIN..AIRSPEED_MAX (a plane never flies slower); the turn the roll limit
+        allows, as flown (TURN_EFFICIENCY · g·tanφ); speed changes no faster than TECS slows the plane at
+        AIRSPEED_MAX (0.5·g·TECS_SINK_MIN/V, AP_TECS::_update_speed_demand), the slowest of its rates."""
+        roll_deg = roll_limit / 100.0 if roll_limit > 90.0 else roll_limit      # LIM_ROLL_CD is centidegrees
+        speed_max = max(airspeed_max_m_s, airspeed_min_m_s)
+        return Envelope(airspeed_min_m_s, speed_max, math.inf,
+                        TURN_EFFICIENCY * GRAVITY_M_S2 * math.tan(math.radians(roll_deg)),
+                        0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max)
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.until_accepted("mode TAKEOFF", lambda: self.command(mavlink.MAV_CMD_DO_SET_MODE,
@@ -38,7 +58,8 @@ class ArduPlane(Autopilot):
         heading = compass_deg(heading_rad)
         if (self.sent_heading_deg is None or now - self.heading_sent_at >= RESEND_S
                 or abs(math.remainder(heading - self.sent_heading_deg, 360.0)) > HEADING_DEADBAND_DEG):
-            accel = max(0.05, speed_m_s * self.limits.turn_rate_max_rad_s)     # bank for ψ̇_max at V
+            turn_rad_s = float(self.limits.envelope.turn_rate_at(speed_m_s))     # what the guidance plans at V
+            accel = max(MIN_HEADING_ACCEL_M_S2, speed_m_s * turn_rad_s / TURN_EFFICIENCY)
             self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
                                             mavlink.HEADING_TYPE_COURSE_OVER_GROUND, heading, accel, as_int=True))
             self.sent_heading_deg, self.heading_sent_at = heading, now

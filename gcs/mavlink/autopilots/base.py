@@ -10,12 +10,14 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from ...guidance.envelope import Envelope
 from ..commands import ACCEPTED, Command, result_name
 
 log = logging.getLogger(__name__)
 VEL_YAW_MASK = 2503                        # SET_POSITION_TARGET_LOCAL_NED: velocity + yaw (0x09C7)
 ALT_GAIN_1_S, CLIMB_MAX_M_S = 0.5, 1.5     # altitude hold folded into the vertical velocity
 TAKING_OFF_M = 0.5                         # above home and armed: a take-off is under way
+GRAVITY_M_S2 = 9.80665
 
 
 class RefusedError(RuntimeError):
@@ -33,6 +35,7 @@ class Autopilot:
     guided_mode = hold_mode = rtl_mode = land_mode = ""
     streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
+    envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -103,6 +106,38 @@ class Autopilot:
             if self.clock.now() >= end:
                 raise RefusedError(f"vehicle {self.sysid}: {name} not set to {value:g} "
                                    f"(it reports {self.state.params.get(name, 'nothing')})")
+
+    async def read_params(self, names, deadline_s: float) -> dict:
+        """PARAM_REQUEST_READ by name, resent once per retry_s until the vehicle's PARAM_VALUE has answered for
+        each (or the deadline: a name the firmware does not have is never answered). → name → value heard."""
+        end = self.clock.now() + deadline_s
+        while True:
+            missing = [n for n in names if n not in self.state.params]
+            if not missing or self.clock.now() >= end:
+                return {n: self.state.params[n] for n in names if n in self.state.params}
+            for n in missing:
+                self.links.send(self.sysid, self.links.mav.param_request_read_encode(self.sysid, 1, n.encode(), -1))
+            retry_at = min(self.clock.now() + self.retry_s, end)
+            while self.clock.now() < retry_at and any(n not in self.state.params for n in missing):
+                await self.clock.sleep(0.05)
+
+    async def read_envelope(self, deadline_s: float) -> tuple[Envelope | None, dict]:
+        """What the vehicle says it can do, from its own parameters (``envelope_params``): its Envelope, or
+        None when it did not answer for all of them in time; and the parameters heard."""
+        names = [n for group in self.envelope_params for n in ((group,) if isinstance(group, str) else group)]
+        heard = await self.read_params(names, deadline_s) if names else {}
+        values = []
+        for group in self.envelope_params:
+            value = next((heard[n] for n in ((group,) if isinstance(group, str) else group) if n in heard), None)
+            if value is None:
+                return None, heard
+            values.append(value)
+        return self.envelope(*values), heard
+
+    @staticmethod
+    def envelope(*values) -> Envelope:
+        """The vehicle's Envelope from the values of ``envelope_params``, in their order."""
+        raise NotImplementedError
 
     # --- telemetry ---
     async def request_streams(self, rate_hz: float) -> None:

@@ -4,6 +4,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from ...guidance.envelope import Envelope
 from .base import Autopilot
 
 PROOF_OF_LIFE_S = 1.0            # setpoints streamed this long before asking for OFFBOARD
@@ -22,6 +23,14 @@ class PX4(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
     streams_before_guided = True
     setpoint_timeout_param = "COM_OF_LOSS_T"         # then its offboard-loss failsafe (COM_OBL_RC_ACT)
+    envelope_params = ("MPC_XY_VEL_MAX", "MPC_ACC_HOR")
+
+    @staticmethod
+    def envelope(vel_max_m_s, acc_hor_m_s2):
+        """Horizontal velocity within MPC_XY_VEL_MAX (every velocity-controlled mode), planned at the
+        acceleration MPC_ACC_HOR (default 3 m/s²; an offboard velocity step may be answered harder, up to the
+        tilt limit, which only leaves more margin); it can hover."""
+        return Envelope(0.0, vel_max_m_s, math.inf, acc_hor_m_s2, acc_hor_m_s2)
 
     def mode_params(self, name):
         custom = self.modes[name]

@@ -1,0 +1,105 @@
+"""The bridge learns each vehicle's envelope from its own parameters and flies the tighter of it and the
+scenario's: the per-flavour conversions, the parameter read (answered, partly answered, old names), and the
+ArduPlane heading command asking for the turn the guidance plans."""
+import asyncio
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs import scenario
+from gcs.guidance.envelope import Envelope
+from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4
+from gcs.mavlink.autopilots.arduplane import TURN_EFFICIENCY
+from gcs.mavlink.clock import Clock
+from gcs.mavlink.telemetry import VehicleState
+
+from bridge_harness import SCENARIO1
+
+G = 9.80665
+
+
+def test_arducopter_envelope_is_wpnav_speed_and_accel_within_the_lean_limit():
+    e = ArduCopter.envelope(1000, 250, 3000)          # the firmware's defaults (SITL read them back)
+    assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2, e.longitudinal_accel_max_m_s2) == \
+        (0.0, 10.0, 2.5, 2.5)
+    assert math.degrees(e.turn_rate_at(10.0)) == pytest.approx(14.3, abs=0.1)   # not the paper's 60 °/s
+    assert ArduCopter.envelope(1000, 250, 500).lateral_accel_max_m_s2 == pytest.approx(G * math.tan(math.radians(5)))
+
+
+def test_px4_envelope_is_its_velocity_and_acceleration_limits():
+    e = PX4.envelope(12.0, 3.0)
+    assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2) == (0.0, 12.0, 3.0)
+
+
+def test_arduplane_envelope_never_below_airspeed_min_and_reads_the_old_roll_limit():
+    new, old = ArduPlane.envelope(10, 30, 65.0, 2.0), ArduPlane.envelope(10, 30, 6500, 2.0)   # LIM_ROLL_CD
+    assert new == old
+    assert (new.speed_min_m_s, new.speed_max_m_s) == (10, 30)
+    assert new.lateral_accel_max_m_s2 == pytest.approx(TURN_EFFICIENCY * G * math.tan(math.radians(65)))
+    assert new.longitudinal_accel_max_m_s2 == pytest.approx(0.5 * G * 2.0 / 30)
+
+
+def test_params_within_an_envelope_round_trip_and_tighten():
+    p = scenario.load(SCENARIO1).parameters
+    assert p.within(p.envelope) == p
+    flown = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000)))
+    assert (flown.speed_min_m_s, flown.speed_max_m_s, flown.lateral_accel_max_m_s2) == (p.speed_min_m_s, 10.0, 2.5)
+    assert flown.turn_rate_max_deg_s == pytest.approx(p.turn_rate_max_deg_s)
+    with pytest.raises(ValueError):
+        Envelope(0, 8, 1).tighter(Envelope(10, 30, 1))          # no speed both allow
+
+
+class _ParamLinks:
+    """A vehicle that answers PARAM_REQUEST_READ for the parameters it has, as firmware does (nothing for others)."""
+
+    def __init__(self, state, values):
+        self.mav = mavlink.MAVLink(None, 254, 190)
+        self.state, self.values, self.requests = state, values, []
+
+    def send(self, sysid, msg):
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        self.requests.append(name)
+        if name in self.values:
+            self.state.params[name] = float(self.values[name])
+        return True
+
+
+def _read(cls, values, deadline_s=3.0):
+    state = VehicleState(1)
+    links = _ParamLinks(state, values)
+    ap = cls(1, state, links, None, Clock(100.0), scenario.load(SCENARIO1).parameters, retry_s=0.5)
+    return asyncio.run(ap.read_envelope(deadline_s)), links.requests
+
+
+def test_envelope_read_from_the_vehicle_with_old_names_as_fallback():
+    (e, heard), _ = _read(ArduPlane, {"ARSPD_FBW_MIN": 12, "ARSPD_FBW_MAX": 25, "LIM_ROLL_CD": 4500,
+                                      "TECS_SINK_MIN": 2.0})
+    assert e == ArduPlane.envelope(12, 25, 4500, 2.0)
+    assert set(heard) == {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD", "TECS_SINK_MIN"}
+
+
+def test_a_vehicle_that_does_not_answer_every_parameter_gives_no_envelope_and_is_asked_again():
+    (e, heard), requests = _read(ArduCopter, {"WPNAV_SPEED": 800, "WPNAV_ACCEL": 200})
+    assert e is None and heard == {"WPNAV_SPEED": 800.0, "WPNAV_ACCEL": 200.0}
+    assert requests.count("ANGLE_MAX") >= 2 and requests.count("WPNAV_SPEED") == 1
+
+
+class _Fired:
+    def __init__(self):
+        self.commands = []
+
+    def fire(self, command):
+        self.commands.append(command)
+
+
+def test_arduplane_heading_command_asks_for_the_turn_the_guidance_plans():
+    p = scenario.load(SCENARIO1).parameters.within(Envelope(10, 30, math.radians(60), 3.0, 0.3))
+
+    async def send():
+        ap = ArduPlane(1, VehicleState(1), None, _Fired(), Clock(1.0), p)
+        ap.send_setpoint(0.0, 15.0, 50.0)
+        return ap
+    ap = asyncio.run(send())
+    heading = next(c for c in ap.commands.commands if c.command == mavlink.MAV_CMD_GUIDED_CHANGE_HEADING)
+    assert heading.params[2] == pytest.approx(3.0 / TURN_EFFICIENCY)    # flown: 3 m/s² = 11.5 °/s at 15 m/s
