@@ -38,7 +38,7 @@ def _replay(args) -> int:
     except replay.LogError as exc:
         print(f"gcs-swarm replay: error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    summary = replay.write(args.out, r, s, scheme, args.log, figure=not args.no_figure)
+    summary = replay.write(args.out, r, scheme, args.log, figure=not args.no_figure)
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -37,7 +37,7 @@ def flight(tmp_path_factory):
         start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{sim_port}"], SPEEDUP, truth, vehicles=N)
         mavproxy = subprocess.Popen(
             [sys.executable, script, f"--master=udpout:127.0.0.1:{sim_port}", f"--out=udpout:127.0.0.1:{bridge_port}",
-             "--default-modules=link", "--daemon", f"--state-basedir={tmp}", f"--logfile={tmp / 'mavproxy.tlog'}"],
+             "--default-modules=link", "--streamrate=-1", "--daemon", f"--state-basedir={tmp}", f"--logfile={tmp / 'mavproxy.tlog'}"],
             stdin=subprocess.DEVNULL, stdout=open(tmp / "mavproxy.out", "w"), stderr=subprocess.STDOUT, cwd=tmp)
         procs.procs.append(mavproxy)
         bridge = start_bridge(procs, [f"udpin:127.0.0.1:{bridge_port}"], "free-leader", SPEEDUP, run, vehicles=N,

@@ -14,8 +14,9 @@ bridge's is vehicle time (``gcs.mavlink.clock``: ``time_scale`` × wall, paced t
 the stamps of its TIMESYNC requests (``ground_clock``), else rebuilt by the same ``Clock`` driven by the log's
 timestamps (``time_scale`` measured from the vehicles' time_boot_ms unless given). The ages and the prediction lead (``from_telemetry``'s ``predicted``) come from it and are close to the bridge's, not
 equal (a position off by a few decimetres at the demo's speeds); with ``predicted=False`` (a bridge flown with
-``--no-predict``) the inputs are the bridge's exactly. The trajectory records the measured positions (the live record keeps the
-predicted ones). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
+``--no-predict``) the inputs are the bridge's exactly. The trajectory records where each vehicle was at the tick: its last
+position flown on at its last velocity for the sample's age (at most ``stale_s``), so that every vehicle is
+seen at one instant (the live record keeps the positions predicted for when the setpoint takes effect). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
 time axis is the rebuilt clock.
 
 Without such setpoints (a flight guided by something else) the ticks are a regular grid at the scenario's
@@ -26,7 +27,7 @@ positions far outside the scenario's frame.
 """
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,8 @@ from . import formation, metrics, runlog
 from .simulate import Flight
 from ..guidance import geofence
 from ..guidance.control import Scheme
+from ..guidance.model import State
+from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..scenario import Scenario
@@ -47,7 +50,7 @@ SAME_HEADING_RAD = 1e-4        # float32 on the wire: ψ and V agree to ~1e-6; b
 SAME_SPEED_M_S = 1e-4
 SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
 FAR_M = 5000.0                 # positions farther than this beyond every scenario feature: another frame
-KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED")
+KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE")
 
 
 class LogError(ValueError):
@@ -213,8 +216,26 @@ def bursts(logged: Logged) -> list[Burst]:
     return out[out.index(moving[0]):] if moving else []
 
 
+def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
+    """s with the envelope the bridge flies from its formation start (``gcs.live.mission``): the tighter of the
+    scenario's and each vehicle's, as the parameters it reported in the log say (its flavour from its HEARTBEAT)."""
+    envelope = s.parameters.envelope
+    for sysid in sysids:
+        v = telemetry.vehicles[sysid]
+        kind = autopilots.from_heartbeat(v.mav_type, v.autopilot) if v.mav_type is not None else None
+        own = kind.envelope_from(v.params) if kind is not None else None
+        if own is not None:
+            try:
+                envelope = envelope.tighter(own)
+            except ValueError:
+                raise LogError(f"vehicle {sysid}'s speed band {own.speed_min_m_s:g}-{own.speed_max_m_s:g} m/s leaves "
+                               "no speed in the scenario's: the bridge would not have flown it") from None
+    return replace(s, parameters=s.parameters.within(envelope))
+
+
 @dataclass
 class Replay:
+    scenario: Scenario            # as flown: within the vehicles' envelopes
     flight: Flight
     sysids: list
     time_scale: float
@@ -280,13 +301,16 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             burst = ticks[n] if ticks and n < len(ticks) else None
             fresh = None if burst is None else np.array([v in burst.setpoints for v in vehicles])
             if not rows:
+                s = flown(s, telemetry, vehicles)
                 topology = formation.initial_topology(s, scheme, telemetry.arrays(vehicles)[0])
             t, boot = now[k] - t0, max(telemetry.vehicles[v].time_boot_s for v in vehicles)
             target = np.asarray(s.target.position_at(t), dtype=float)
             _, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
                                                   stale_s, ghost_horizon_s, predicted and burst is not None, fresh)
             position, heading, speed = telemetry.arrays(vehicles)
-            rows.append((t, position, heading, speed, tick, target, boot))
+            age = [telemetry.vehicles[v].sample_age_s(now[k]) for v in vehicles]
+            at_tick = formation.predict(State(position, heading, speed), np.minimum(age, stale_s)).position_m
+            rows.append((t, at_tick, heading, speed, tick, target, boot))
             if burst is not None:
                 p = s.parameters
                 for v, (psi, speed_rec) in burst.setpoints.items():
@@ -307,7 +331,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
     if not rows:
         raise LogError(f"{path}: no time at which every vehicle ({_ids(vehicles)}) has a position")
     flight = _flight(s, rows)
-    return Replay(flight, vehicles, scale, np.array([r[6] for r in rows]),
+    return Replay(s, flight, vehicles, scale, np.array([r[6] for r in rows]),
                   np.array(compared, dtype=float).reshape(-1, 7) if ticks else None, bool(ticks))
 
 
@@ -352,10 +376,11 @@ def violations(flight: Flight, s: Scenario) -> dict:
                    else None} for name, broken in rules.items()}
 
 
-def write(out_dir, r: Replay, s: Scenario, scheme: Scheme, log_path, figure: bool = True) -> dict:
-    """The run directory (``runlog.write_run``) plus, in metrics.json, ``replay``: the log, the rule
-    violations and the setpoint comparison; ``setpoints.csv`` with every recorded and recomputed setpoint."""
-    out = Path(out_dir)
+def write(out_dir, r: Replay, scheme: Scheme, log_path, figure: bool = True) -> dict:
+    """The run directory (``runlog.write_run``, the scenario as flown) plus, in metrics.json, ``replay``: the
+    log, the rule violations and the setpoint comparison; ``setpoints.csv`` with every recorded and recomputed
+    setpoint."""
+    out, s = Path(out_dir), r.scenario
     summary = runlog.write_run(out, r.flight, s, scheme, 0, figure=figure, replay_html=figure)
     summary.pop("seed")
     summary["replay"] = {"log": str(log_path), "sysids": r.sysids, "time_scale": round(r.time_scale, 4),

@@ -126,13 +126,19 @@ class Autopilot:
         None when it did not answer for all of them in time; and the parameters heard."""
         names = [n for group in self.envelope_params for n in ((group,) if isinstance(group, str) else group)]
         heard = await self.read_params(names, deadline_s) if names else {}
+        return self.envelope_from(heard), heard
+
+    @classmethod
+    def envelope_from(cls, params: dict) -> Envelope | None:
+        """The Envelope from the parameters heard (name → value; of a tuple of names the first heard counts),
+        or None while one of ``envelope_params`` is missing."""
         values = []
-        for group in self.envelope_params:
-            value = next((heard[n] for n in ((group,) if isinstance(group, str) else group) if n in heard), None)
+        for group in cls.envelope_params:
+            value = next((params[n] for n in ((group,) if isinstance(group, str) else group) if n in params), None)
             if value is None:
-                return None, heard
+                return None
             values.append(value)
-        return self.envelope(*values), heard
+        return cls.envelope(*values)
 
     @staticmethod
     def envelope(*values) -> Envelope:
