@@ -123,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--stale", type=float, default=1.5, metavar="S", help="the bridge's --stale (default 1.5)")
     rp.add_argument("--ghost-horizon", type=float, metavar="S", help="the bridge's --ghost-horizon")
     rp.add_argument("--time-scale", type=float, metavar="K",
-                    help="vehicle s per wall s (default: measured from the vehicles' time_boot_ms)")
+                    help="vehicle s per wall s where the log has no TIMESYNC stamps of the bridge's clock "
+                         "(default: measured from the vehicles' time_boot_ms)")
     rp.add_argument("--allow-truncated", action="store_true", help="replay a cut log's complete messages")
     rp.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
     rp.set_defaults(run=_replay)

@@ -14,9 +14,9 @@ bridge's is vehicle time (``gcs.mavlink.clock``: ``time_scale`` × wall, paced t
 the stamps of its TIMESYNC requests (``ground_clock``), else rebuilt by the same ``Clock`` driven by the log's
 timestamps (``time_scale`` measured from the vehicles' time_boot_ms unless given). The ages and the prediction lead (``from_telemetry``'s ``predicted``) come from it and are close to the bridge's, not
 equal (a position off by a few decimetres at the demo's speeds); with ``predicted=False`` (a bridge flown with
-``--no-predict``) the inputs are the bridge's exactly. The trajectory records where each vehicle was at the tick: its last
-position flown on at its last velocity for the sample's age (at most ``stale_s``), so that every vehicle is
-seen at one instant (the live record keeps the positions predicted for when the setpoint takes effect). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
+``--no-predict``) the inputs are the bridge's exactly. The trajectory records every vehicle at one instant, that of the newest
+sample: an older sample is flown on at its velocity for the difference of the ages (at most ``stale_s``; the
+live record keeps the positions predicted for when the setpoint takes effect). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
 time axis is the rebuilt clock.
 
 Without such setpoints (a flight guided by something else) the ticks are a regular grid at the scenario's
@@ -308,9 +308,10 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             _, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
                                                   stale_s, ghost_horizon_s, predicted and burst is not None, fresh)
             position, heading, speed = telemetry.arrays(vehicles)
-            age = [telemetry.vehicles[v].sample_age_s(now[k]) for v in vehicles]
-            at_tick = formation.predict(State(position, heading, speed), np.minimum(age, stale_s)).position_m
-            rows.append((t, at_tick, heading, speed, tick, target, boot))
+            age = np.array([telemetry.vehicles[v].sample_age_s(now[k]) for v in vehicles])
+            lead = np.minimum(age - age[np.isfinite(age)].min(initial=0.0), stale_s)
+            at_once = formation.predict(State(position, heading, speed), lead).position_m
+            rows.append((t, at_once, heading, speed, tick, target, boot))
             if burst is not None:
                 p = s.parameters
                 for v, (psi, speed_rec) in burst.setpoints.items():
