@@ -64,10 +64,11 @@ def test_a_log_without_our_setpoints_replays_on_a_grid_with_its_positions(tmp_pa
     rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", skip_header=1, usecols=(0, 1, 2, 3, 5))
     xy = rows[:, 2:4].reshape(-1, 3, 2)
     assert len(xy) >= RATE_HZ * SECONDS - 2
-    # each tick holds where the vehicles were at its time (t from the first sample): the last position heard
-    # flown on at its velocity, to the 1e-7° of the wire (1 cm)
-    t = rows[::3, 0]
-    assert np.abs(xy - (enu[0][None] + t[:, None, None] * VELOCITY_M_S)).max() < 0.02
+    # each tick (a grid between the samples) holds the last position heard: one of the written ones, to the
+    # 1e-7° of the wire (1 cm), the next one at each tick
+    err = np.linalg.norm(xy[:, None] - enu[None], axis=-1)
+    assert err.min(axis=1).max() < 0.02
+    assert (np.diff(err.min(axis=2).argmin(axis=1)) == 1).all()
     assert np.allclose(rows[5:, 4], np.hypot(*VELOCITY_M_S), atol=0.01)
     d = np.linalg.norm(START_M[:, None] - START_M[None], axis=-1)
     assert abs(m["d_min"] - d[d > 0].min()) < 0.02                  # they fly in parallel

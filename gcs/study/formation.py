@@ -148,9 +148,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
 
     Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
-    commanded). Stale vehicles are avoided as ``ghosts``; with ``predict`` the fresh ones are guided from where
-    they will be when the setpoint takes effect with ``predicted`` (``predict``: the sample's age plus the uplink delay, at most
-    stale_s). Arrival is judged on the measured positions."""
+    commanded). Stale vehicles are avoided as ``ghosts``; with ``predicted`` the fresh ones are guided from
+    where they will be when the setpoint takes effect (``predict``: the sample's age plus the uplink delay, at
+    most stale_s). Arrival is judged on the measured positions."""
     position, heading, speed = telemetry.arrays(sysids)
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])

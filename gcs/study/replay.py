@@ -3,27 +3,31 @@
 A tlog (ours, MAVProxy's, QGroundControl's: 8-byte big-endian µs timestamps and raw packets, read with
 pymavlink's log reader) is replayed message by message through the bridge's own ``Telemetry`` (the same unit
 conversions, reordered packets dropped, the same scenario frame: ArduPilot's geodesy from the scenario origin
-for every flavour, as the bridge guides; PX4's own projection is ~1 m/km away).
+for every flavour, as the bridge guides; PX4's own projection is ~1 m/km away), within the envelope the bridge
+flew (``flown``).
 
-Where the log holds this project's setpoints (SET_POSITION_TARGET_LOCAL_NED, velocity + yaw, mask 2503, sent to
-the vehicles by a ground station), each tick is one burst of them, one per commanded vehicle, and the guidance
-is re-run at it (``formation.from_telemetry``) from the telemetry logged before it, the vehicles commanded in
-it counting as fresh; the recorded setpoint (ψ = atan2(vn, ve), V = |v|) is compared with the recomputed one
-(clipped to the speed band as the autopilot adapters clip it). The log's clock is the ground's wall clock; the
-bridge's is vehicle time (``gcs.mavlink.clock``: ``time_scale`` × wall, paced to the vehicles), read back from
-the stamps of its TIMESYNC requests (``ground_clock``), else rebuilt by the same ``Clock`` driven by the log's
-timestamps (``time_scale`` measured from the vehicles' time_boot_ms unless given). The ages and the prediction lead (``from_telemetry``'s ``predicted``) come from it and are close to the bridge's, not
-equal (a position off by a few decimetres at the demo's speeds); with ``predicted=False`` (a bridge flown with
-``--no-predict``) the inputs are the bridge's exactly. The trajectory records every vehicle at one instant, that of the newest
-sample: an older sample is flown on at its velocity for the difference of the ages (at most ``stale_s``; the
-live record keeps the positions predicted for when the setpoint takes effect). The formation phase starts one tick before the first moving setpoint (the bridge's t0); its
-time axis is the rebuilt clock.
+Where the log holds this project's setpoints (SET_POSITION_TARGET_LOCAL_NED, velocity + yaw, mask 2503, sent
+to the vehicles by a ground station), each tick is one burst of them, one per commanded vehicle (``bursts``),
+and the guidance is re-run at it (``formation.from_telemetry``) from the telemetry logged before it, the
+vehicles commanded in it counting as fresh; the recorded setpoint (ψ = atan2(vn, ve), V = |v|) is compared
+with the recomputed one (clipped to the speed band as the autopilot adapters clip it). The formation phase
+starts one tick before the first moving setpoint (the bridge's t0). Without such setpoints (a flight guided
+by something else) the ticks are a grid at the scenario's ``dt_s`` over the time every vehicle has a position,
+and the neighbours are those the guidance would choose.
 
-Without such setpoints (a flight guided by something else) the ticks are a regular grid at the scenario's
-``dt_s`` over the time every vehicle has a position, and the neighbours are those the guidance would choose.
+Clock: the log is stamped with the ground's wall clock; the bridge runs on vehicle time (``gcs.mavlink.clock``:
+``time_scale`` × wall, paced to the vehicles), read back from the stamps of its TIMESYNC requests
+(``ground_clock``), else rebuilt by the same ``Clock`` driven by the log's timestamps. The sample ages, and so
+the prediction lead (``from_telemetry``'s ``predicted``), come from it: close to the bridge's, not equal; with
+``predicted=False`` (a bridge flown with ``--no-predict``) the inputs are the bridge's exactly.
 
-Bad logs raise ``LogError`` (exit 2): a truncated or damaged file, none of the wanted vehicles in it, or
-positions far outside the scenario's frame.
+The trajectory records the last position heard from each vehicle at each tick (the live record keeps the
+positions predicted for when the setpoint takes effect: flying the older samples on to one instant put
+decelerating vehicles up to 2 m deeper into obstacles than vehicle_sim's truth). Its time axis is the rebuilt
+clock.
+
+Bad logs raise ``LogError`` (exit 2): a missing, truncated or damaged file, none of the wanted vehicles in it,
+or positions far outside the scenario's frame.
 """
 import math
 from collections import Counter
@@ -37,7 +41,6 @@ from . import formation, metrics, runlog
 from .simulate import Flight
 from ..guidance import geofence
 from ..guidance.control import Scheme
-from ..guidance.model import State
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.telemetry import LocalFrame, Telemetry
@@ -307,11 +310,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             target = np.asarray(s.target.position_at(t), dtype=float)
             _, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
                                                   stale_s, ghost_horizon_s, predicted and burst is not None, fresh)
-            position, heading, speed = telemetry.arrays(vehicles)
-            age = np.array([telemetry.vehicles[v].sample_age_s(now[k]) for v in vehicles])
-            lead = np.minimum(age - age[np.isfinite(age)].min(initial=0.0), stale_s)
-            at_once = formation.predict(State(position, heading, speed), lead).position_m
-            rows.append((t, at_once, heading, speed, tick, target, boot))
+            rows.append((t, *telemetry.arrays(vehicles), tick, target, boot))
             if burst is not None:
                 p = s.parameters
                 for v, (psi, speed_rec) in burst.setpoints.items():

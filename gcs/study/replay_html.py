@@ -18,7 +18,6 @@ from . import metrics
 from ..scenario import Scenario
 
 MAX_STEPS = 2000
-TRACES = ("links", "vehicles", "cursor", "target_now")    # the traces the slider moves, by uid
 PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title>
 <style>body{{font-family:sans-serif;margin:8px}} #controls{{display:flex;gap:12px;align-items:center}}
@@ -39,7 +38,9 @@ function show(k) {{
     vx.push(R.xy[a]); vy.push(R.xy[a + 1]); sym.push(R.leader[k * n + i] ? "square" : "circle");
     for (let s = 0; s < 2; s++) {{
       const j = R.nb[(k * n + i) * 2 + s];
-      if (j >= 0) {{ const b = (k * n + j) * 2; lx.push(R.xy[a], R.xy[b], null); ly.push(R.xy[a + 1], R.xy[b + 1], null); }}
+      if (j < 0) continue;
+      const b = (k * n + j) * 2;
+      lx.push(R.xy[a], R.xy[b], null); ly.push(R.xy[a + 1], R.xy[b + 1], null);
     }}
   }}
   const t = R.t[k];
@@ -80,7 +81,8 @@ def _colors(n: int) -> list[str]:
 
 
 def figure(flight, s: Scenario, title: str, keep):
-    """The plotly figure at the first kept step (the slider's traces by uid, TRACES)."""
+    """The plotly figure at the first kept step; the traces the slider moves have uids (links, vehicles,
+    cursor, target_now)."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -100,7 +102,8 @@ def figure(flight, s: Scenario, title: str, keep):
         fig.add_trace(go.Scatter(x=ring[:, 0], y=ring[:, 1], mode="lines", name="geofence",
                                  line=dict(color="black", dash="dash", width=1)), 1, 1)
     for i in range(n):
-        fig.add_trace(go.Scatter(x=pos[:, i, 0].round(2), y=pos[:, i, 1].round(2), mode="lines", name=f"vehicle {i + 1}",
+        fig.add_trace(go.Scatter(x=pos[:, i, 0].round(2), y=pos[:, i, 1].round(2), mode="lines",
+                                 name=f"vehicle {i + 1}",
                                  line=dict(color=colors[i], width=1), opacity=0.6, hoverinfo="name"), 1, 1)
     target = flight.target_m[keep]
     if not np.allclose(target, target[0]):
@@ -112,7 +115,8 @@ def figure(flight, s: Scenario, title: str, keep):
                              text=[str(i + 1) for i in range(n)], textposition="top center",
                              marker=dict(color=colors, size=10, line=dict(color="black", width=0.6))), 1, 1)
     fig.add_trace(go.Scatter(x=target[:1, 0], y=target[:1, 1], mode="markers", uid="target_now", name="target",
-                             marker=dict(symbol="star", size=16, color="gold", line=dict(color="black", width=1))), 1, 1)
+                             marker=dict(symbol="star", size=16, color="gold", line=dict(color="black", width=1))),
+                  1, 1)
     for name, values, color in (("d_min", d_min_kept, "crimson"), ("d_mean", d_mean_t[keep], "royalblue")):
         fig.add_trace(go.Scatter(x=t, y=np.round(values, 3), mode="lines", name=name, uid=name, line=dict(color=color)),
                       2, 1)
@@ -144,5 +148,6 @@ def write(path, flight, s: Scenario, title: str = "") -> None:
             "leader": flight.leader[keep].astype(int).ravel().tolist(),
             "target": np.round(flight.target_m[keep], 2).ravel().tolist(),
             "cursor_y": [0, top], "stride": max(1, len(keep) // 600)}
-    page = PAGE.format(title=title or s.name, last=len(keep) - 1, plot=plot, data=json.dumps(data, separators=(",", ":")))
+    page = PAGE.format(title=title or s.name, last=len(keep) - 1, plot=plot,
+                       data=json.dumps(data, separators=(",", ":")))
     Path(path).write_text(page, encoding="utf-8")
