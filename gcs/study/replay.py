@@ -51,6 +51,7 @@ MAV_FRAME_LOCAL_NED = 1
 MOVING_SETPOINT_M_S = 1e-3     # a slower setpoint is the bridge's hover while the others climb
 SAME_HEADING_RAD = 1e-4        # float32 on the wire: ψ and V agree to ~1e-6; beyond these they differ
 SAME_SPEED_M_S = 1e-4
+CLOSING_PERIODS = 2.0          # the arrival tick comes within this many tick periods of the last setpoints
 SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
 FAR_M = 5000.0                 # positions farther than this beyond every scenario feature: another frame
 KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE")
@@ -286,22 +287,25 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
         at = [b.first for b in ticks]
         period = float(np.median(np.diff(now[at]))) if len(at) > 1 else s.parameters.dt_s
         t0 = now[at[0]] - period
-        closing = next_round(logged, at[-1])                       # the tick after the last setpoints: arrival
-        due = at + ([closing] if closing is not None else [])
+        due = dict(zip(at, ticks))
+        # the bridge's next tick saw the arrival: after every vehicle's next position, within CLOSING_PERIODS
+        closing = (next_round(logged, at[-1]), now[at[-1]] + CLOSING_PERIODS * period)
     else:
         everyone = max(now[next(k for k, m in enumerate(logged.messages) if m.get_type() == "GLOBAL_POSITION_INT"
                                 and m.get_srcSystem() == v)] for v in vehicles)
         grid = np.arange(everyone + 0.5 * s.parameters.dt_s, now[-1], s.parameters.dt_s)   # between samples
-        due, t0 = list(np.searchsorted(now, grid, side="right")), everyone
-    due_at = {}
-    for n, k in enumerate(due):
-        due_at.setdefault(k, n)
+        due, t0, closing = dict.fromkeys(np.searchsorted(now, grid, side="right").tolist()), everyone, (None, 0.0)
     sent = {}                                                  # our TIMESYNC ts1 → the replay clock's
     rows, compared, topology = [], [], None
     for k, msg in enumerate(logged.messages):
-        if k in due_at and all(telemetry.vehicles[v].position_m is not None for v in vehicles):
-            n = due_at[k]
-            burst = ticks[n] if ticks and n < len(ticks) else None
+        heard = all(telemetry.vehicles[v].position_m is not None for v in vehicles)
+        if closing[0] is not None and k >= closing[0] and heard:
+            position = telemetry.arrays(vehicles)[0]
+            if (formation.arrived(s, position, np.ones(len(vehicles), bool), s.target.position_at(now[k] - t0))
+                    or now[k] >= closing[1] or k == len(logged.messages) - 1):
+                due[k], closing = None, (None, 0.0)
+        if k in due and heard:
+            burst = due[k]
             fresh = None if burst is None else np.array([v in burst.setpoints for v in vehicles])
             if not rows:
                 s = flown(s, telemetry, vehicles)
@@ -316,7 +320,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
                 for v, (psi, speed_rec) in burst.setpoints.items():
                     i = index[v]
                     compared.append((t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
-                                     np.clip(tick.speed_m_s[i], p.speed_min_m_s, p.speed_max_m_s), n))
+                                     np.clip(tick.speed_m_s[i], p.speed_min_m_s, p.speed_max_m_s), len(rows)))
         src, kind = msg.get_srcSystem(), msg.get_type()
         if kind == "TIMESYNC" and src not in index:
             if msg.tc1 == 0:                                   # our request: the replay clock's stamp instead
