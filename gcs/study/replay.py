@@ -77,14 +77,13 @@ def read(path, sysids=None, allow_truncated: bool = False) -> Logged:
         raise LogError(f"{path}: no such file")
     size = path.stat().st_size
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega", notimestamps=False)
-    wall, messages, good, end, bad = [], [], 0, 0, 0
+    wall, messages, good, end = [], [], 0, 0
     try:
         while True:
             msg = log.recv_msg()
             if msg is None:
                 break
             if msg.get_type() == "BAD_DATA":
-                bad += 1
                 continue
             good, end = good + 1, log.f.tell()
             if msg.get_type() in KEPT:
