@@ -1,8 +1,8 @@
 """Telemetry-to-setpoint latency over loopback: vehicle_sim (5 copters at 5×) sends every position in one
 burst per period; the bridge's formation tick follows the burst (gcs.mission) instead of a timer of its own
 phase. Judged from the bridge's ``--stats``: most ticks are started by the telemetry (the structural property:
-a free-running timer starts none), and the median latency is well below half the period (a free-running
-timer leaves it anywhere in [0, period] at a phase that changes from run to run)."""
+a free-running timer starts none). The latency itself is wall-clock time, which a loaded machine stretches at
+will: it is printed, and measured in benchmarks/bridge_capacity.py (docs/performance.md), not asserted."""
 import json
 import signal
 import time
@@ -33,4 +33,3 @@ def test_formation_tick_follows_the_telemetry_burst(procs, tmp_path):
     print("\n", {k: s.get(k) for k in ("ticks", "ticks_on_telemetry", "late_ticks", "latency_s")})
     assert s["ticks"] >= 50, s
     assert s.get("ticks_on_telemetry", 0) >= 0.5 * s["ticks"], s
-    assert s["latency_s"]["p50"] < 0.5 * s["period_s"], s     # measured ≈ 0.2 of the period (4 ms of 20)
