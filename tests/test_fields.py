@@ -1,6 +1,8 @@
 """Random obstacle fields (gcs/study/fields.py) and ``gcs-swarm sweep --random-fields``."""
 import csv
+import importlib.util
 import itertools
+import json
 import math
 import os
 import subprocess
@@ -82,6 +84,13 @@ def test_same_seed_same_field_files_with_numpy_simd_limited():
     assert limited == "".join(scenario.to_yaml(f) for f in fields.generate(SCENARIO1, 8, 11))
 
 
+def _safety_study():
+    spec = importlib.util.spec_from_file_location("safety_study", ROOT / "benchmarks" / "safety_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _sweep(out, *extra) -> int:
     try:
         return cli.main(["sweep", "--out", str(out), "--config", str(SCENARIOS[0]), *extra])
@@ -132,5 +141,10 @@ def test_random_field_sweep_end_to_end_resumes_and_each_run_repeats_from_its_fie
     assert cli.main(["simulate", "--config", str(tmp_path / "fields" / "field001.yaml"), "--scheme", "free-leader",
                      "--vehicles", "3", "--seed", "0", "--out", str(again), "--no-figure"]) == 0
     assert (again / "trajectory.csv").read_bytes() == (run / "trajectory.csv").read_bytes()
+    study = _safety_study()                       # the issue-16 judge reads the same run from its files alone
+    verdict, recorded = study.judge(("fields", run)), json.loads((run / "metrics.json").read_text())
+    assert verdict["d_min_m"] == pytest.approx(recorded["d_min"], abs=2e-3)          # the CSV keeps mm
+    assert verdict["min_obstacle_clearance_m"] == pytest.approx(recorded["min_obstacle_clearance_m"], abs=2e-3)
+    assert (verdict["arrived"], verdict["scenario"], verdict["vehicles"]) == (recorded["arrived"], "field001", 3)
     other = narrow[:3] + ["10"] + narrow[4:]
     assert _sweep(tmp_path, *other) == 2                         # another seed's fields: refused, not mixed
