@@ -7,7 +7,7 @@ import sys
 
 from pathlib import Path
 
-from .live import demo, flyargs, mission
+from .live import agent, demo, flyargs, mission, watch
 from .study import fields, replay, runlog, simulate, sweep
 from . import scenario
 from .config import ConfigError
@@ -104,6 +104,24 @@ def _fly(args) -> int:
     return mission.fly(options)
 
 
+def _agent(args) -> int:
+    try:
+        o, swarm = agent.options(args, scenario.load(args.config))
+    except (ValueError, OSError) as exc:
+        print(f"gcs-swarm agent: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    return agent.fly(o, swarm)
+
+
+def _watch(args) -> int:
+    try:
+        o = watch.options(args, scenario.load(args.config))
+    except ValueError as exc:
+        print(f"gcs-swarm watch: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    return watch.Watch(o).run()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -160,6 +178,15 @@ def build_parser() -> argparse.ArgumentParser:
     dm = sub.add_parser("demo", help="fly the bundled simulator's swarm over loopback MAVLink, live")
     demo.add_arguments(dm)
     dm.set_defaults(run=demo.run)
+
+    ag = sub.add_parser("agent", help="the guidance of one aircraft beside its own autopilot, the swarm heard "
+                        "over the swarm bus (docs/agents.md)")
+    agent.add_arguments(ag)
+    ag.set_defaults(run=_agent)
+
+    wa = sub.add_parser("watch", help="a ground station that only listens to the swarm bus: live view, run directory")
+    watch.add_arguments(wa)
+    wa.set_defaults(run=_watch)
     return parser
 
 

@@ -143,7 +143,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     from gcs.study import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
-    t0 = min(bridge["bridge"]["formation_start_boot_s"].values())
+    t0 = min((bridge.get("bridge") or bridge["watch"])["formation_start_boot_s"].values())   # a bridge's or a watcher's
     n = pos.shape[1]
     target = scenario.target.position_at(np.maximum(t - t0, 0.0))
     cols = np.arange(n) if arrival_ids is None else np.asarray(sorted(arrival_ids)) - 1

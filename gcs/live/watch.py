@@ -1,0 +1,171 @@
+"""``gcs-swarm watch``: a ground station that only listens to the swarm bus and commands nothing.
+
+It shows the live view (one row per vehicle, as the agents publish them), and from the formation start the
+first agent published it records, ``rate_hz`` times a vehicle second, every vehicle's newest state (position,
+heading, speed, neighbours, role, turn rate as its own agent flew them) into the run directory the bridge
+writes: trajectory.csv, metrics.json (``watch``: the agents' formation starts, ``formation_start_boot_s`` per
+vehicle, the bus traffic), trajectories.png. It ends when an agent publishes the swarm's arrival (or on Ctrl-C,
+or when nothing has been heard for ``silence_s``), and never sends anything but its own subscription, so
+killing it changes nothing in flight.
+"""
+import json
+import logging
+import math
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import liveview, swarmbus
+from .mission import Record
+from ..guidance.control import Scheme
+from ..guidance.model import State
+from ..scenario import Scenario
+from ..study import formation, runlog
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Options:
+    scenario: Scenario
+    scheme: Scheme
+    vehicles: int
+    name: str = "swarm"
+    endpoints: tuple = ()
+    rate_hz: float = 10.0
+    time_scale: float = 1.0
+    stale_s: float = 1.5
+    silence_s: float = 60.0           # vehicle s with nothing heard: the watch ends
+    log_dir: str | None = None
+    figure: bool = True
+    tty: bool | None = None
+
+
+class Watch:
+    def __init__(self, o: Options, stream=None):
+        self.o, self.s = o, o.scenario
+        self.ids = list(range(1, o.vehicles + 1))
+        self.view = liveview.LiveView(stream, o.tty)
+        self.record = Record()
+        self.stop_reason = None
+        self.t_arrival = None
+
+    def _vehicle_s(self, wall_s: float) -> float:
+        return wall_s * self.o.time_scale
+
+    def _snapshot(self, now_wall: float):
+        """Every vehicle's newest state as arrays over ids: (states by id, State, ages in vehicle s)."""
+        latest = {vid: st for vid, (st, _) in list(self.bus.latest.items())}
+        position = np.full((len(self.ids), 2), np.nan)
+        heading, speed, age = np.zeros(len(self.ids)), np.zeros(len(self.ids)), np.full(len(self.ids), np.inf)
+        for vid, st in latest.items():
+            k = vid - 1
+            position[k], heading[k], speed[k] = st.position_m, st.heading_rad, st.speed_m_s
+            age[k] = self._vehicle_s(max(now_wall - st.fix_wall_s, 0.0))
+        return latest, State(position, heading, speed), age
+
+    def _record(self, latest, state, age, t) -> None:
+        n = len(self.ids)
+        neighbours, leader, turn = np.full((n, 2), -1), np.zeros(n, dtype=bool), np.zeros(n)
+        for vid, st in latest.items():
+            ids = [j - 1 for j in st.neighbours][:2]
+            neighbours[vid - 1, :len(ids)] = ids
+            leader[vid - 1], turn[vid - 1] = st.leader, st.turn_rate_rad_s
+        fresh = age <= self.o.stale_s
+        tick = formation.Tick(fresh, state.heading_rad, state.speed_m_s, neighbours, leader, turn)
+        self.record.add(t, state, tick, np.asarray(self.s.target.position_at(t), dtype=float))
+
+    def _rows(self, latest, age, target):
+        rows = []
+        for vid in self.ids:
+            st = latest.get(vid)
+            if st is None:
+                rows.append(liveview.Row(vid, "?", "?", False, "unheard", "", "", math.nan, math.nan, math.inf))
+                continue
+            role = "" if st.start_wall_s is None else ("leader" if st.leader else "follower")
+            role = "stale" if age[vid - 1] > self.o.stale_s else role
+            dist = float(np.hypot(*(np.asarray(st.position_m) - target)))
+            rows.append(liveview.Row(vid, "agent", "-", True, st.phase, role, ";".join(map(str, st.neighbours)),
+                                     st.speed_m_s, dist, age[vid - 1]))
+        return rows
+
+    def run(self) -> int:
+        o = self.o
+        self.bus = swarmbus.Bus(o.name, self.ids, o.endpoints)
+        signal.signal(signal.SIGINT, lambda *_: setattr(self, "stop_reason", "interrupted"))
+        signal.signal(signal.SIGTERM, lambda *_: setattr(self, "stop_reason", "interrupted"))
+        start_wall = None
+        dt_wall = 1.0 / (o.rate_hz * o.time_scale)
+        started = time.time()
+        try:
+            while self.stop_reason is None:
+                now = time.time()
+                latest, state, age = self._snapshot(now)
+                starts = [st.start_wall_s for st in latest.values() if st.start_wall_s is not None]
+                if starts and (start_wall is None or min(starts) < start_wall):
+                    if start_wall is None:
+                        self.view.note(f"formation phase started, {len(latest)} vehicles heard")
+                    start_wall = min(starts)
+                t = None if start_wall is None else self._vehicle_s(now - start_wall)
+                if t is not None:
+                    self._record(latest, state, age, t)
+                    if any(st.arrived for st in latest.values()):
+                        self.t_arrival = t
+                        self.view.note(f"arrived at t = {t:.1f} s (as an agent judged)")
+                        break
+                target = np.asarray(self.s.target.position_at(t or 0.0), dtype=float)
+                self.view.update(lambda: self._rows(latest, age, target),
+                                 f"gcs-swarm watch {o.name} | formation t={'-' if t is None else f'{t:.1f}'} s | "
+                                 f"{int(np.sum(age <= o.stale_s))} of {len(self.ids)} heard")
+                if min(age.min(), self._vehicle_s(now - started)) > o.silence_s:
+                    self.stop_reason = f"nothing heard for {o.silence_s:g} s"
+                time.sleep(max(0.0, dt_wall - (time.time() - now)))
+            return self._write(latest)
+        finally:
+            self.bus.close()
+
+    def _write(self, latest) -> int:
+        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+        if flight is None:
+            self.view.note(f"no formation heard ({self.stop_reason})")
+            return 1
+        watch = {"swarm": self.o.name, "vehicles": self.ids, "stopped": self.stop_reason,
+                 "formation_start_boot_s": {vid: st.start_boot_s for vid, st in latest.items()
+                                            if st.start_boot_s is not None},
+                 "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz, "bus": self.bus.stats()}
+        if self.o.log_dir is None:
+            print(json.dumps(watch, indent=2), file=self.view.stream, flush=True)
+            return 0
+        out = Path(self.o.log_dir)
+        summary = runlog.write_run(out, flight, self.s, self.o.scheme, 0, figure=self.o.figure)
+        summary["watch"] = watch
+        runlog.write_metrics(out, summary)
+        self.view.note(f"wrote {out}/trajectory.csv, metrics.json" + (", trajectories.png" if self.o.figure else ""))
+        return 0 if self.t_arrival is not None else 1
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--config", required=True, help="the scenario the swarm flies")
+    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
+    p.add_argument("--vehicles", type=int, default=7, help="the swarm's ids are 1..N")
+    p.add_argument("--swarm", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to join (default: peers found by multicast scouting)")
+    p.add_argument("--swarm-name", default="swarm")
+    p.add_argument("--rate", type=float, default=10.0, help="records per vehicle second")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K", help="vehicle s per wall s (--speedup)")
+    p.add_argument("--stale", type=float, default=1.5, metavar="S")
+    p.add_argument("--silence", type=float, default=60.0, metavar="S", help="nothing heard this long: stop")
+    p.add_argument("--log", metavar="DIR", help="run directory: trajectory.csv, metrics.json, figure")
+    p.add_argument("--no-figure", action="store_true")
+    p.add_argument("--plain", action="store_true")
+
+
+def options(args, scenario) -> Options:
+    if not (args.rate > 0 and args.time_scale > 0 and args.vehicles >= 1):
+        raise ValueError("--rate, --time-scale and --vehicles must be > 0")
+    return Options(scenario, Scheme(args.scheme), args.vehicles, args.swarm_name, tuple(args.swarm), args.rate,
+                   args.time_scale, args.stale, args.silence, args.log, not args.no_figure,
+                   False if args.plain else None)
