@@ -70,11 +70,12 @@ class Watch:
     def _record(self, latest, state, age, t) -> None:
         n = len(self.ids)
         neighbours, leader, turn = np.full((n, 2), -1), np.zeros(n, dtype=bool), np.zeros(n)
-        for vid, st in latest.items():
-            ids = [j - 1 for j in st.neighbours][:2]
-            neighbours[vid - 1, :len(ids)] = ids
-            leader[vid - 1], turn[vid - 1] = st.leader, st.turn_rate_rad_s
         fresh = age <= self.o.stale_s
+        for vid, st in latest.items():
+            if fresh[vid - 1]:                     # a stale vehicle's last word on its role is out of date
+                ids = [j - 1 for j in st.neighbours][:2]
+                neighbours[vid - 1, :len(ids)] = ids
+                leader[vid - 1], turn[vid - 1] = st.leader, st.turn_rate_rad_s
         tick = formation.Tick(fresh, state.heading_rad, state.speed_m_s, neighbours, leader, turn)
         self.record.add(t, state, tick, np.asarray(self.s.target.position_at(t), dtype=float))
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics, plots, replay_html as html
+from . import metrics, replay_html as html
 from .. import scenario
 
 TRAJECTORY_HEADER = "t,id,x,y,psi,v,role,neighbors"
@@ -103,6 +103,7 @@ def write_run(out_dir, flight, s, scheme, seed: int, figure: bool = True, replay
     write_metrics(out, summary)
     (out / "scenario.yaml").write_text(scenario.to_yaml(s), encoding="utf-8")
     if figure:
+        from . import plots                   # matplotlib only where a figure is drawn (an agent never does)
         title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles · seed {seed}"
         plots.trajectories(flight, s, out / "trajectories.png", title)
     if replay_html:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from . import report, runlog, simulate
+from . import runlog, simulate
 from .. import scenario
 from ..guidance.control import Scheme
 
@@ -112,5 +112,6 @@ def sweep(out, configs, schemes=tuple(Scheme), sizes=SIZES, seeds=range(SEEDS), 
             for done in spread(fly, [(out, b, figures) for b in batches]):
                 bar.update(done)
         summary = summarize(out)
+        from . import report                  # matplotlib only where the report is drawn
         report.write(out, p.d_desired_m, p.d_safety_m, map=spread)     # the figures in the same processes
     return summary

@@ -1,0 +1,135 @@
+"""One guidance agent per aircraft (gcs-swarm agent) over the swarm bus, as separate OS processes: vehicle_sim
+``--listen tcp`` (one TCP port per vehicle), one agent per vehicle with no bus flag (they find each other by
+Zenoh's scouting), and ``gcs-swarm watch`` recording from the bus. Judged from vehicle_sim's ground truth.
+
+Two faulted flights on configs/short.yaml (about 40 s of formation) carry the fault cases between them:
+- fixed-leader at 30 % loss on the bus: the leader's agent SIGKILLed mid-flight (its vehicle brakes on its
+  own guided timeout, another leads, the rest arrive) and one of two watchers SIGKILLed (nothing changes);
+- free-leader: an agent SIGKILLed mid-flight and restarted, which rejoins the formation and arrives.
+"""
+import math
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from bridge_harness import ROOT, Processes, judge, read_truth, start_sim, wait_exit
+from gcs import scenario
+from gcs.live import swarmbus
+
+SHORT = ROOT / "configs" / "short.yaml"
+SPEEDUP = 8
+REJOIN_SPEEDUP = 4                # a restarted agent's Python takes seconds to start: the course must outlast them
+N = 5
+D_SAFETY_M = 10.0
+
+
+def start_agent(procs, tmp, links, sysid, scheme, name, extra=(), tag="", speedup=SPEEDUP):
+    host, port = dict((s, hp) for s, hp in links)[sysid]
+    return procs.start(f"agent{sysid}{tag}", ["gcs", "agent", "--connect", f"tcp:{host}:{port}", "--sysid", sysid,
+                                              "--vehicles", N, "--config", SHORT, "--scheme", scheme,
+                                              "--swarm-name", name, "--time-scale", speedup, "--plain",
+                                              "--log", tmp / f"agent{sysid}{tag}", "--link-timeout", 10, *extra])
+
+
+def start_watch(procs, tmp, scheme, name, tag, speedup=SPEEDUP):
+    return procs.start(f"watch{tag}", ["gcs", "watch", "--config", SHORT, "--scheme", scheme, "--vehicles", N,
+                                       "--swarm-name", name, "--time-scale", speedup, "--plain", "--no-figure",
+                                       "--log", tmp / f"watch{tag}"])
+
+
+def wait_for_line(p, text, timeout_s=90.0) -> float:
+    """Wall time the process's log first shows text."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if text in p.log_path.read_text():
+            return time.monotonic()
+        assert p.poll() is None, p.log_path.read_text()[-3000:]
+        time.sleep(0.05)
+    raise AssertionError(f"no {text!r} within {timeout_s} s:\n{p.log_path.read_text()[-3000:]}")
+
+
+def speeds_after(truth_csv, sysid, boot_s):
+    t, pos = read_truth(truth_csv)
+    k = t >= boot_s
+    v = np.linalg.norm(np.diff(pos[:, sysid - 1], axis=0), axis=-1) / np.diff(t)
+    return t[1:][k[1:]] - boot_s, v[k[1:]]
+
+
+def test_a_state_survives_the_bus_encoding_and_garbage_is_dropped():
+    st = swarmbus.State(3, "formation", 1.7e9, 12.5, (10.0, -4.25), 1.0, 5.5, 1.7e9 - 3, (1.0, 2.0), 9.0, (1, 2),
+                        True, -0.2, False, None)
+    back = swarmbus.decode(swarmbus.encode(st), {1, 2, 3})
+    assert back.id == 3 and back.position_m == (10.0, -4.25) and back.neighbours == (1, 2) and back.leader
+    env = swarmbus.State(2, "ready", 1.7e9, 1.0, (0.0, 0.0), 0.0, 0.0, envelope=(2.0, 12.0, 1.0, math.inf, 3.0))
+    assert swarmbus.decode(swarmbus.encode(env), {2}).envelope == (2.0, 12.0, 1.0, math.inf, 3.0)
+    for garbage in (b"", b"\xff\x00", b"[]", b'{"id": 3}', swarmbus.encode(st._replace(id=9)),
+                    swarmbus.encode(st).replace(b'"h":1.0', b'"h":NaN'), swarmbus.encode(st._replace(phase="x")),
+                    swarmbus.encode(st).replace(b'"p":[10.0,-4.25]', b'"p":[1]')):
+        assert swarmbus.decode(garbage, {1, 2, 3}) is None, garbage
+
+
+@pytest.mark.slow
+def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_killed(tmp_path):
+    procs = Processes(tmp_path)
+    name, truth = f"t{tmp_path.name}", tmp_path / "truth.csv"
+    s = scenario.load(SHORT)
+    try:
+        _, links = start_sim(procs, "arducopter", ["--listen", "tcp", "--base-port", "0"], SPEEDUP, truth, N,
+                             config=SHORT)
+        watchers = [start_watch(procs, tmp_path, "fixed-leader", name, tag) for tag in ("A", "B")]
+        agents = {k: start_agent(procs, tmp_path, links, k, "fixed-leader", name, ["--bus-loss", 0.3])
+                  for k in range(1, N + 1)}
+        started = wait_for_line(agents[2], "formation phase")
+        time.sleep(max(0.0, started + 8.0 / SPEEDUP - time.monotonic()))     # 8 s into the formation
+        agents[1].send_signal(signal.SIGKILL)
+        watchers[0].send_signal(signal.SIGKILL)
+        killed_wall = time.monotonic()
+        codes = {k: wait_exit(p, 120) for k, p in agents.items() if k != 1}
+        assert wait_exit(watchers[1], 30) == 0, watchers[1].log_path.read_text()[-2000:]
+    finally:
+        procs.stop_all()
+    assert set(codes.values()) == {0}, codes
+    j = judge(truth, tmp_path / "watchB", s, arrival_ids=range(2, N + 1), unreachable={1: (0.0, math.inf)})
+    kill_boot = j["t0"] + 8.0 + (killed_wall - started - 8.0 / SPEEDUP) * SPEEDUP
+    print(f"\nfixed-leader, leader killed: t_arrival {j['t_arrival']} d_min {j['d_min']:.1f} clearance "
+          f"{j['clearance']:.1f}; killed at boot ~{kill_boot:.1f}")
+    assert j["t_arrival"] is not None and j["t_arrival"] < s.arrival.time_limit_s
+    assert j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
+    # its vehicle flew its last setpoint for GUID_TIMEOUT (3 s), then braked to a hover
+    after, v = speeds_after(truth, 1, kill_boot)
+    assert v[after > 3.0 + 2.0 + 1.0].max() < 0.5, v
+    # another vehicle led once vehicle 1 fell silent
+    rows = np.genfromtxt(tmp_path / "watchB" / "trajectory.csv", delimiter=",", skip_header=1, dtype=str)
+    late = rows[rows[:, 0].astype(float) > kill_boot - j["t0"] + 3.0]
+    leaders = set(late[late[:, 6] == "leader", 1].astype(int))
+    assert leaders and 1 not in leaders, leaders
+
+
+@pytest.mark.slow
+def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_path):
+    procs = Processes(tmp_path)
+    name, truth = f"t{tmp_path.name}", tmp_path / "truth.csv"
+    s = scenario.load(SHORT)
+    try:
+        _, links = start_sim(procs, "arducopter", ["--listen", "tcp", "--base-port", "0"], REJOIN_SPEEDUP, truth, N,
+                             config=SHORT)
+        watcher = start_watch(procs, tmp_path, "free-leader", name, "", REJOIN_SPEEDUP)
+        agents = {k: start_agent(procs, tmp_path, links, k, "free-leader", name, speedup=REJOIN_SPEEDUP) for k in range(1, N + 1)}
+        wait_for_line(agents[3], "formation phase")
+        agents[3].send_signal(signal.SIGKILL)
+        agents[3].wait(timeout=10)
+        again = start_agent(procs, tmp_path, links, 3, "free-leader", name, tag="again", speedup=REJOIN_SPEEDUP)
+        codes = {k: wait_exit(p, 120) for k, p in {**agents, 3: again}.items()}
+        assert wait_exit(watcher, 30) == 0, watcher.log_path.read_text()[-2000:]
+    finally:
+        procs.stop_all()
+    log = again.log_path.read_text()
+    assert "attaching without take-off" in log and "joining the formation started by another agent" in log, log[-3000:]
+    assert set(codes.values()) == {0}, codes
+    j = judge(truth, tmp_path / "watch", s, unreachable={3: (0.0, math.inf)})
+    print(f"\nfree-leader, agent 3 restarted: t_arrival {j['t_arrival']} d_min {j['d_min']:.1f} "
+          f"clearance {j['clearance']:.1f}")
+    assert j["t_arrival"] is not None and j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
