@@ -321,3 +321,31 @@ def assert_safe_and_complete(r, min_setpoints=1000):
     assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
     assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary
 
+
+
+# --- agents (gcs-swarm agent, one per vehicle; gcs-swarm watch) ---
+def start_agent(procs, tmp, links, sysid, config, scheme, name, speedup, vehicles, extra=(), tag=""):
+    """One agent for vehicle sysid on its own TCP link of ``links`` (vehicle_sim --listen tcp's READY line)."""
+    host, port = dict((s, hp) for s, hp in links)[sysid]
+    return procs.start(f"agent{sysid}{tag}", ["gcs", "agent", "--connect", f"tcp:{host}:{port}", "--sysid", sysid,
+                                              "--vehicles", vehicles, "--config", config, "--scheme", scheme,
+                                              "--swarm-name", name, "--time-scale", speedup, "--plain",
+                                              "--log", tmp / f"agent{sysid}{tag}", "--link-timeout", 10, *extra])
+
+
+def start_watch(procs, tmp, config, scheme, name, speedup, vehicles, tag=""):
+    return procs.start(f"watch{tag}", ["gcs", "watch", "--config", config, "--scheme", scheme, "--vehicles", vehicles,
+                                       "--swarm-name", name, "--time-scale", speedup, "--plain", "--no-figure",
+                                       "--log", tmp / f"watch{tag}"])
+
+
+def start_swarm(procs, tmp, config, scheme, speedup, vehicles, watchers=("",), extra=(), flavour="arducopter"):
+    """vehicle_sim --listen tcp, the watchers, one agent per vehicle on a swarm named for tmp (no bus flag:
+    they find each other by scouting) → (links, {sysid: agent}, [watchers])."""
+    name = f"t{Path(tmp).name}-{os.getpid()}"
+    _, links = start_sim(procs, flavour, ["--listen", "tcp", "--base-port", "0"], speedup, Path(tmp) / "truth.csv",
+                         vehicles, config=config)
+    watching = [start_watch(procs, tmp, config, scheme, name, speedup, vehicles, tag) for tag in watchers]
+    agents = {k: start_agent(procs, tmp, links, k, config, scheme, name, speedup, vehicles, extra)
+              for k in range(1, vehicles + 1)}
+    return links, agents, watching, name

@@ -9,13 +9,12 @@ Two faulted flights on configs/short.yaml (about 40 s of formation) carry the fa
 """
 import math
 import signal
-import subprocess
 import time
 
 import numpy as np
 import pytest
 
-from bridge_harness import ROOT, Processes, judge, read_truth, start_sim, wait_exit
+from bridge_harness import ROOT, Processes, judge, read_truth, start_agent, start_swarm, wait_exit
 from gcs import scenario
 from gcs.live import swarmbus
 
@@ -24,20 +23,6 @@ SPEEDUP = 8
 REJOIN_SPEEDUP = 4                # a restarted agent's Python takes seconds to start: the course must outlast them
 N = 5
 D_SAFETY_M = 10.0
-
-
-def start_agent(procs, tmp, links, sysid, scheme, name, extra=(), tag="", speedup=SPEEDUP):
-    host, port = dict((s, hp) for s, hp in links)[sysid]
-    return procs.start(f"agent{sysid}{tag}", ["gcs", "agent", "--connect", f"tcp:{host}:{port}", "--sysid", sysid,
-                                              "--vehicles", N, "--config", SHORT, "--scheme", scheme,
-                                              "--swarm-name", name, "--time-scale", speedup, "--plain",
-                                              "--log", tmp / f"agent{sysid}{tag}", "--link-timeout", 10, *extra])
-
-
-def start_watch(procs, tmp, scheme, name, tag, speedup=SPEEDUP):
-    return procs.start(f"watch{tag}", ["gcs", "watch", "--config", SHORT, "--scheme", scheme, "--vehicles", N,
-                                       "--swarm-name", name, "--time-scale", speedup, "--plain", "--no-figure",
-                                       "--log", tmp / f"watch{tag}"])
 
 
 def wait_for_line(p, text, timeout_s=90.0) -> float:
@@ -73,15 +58,10 @@ def test_a_state_survives_the_bus_encoding_and_garbage_is_dropped():
 
 @pytest.mark.slow
 def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_killed(tmp_path):
-    procs = Processes(tmp_path)
-    name, truth = f"t{tmp_path.name}", tmp_path / "truth.csv"
-    s = scenario.load(SHORT)
+    procs, truth, s = Processes(tmp_path), tmp_path / "truth.csv", scenario.load(SHORT)
     try:
-        _, links = start_sim(procs, "arducopter", ["--listen", "tcp", "--base-port", "0"], SPEEDUP, truth, N,
-                             config=SHORT)
-        watchers = [start_watch(procs, tmp_path, "fixed-leader", name, tag) for tag in ("A", "B")]
-        agents = {k: start_agent(procs, tmp_path, links, k, "fixed-leader", name, ["--bus-loss", 0.3])
-                  for k in range(1, N + 1)}
+        _, agents, watchers, _ = start_swarm(procs, tmp_path, SHORT, "fixed-leader", SPEEDUP, N, ("A", "B"),
+                                             ["--bus-loss", 0.3])
         started = wait_for_line(agents[2], "formation phase")
         time.sleep(max(0.0, started + 8.0 / SPEEDUP - time.monotonic()))     # 8 s into the formation
         agents[1].send_signal(signal.SIGKILL)
@@ -98,9 +78,11 @@ def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_
           f"{j['clearance']:.1f}; killed at boot ~{kill_boot:.1f}")
     assert j["t_arrival"] is not None and j["t_arrival"] < s.arrival.time_limit_s
     assert j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
-    # its vehicle flew its last setpoint for GUID_TIMEOUT (3 s), then braked to a hover
+    # its vehicle flew its last setpoint for GUID_TIMEOUT (3 s), then braked to a hover (about 2 s from 10 m/s;
+    # the kill's instant known to ~1 s of vehicle time here, and 2 s more for the brake's tail)
     after, v = speeds_after(truth, 1, kill_boot)
-    assert v[after > 3.0 + 2.0 + 1.0].max() < 0.5, v
+    assert v[after < 2.0].min() > 2.0, v[after < 2.0]
+    assert v[after > 3.0 + 2.0 + 3.0].max() < 0.5, v
     # another vehicle led once vehicle 1 fell silent
     rows = np.genfromtxt(tmp_path / "watchB" / "trajectory.csv", delimiter=",", skip_header=1, dtype=str)
     late = rows[rows[:, 0].astype(float) > kill_boot - j["t0"] + 3.0]
@@ -110,18 +92,13 @@ def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_
 
 @pytest.mark.slow
 def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_path):
-    procs = Processes(tmp_path)
-    name, truth = f"t{tmp_path.name}", tmp_path / "truth.csv"
-    s = scenario.load(SHORT)
+    procs, truth, s = Processes(tmp_path), tmp_path / "truth.csv", scenario.load(SHORT)
     try:
-        _, links = start_sim(procs, "arducopter", ["--listen", "tcp", "--base-port", "0"], REJOIN_SPEEDUP, truth, N,
-                             config=SHORT)
-        watcher = start_watch(procs, tmp_path, "free-leader", name, "", REJOIN_SPEEDUP)
-        agents = {k: start_agent(procs, tmp_path, links, k, "free-leader", name, speedup=REJOIN_SPEEDUP) for k in range(1, N + 1)}
+        links, agents, (watcher,), name = start_swarm(procs, tmp_path, SHORT, "free-leader", REJOIN_SPEEDUP, N)
         wait_for_line(agents[3], "formation phase")
         agents[3].send_signal(signal.SIGKILL)
         agents[3].wait(timeout=10)
-        again = start_agent(procs, tmp_path, links, 3, "free-leader", name, tag="again", speedup=REJOIN_SPEEDUP)
+        again = start_agent(procs, tmp_path, links, 3, SHORT, "free-leader", name, REJOIN_SPEEDUP, N, tag="again")
         codes = {k: wait_exit(p, 120) for k, p in {**agents, 3: again}.items()}
         assert wait_exit(watcher, 30) == 0, watcher.log_path.read_text()[-2000:]
     finally:

@@ -114,6 +114,7 @@ class Bus:
         self._loss, self._rng, self._lock = loss, random.Random(seed), threading.Lock()
         self.session = zenoh.open(conf)
         self._publishers = {}
+        self._first_sent_wall = None
         self._subscriber = self.session.declare_subscriber(key(swarm), self._on_sample)
 
     def _on_sample(self, sample) -> None:            # a Zenoh thread
@@ -137,12 +138,16 @@ class Bus:
             pub = self._publishers[state.id] = self.session.declare_publisher(key(self.swarm, state.id))
         payload = encode(state)
         pub.put(payload)
+        self._first_sent_wall = self._first_sent_wall or time.time()
         self.sent += 1
         self.bytes_out += len(payload)
 
     def stats(self) -> dict:
+        """Counts; bytes_out_per_s: the payload published per wall second since the first state (Zenoh's framing
+        and the transport's headers not included)."""
+        span = time.time() - self._first_sent_wall if self._first_sent_wall else 0.0
         return {"sent": self.sent, "bytes_out": self.bytes_out, "received": self.received, "bytes_in": self.bytes_in,
-                "bad": self.bad}
+                "bad": self.bad, "bytes_out_per_s": round(self.bytes_out / span, 1) if span > 0 else None}
 
     def close(self) -> None:
         try:
