@@ -64,7 +64,8 @@ def _fly(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__)
+    parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__, epilog=flyargs.EXIT_CODES,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="fly a scenario offline and write a run directory")
     sim.add_argument("--config", required=True, help="scenario YAML (configs/scenario1.yaml …)")

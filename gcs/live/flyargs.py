@@ -2,7 +2,15 @@
 import argparse
 
 from ..guidance.control import Scheme
-from .mission import ACTIONS, Options
+from .mission import ACTIONS, MIN_VEHICLES, Options
+
+EXIT_CODES = """exit status of a live flight (the last line says which, with the worst figures):
+  0    arrived, every rule kept
+  1    stopped: too few vehicles could fly (--min-vehicles), a lost link, the time limit, an error
+  2    bad arguments or scenario file (the message names the key)
+  3    a rule broken, as the bridge's telemetry saw it in the formation phase: two vehicles closer than
+       d_safety, one inside an obstacle or outside the fence (whether or not it arrived)
+  130  interrupted (Ctrl-C, SIGTERM)"""
 
 
 def positive(text: str) -> float:
@@ -42,7 +50,13 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--source-system", type=int, default=254, help="the bridge's own sysid (a GCS is usually 255)")
     p.add_argument("--source-component", type=int, default=190)
     p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
-    p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
+    p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S",
+                   help="each vehicle's launch (mode, arm, take-off, as its state calls for) until it climbs; "
+                        "then it is left out")
+    p.add_argument("--min-vehicles", type=int, metavar="K",
+                   help=f"the formation flies without the vehicles that cannot launch while at least K can; "
+                        f"fewer: the mission stops (default {MIN_VEHICLES}, the smallest mesh; the number of "
+                        f"vehicles: every one must launch)")
     p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
     p.add_argument("--setpoint-timeout", type=positive, metavar="S",
                    help="set each vehicle's own timeout on guidance setpoints at preflight (ArduCopter GUID_TIMEOUT, "
@@ -68,7 +82,8 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="gcs-swarm", description="Fly a swarm over MAVLink with the paper's guidance "
-        "(subcommands: simulate, sweep, demo; see gcs-swarm simulate -h).")
+        "(subcommands: simulate, sweep, demo; see gcs-swarm simulate -h).", epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", action="append", required=True, metavar="URL",
                    help="pymavlink connection (udpin:0.0.0.0:14550, udpout:H:P, tcp:H:5760, /dev/ttyUSB0,57600);"
                         " repeat for one link per vehicle")
@@ -86,7 +101,7 @@ def options(args, scenario):
     return Options(connect=tuple(args.connect), sysids=tuple(sysids), scenario=scenario, scheme=Scheme(args.scheme),
                    rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
-                   arm_timeout_s=args.arm_timeout, stale_s=args.stale, setpoint_timeout_s=args.setpoint_timeout,
+                   arm_timeout_s=args.arm_timeout, min_vehicles=args.min_vehicles, stale_s=args.stale, setpoint_timeout_s=args.setpoint_timeout,
                    ghost_horizon_s=args.ghost_horizon,
                    predict=not args.no_predict, signing_key=key, require_signed=args.require_signed,
                    link_timeout_s=args.link_timeout, log_dir=args.log, stats_path=args.stats,

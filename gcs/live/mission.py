@@ -5,7 +5,14 @@ heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a co
 
 The formation tick follows the telemetry (``gcs.ticks``).
 
-Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. Only the
+A vehicle that cannot launch (no heartbeat within ``wait_s``, not airborne after ``arm_timeout_s``, not at
+altitude after ``climb_timeout_s``, its guided mode refused) is left out: held if airborne, disarmed on the
+ground, avoided where it is reported; the formation starts without it while at least ``min_vehicles`` can
+fly, and the mission stops when fewer can.
+
+Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. A flight
+whose record (the telemetry the guidance flew on) broke a rule — two vehicles closer than d_safety, one inside
+an obstacle or outside the fence — ends with EXIT_RULE_BROKEN, the worst figures on the last line. Only the
 expected sysids are ever commanded.
 """
 import asyncio
@@ -20,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import formation, liveview
+from . import formation, liveview, rules
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
 from ..mavlink import autopilots
@@ -35,10 +42,14 @@ from ..study.simulate import Flight
 from .ticks import TickSchedule
 
 log = logging.getLogger(__name__)
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
 ACTIONS = ("hold", "rtl", "land")
 GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
 BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
+STREAMS_RETRY_S = 2.0             # no position this long after the stream request: request again
+
+
+MIN_VEHICLES = 3                  # the smallest triangular mesh
 
 
 class MissionError(RuntimeError):
@@ -58,8 +69,9 @@ class Options:
     on_arrival: str = "hold"
     on_exit: str = "hold"
     wait_s: float = 60.0              # for every expected heartbeat
-    arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
+    arm_timeout_s: float = 120.0      # each vehicle's launch (mode, arm, take-off) until it climbs
     climb_timeout_s: float = 120.0
+    min_vehicles: int | None = None   # fewer can fly: the mission stops (None: MIN_VEHICLES, or all if fewer)
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
@@ -104,6 +116,10 @@ class Mission:
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
         self.phase = {s: "wait" for s in self.sysids}
+        self.left_out = {}                        # sysid → why it cannot fly this mission
+        self.members = self.sysids                # the formation's columns: every vehicle with a position
+        self.stood_down = set()                   # left out and held or disarmed (no exit action then)
+        self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
         self.t0 = None                            # vehicle clock at the start of the formation phase
@@ -207,17 +223,19 @@ class Mission:
                 if self.phase[s] == "ready":
                     ap = self.autopilots[s]
                     ap.send_wait(self._bearing(self.telemetry.vehicles[s].position_m, self._target(0.0)), alt)
-            if all(self.phase[s] == "ready" and self.autopilots[s].guided for s in self.sysids):
+            flying = [s for s in self.sysids if s not in self.left_out]
+            if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
+                                                        for s in flying):
                 self._start_formation(now)
             return
         if self.arrival.done():
             return
         t = now - self.t0
         target = self._target(t)
-        position, heading, speed = self.telemetry.arrays(self.sysids)
-        vs = [self.telemetry.vehicles[s] for s in self.sysids]
+        position, heading, speed = self.telemetry.arrays(self.members)
+        vs = [self.telemetry.vehicles[s] for s in self.members]
         age = np.array([v.age_s(now) for v in vs])
-        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
+        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen or v.sysid in self.left_out for v in vs])
         state = State(position, heading, speed)
         ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
         if self.o.predict:
@@ -233,21 +251,25 @@ class Mission:
             return
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
-        for k, s in enumerate(self.sysids):
+        for k, s in enumerate(self.members):
             if tick.fresh[k]:
                 self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), alt)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
-            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.sysids) if fresh[k]])
+            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members) if fresh[k]])
 
     def _start_formation(self, now: float) -> None:
-        position, _, _ = self.telemetry.arrays(self.sysids)
+        vs = self.telemetry.vehicles
+        self.members = [s for s in self.sysids if vs[s].position_m is not None]   # the rest never reported one
+        position, _, _ = self.telemetry.arrays(self.members)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
         self.t0 = now
-        self.start_boot_s = {s: self.telemetry.vehicles[s].time_boot_s for s in self.sysids}
-        for s in self.sysids:
+        self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
+        flying = [s for s in self.sysids if s not in self.left_out]
+        for s in flying:
             self.phase[s] = "formation"
-        self.view.note(f"formation phase: {self.o.scheme.value}, {len(self.sysids)} vehicles")
+        self.view.note(f"formation phase: {self.o.scheme.value}, {len(flying)} vehicles"
+                       + (f" (left out: {', '.join(map(str, self.left_out))})" if self.left_out else ""))
 
     def _target(self, t):
         return np.asarray(self.s.target.position_at(t), dtype=float)
@@ -263,12 +285,13 @@ class Mission:
     def _rows(self, now):
         rows, tick = [], self.last_tick
         target = self._target(0.0 if self.t0 is None else now - self.t0)
-        for k, s in enumerate(self.sysids):
+        for s in self.sysids:
             v, ap = self.telemetry.vehicles[s], self.autopilots.get(s)
             role = nbrs = ""
             if tick is not None and self.phase[s] == "formation":
+                k = self.members.index(s)
                 role = "stale" if not tick.fresh[k] else ("leader" if tick.leader[k] else "follower")
-                nbrs = ";".join(str(self.sysids[j]) for j in tick.neighbors[k] if j >= 0)
+                nbrs = ";".join(str(self.members[j]) for j in tick.neighbors[k] if j >= 0)
             dist = float(np.linalg.norm(v.position_m - target)) if v.position_m is not None else math.nan
             rows.append(liveview.Row(s, ap.name if ap else "?", ap.mode if ap else "?", v.armed, self.phase[s], role,
                                      nbrs, v.speed_m_s, dist, v.age_s(now)))
@@ -282,9 +305,11 @@ class Mission:
                             "heartbeats")
         except MissionError:
             missing = [s for s in self.sysids if vs[s].heartbeat_at is None]
-            raise MissionError(f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
-                               f"{', '.join(map(str, missing))}") from None
+            self._leave_out(missing, f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
+                                     f"{', '.join(map(str, missing))}")
         for s in self.sysids:
+            if s in self.left_out:
+                continue
             cls = autopilots.from_heartbeat(vs[s].mav_type, vs[s].autopilot)
             if cls is None:
                 raise MissionError(f"vehicle {s}: cannot guide MAV_TYPE {vs[s].mav_type} / "
@@ -292,11 +317,26 @@ class Mission:
             self.autopilots[s] = cls(s, vs[s], self.links, self.commands, self.clock, self.s.parameters)
         self.view.note("vehicles: " + ", ".join(f"{s} {ap.name}" for s, ap in self.autopilots.items()))
 
+    def _leave_out(self, sysids, reason: str) -> None:
+        """These vehicles cannot fly this mission: MissionError(reason) if too few are left, else noted."""
+        self.left_out.update({s: reason for s in sysids})
+        for s in sysids:
+            self.phase[s] = "left out"
+        can_fly = len(self.sysids) - len(self.left_out)
+        if can_fly < self.min_vehicles:
+            raise MissionError(f"{reason}; {can_fly} of {len(self.sysids)} vehicles can fly, "
+                               f"--min-vehicles {self.min_vehicles}")
+        self.view.note(f"left out: {reason}; the formation flies without it ({can_fly} vehicles)")
+
     async def _launch(self, s: int) -> None:
         ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
         self.phase[s] = "streams"
-        await ap.request_streams(self.o.rate_hz)
-        await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
+        end = self.clock.now() + self.o.wait_s
+        while v.position_m is None:               # requested again until positions arrive (a lossy link)
+            if self.clock.now() >= end:
+                raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
+            await ap.request_streams(self.o.rate_hz)
+            await ap.until(lambda: v.position_m is not None, STREAMS_RETRY_S)
         if self.o.setpoint_timeout_s is not None:
             name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
             self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
@@ -316,9 +356,17 @@ class Mission:
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
 
+    async def _launch_or_leave_out(self, s: int) -> None:
+        try:
+            await self._launch(s)
+        except (MissionError, autopilots.RefusedError) as e:
+            self._leave_out([s], str(e))
+            self.stood_down.add(s)
+            await self.autopilots[s].stand_down()
+
     async def _fly(self) -> None:
         await self._preflight()
-        tasks = [asyncio.get_running_loop().create_task(self._launch(s)) for s in self.sysids]
+        tasks = [asyncio.get_running_loop().create_task(self._launch_or_leave_out(s)) for s in self.autopilots]
         try:
             await asyncio.gather(*tasks)
         finally:
@@ -328,9 +376,9 @@ class Mission:
 
     async def _act_all(self, action: str) -> dict:
         """The action for every vehicle we know, at once; wait (bounded) until their heartbeats confirm."""
-        for s in self.sysids:
-            self.phase[s] = "hold"
-        aps = list(self.autopilots.values())
+        aps = [ap for s, ap in self.autopilots.items() if s not in self.stood_down]
+        for ap in aps:
+            self.phase[ap.sysid] = "hold"
         results = await asyncio.gather(*(ap.exit_action(action) for ap in aps), return_exceptions=True)
         names = {ap.sysid: {"hold": ap.hold_mode, "rtl": ap.rtl_mode, "land": ap.land_mode}[action] for ap in aps}
         try:
@@ -382,20 +430,38 @@ class Mission:
             loop.remove_signal_handler(sig)
         pump.cancel()
         self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
-        summary = self._write_logs(log_dir, code, exit_modes)
+        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+        verdict = rules.judge(flight, self.s, self.members) if flight is not None else None
+        if verdict is not None and verdict.broken and code != EXIT_INTERRUPTED:
+            code = EXIT_RULE_BROKEN
+        summary = self._write_logs(log_dir, flight, code, exit_modes, verdict)
         if self.stats is not None:
             self.stats.write(o.stats_path)
         self.links.close()
         if summary is not None:
             print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
+        print(self._last_line(code, verdict), file=self.view.stream, flush=True)
         return code
 
-    def _write_logs(self, log_dir, code, exit_modes):
-        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+    def _last_line(self, code, verdict) -> str:
+        """What happened, the exit code, and the rules as the record saw them (the worst figures)."""
+        outcome = f"stopped: {self.reason}" if self.reason else f"arrived at t = {self.t_arrival:.1f} s"
+        if self.left_out:
+            outcome += f"; left out: {', '.join(map(str, self.left_out))}"
+        if verdict is None:
+            rule = "no formation flown"
+        elif verdict.broken:
+            rule = "RULES BROKEN: " + "; ".join(verdict.broken)
+        else:
+            rule = f"rules kept ({verdict.figures})"
+        return f"gcs-swarm: exit {code}: {outcome}; {rule}"
+
+    def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:
             return None
-        bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
+        bridge = {"sysids": self.members, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
+                  "rules_broken": list(verdict.broken), "left_out": self.left_out,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
                   "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
         if log_dir is None:

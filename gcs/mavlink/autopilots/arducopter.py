@@ -1,9 +1,9 @@
 """ArduCopter: GUIDED → arm → NAV_TAKEOFF right after the arm (a copter armed on the ground disarms itself
-after DISARM_DELAY) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every tick, well inside
-GUID_TIMEOUT. Hold = LOITER."""
+after DISARM_DELAY: then back to the arm) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every
+tick, well inside GUID_TIMEOUT. Hold = LOITER."""
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .base import Autopilot
+from .base import Autopilot, Step
 
 
 class ArduCopter(Autopilot):
@@ -13,12 +13,13 @@ class ArduCopter(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
     setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
 
-    async def launch(self, alt_m, deadline_s, on_refusal=None):
-        await self.enter_guided(deadline_s, on_refusal)
-        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                                  deadline_s, on_refusal)
-        await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0,
-                                                                  alt_m), 5.0, on_refusal, done=self.taking_off)
+    def launch_step(self, alt_m):
+        armed, mode = self.believed()
+        if mode != self.modes["GUIDED"]:
+            return self.mode_step("GUIDED")
+        if not armed:
+            return self.arm_step()
+        return Step("takeoff", self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m))
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)

@@ -1,4 +1,5 @@
-"""ArduPlane: TAKEOFF mode → arm (it launches and climbs) → GUIDED at altitude → GUIDED_CHANGE_HEADING
+"""ArduPlane: TAKEOFF mode → arm (it launches and climbs by itself; out of TAKEOFF or disarmed before it is
+airborne: back to that step) → GUIDED at altitude → GUIDED_CHANGE_HEADING
 (course over ground, compass degrees in [0, 360)) and GUIDED_CHANGE_SPEED (airspeed) as COMMAND_INT,
 tracked for their ACKs; resent when they change or once a second (the targets hold in between).
 Hold = LOITER."""
@@ -26,12 +27,11 @@ class ArduPlane(Autopilot):
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
 
-    async def launch(self, alt_m, deadline_s, on_refusal=None):
-        await self.until_accepted("mode TAKEOFF", lambda: self.command(mavlink.MAV_CMD_DO_SET_MODE,
-                                                                       *self.mode_params("TAKEOFF")),
-                                  deadline_s, on_refusal)
-        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                                  deadline_s, on_refusal)
+    def launch_step(self, alt_m):
+        armed, mode = self.believed()
+        if mode != self.modes["TAKEOFF"]:
+            return self.mode_step("TAKEOFF")
+        return None if armed else self.arm_step()
 
     def _send(self, heading_rad, speed_m_s, alt_m):
         now = self.clock.now()

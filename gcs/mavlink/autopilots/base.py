@@ -6,16 +6,26 @@ out on the wire: compass (clockwise from North). Every setpoint is made finite a
 """
 import logging
 import math
+from typing import NamedTuple
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from ..commands import ACCEPTED, Command, result_name
+from ..commands import ACCEPTED, NO_ACK, SUPERSEDED, Command, result_name
 
 log = logging.getLogger(__name__)
 VEL_YAW_MASK = 2503                        # SET_POSITION_TARGET_LOCAL_NED: velocity + yaw (0x09C7)
 ALT_GAIN_1_S, CLIMB_MAX_M_S = 0.5, 1.5     # altitude hold folded into the vertical velocity
 TAKING_OFF_M = 0.5                         # above home and armed: a take-off is under way
+POLL_S = 0.1                               # how often a launch re-reads the vehicle's state while it waits
+
+
+class Step(NamedTuple):
+    """One launch step: what it is called, the command, and what an ACCEPTED ACK tells of the vehicle's state
+    (("armed", True), ("mode", custom_mode), or None: the take-off, whose proof is the climb)."""
+
+    what: str
+    command: Command
+    effect: tuple | None = None
 
 
 class RefusedError(RuntimeError):
@@ -43,6 +53,7 @@ class Autopilot:
         self.sysid, self.state, self.links, self.commands, self.clock = sysid, vehicle_state, links, commands, clock
         self.limits = limits                       # guidance.Params: the speed band and turn rate
         self.retry_s = retry_s
+        self.assumed = {}                          # "armed" | "mode" → (value, ground time of its ACCEPTED ACK)
 
     # --- modes ---
     def mode_name(self, custom_mode) -> str:
@@ -65,14 +76,12 @@ class Autopilot:
         p = tuple(params) + (0,) * (7 - len(params))
         return Command(self.sysid, command_id, p, as_int, frame)
 
-    async def until_accepted(self, what: str, make, deadline_s: float, on_refusal=None, done=None) -> None:
-        """Send ``make()`` until ACCEPTED, once per retry_s, naming the vehicle's STATUSTEXT reason. ``done()``
-        true after a refusal also ends it: the first try worked but its ACK was lost, and the resend is refused
-        because it is no longer needed (a take-off resent to a climbing vehicle)."""
+    async def until_accepted(self, what: str, make, deadline_s: float, on_refusal=None) -> None:
+        """Send ``make()`` until ACCEPTED, once per retry_s, naming the vehicle's STATUSTEXT reason."""
         end = self.clock.now() + deadline_s
         while True:
             result = await self.commands.send(make())
-            if result == ACCEPTED or (done is not None and done()):
+            if result == ACCEPTED:
                 return
             reason = self.state.status_text
             if on_refusal:
@@ -121,16 +130,76 @@ class Autopilot:
             msg = self.links.mav.request_data_stream_encode(self.sysid, 1, group, max(1, round(hz)), 1)
             self.links.send(self.sysid, msg)
 
-    # --- lifecycle (a flavour fills these) ---
-    async def launch(self, alt_m: float, deadline_s: float, on_refusal=None) -> None:
-        """From the ground to the climb: mode, arm, take-off command (each retried)."""
+    # --- lifecycle (a flavour fills launch_step, send_setpoint, send_wait) ---
+    def believed(self) -> tuple[bool, int | None]:
+        """(armed, custom_mode) from the newest evidence: the last HEARTBEAT, or an ACCEPTED arm or mode ACK
+        that arrived after it (a link keeps the order, so a later heartbeat tells of the later state)."""
+        st = self.state
+        heard = -math.inf if st.heartbeat_at is None else st.heartbeat_at
+        armed, at = self.assumed.get("armed", (st.armed, heard))
+        mode, mode_at = self.assumed.get("mode", (st.custom_mode, heard))
+        return (armed if at > heard else st.armed), (mode if mode_at > heard else st.custom_mode)
+
+    def launch_step(self, alt_m: float) -> Step | None:
+        """What the vehicle needs next on the ground, from ``believed()``; None: nothing to send, it is
+        launching by itself."""
         raise NotImplementedError
 
+    def arm_step(self) -> Step:
+        return Step("arm", self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), ("armed", True))
+
+    def mode_step(self, name: str) -> Step:
+        return Step(f"mode {name}", self.command(mavlink.MAV_CMD_DO_SET_MODE, *self.mode_params(name)),
+                    ("mode", self.modes[name]))
+
+    async def launch(self, alt_m: float, deadline_s: float, on_refusal=None) -> None:
+        """From the ground into the climb, following the vehicle's state rather than one command's ACK: each
+        round sends the step its state calls for (``launch_step``: mode, arm, take-off), so a vehicle that
+        disarms (DISARM_DELAY) or leaves the mode goes back to the step it needs, as often as the deadline
+        allows. An ACCEPTED arm leads to the take-off at once; the take-off is resent until the vehicle
+        climbs, ACK or not. A lost ACK is resent at once, a refusal after retry_s. RefusedError at the deadline,
+        naming the last refusal."""
+        end, refusal = self.clock.now() + deadline_s, ""
+        self.assumed.clear()
+        while not self.taking_off():
+            if self.clock.now() >= end:
+                raise RefusedError(f"vehicle {self.sysid}: not airborne after {deadline_s:.0f} s"
+                                   + (f" (last refusal: {refusal})" if refusal else ""))
+            step = self.launch_step(alt_m)
+            if step is None:
+                await self.until(self.taking_off, self.retry_s)
+                continue
+            result = await self.commands.send(step.command, retries=0)
+            if result == ACCEPTED and step.effect is not None:
+                self.assumed[step.effect[0]] = (step.effect[1], self.clock.now())
+            elif result == ACCEPTED:                        # the take-off: its proof is the climb
+                await self.until(self.taking_off, self.retry_s)
+            elif result not in (NO_ACK, SUPERSEDED):
+                refusal = f"{step.what}: {result_name(result)} {self.state.status_text}".rstrip()
+                if on_refusal:
+                    on_refusal(self.sysid, refusal)
+                await self.until(self.taking_off, self.retry_s)
+
+    async def until(self, condition, timeout_s: float) -> bool:
+        """Re-read condition() every POLL_S for at most timeout_s (vehicle time); its last value."""
+        end = self.clock.now() + timeout_s
+        while not condition() and self.clock.now() < end:
+            await self.clock.sleep(min(POLL_S, end - self.clock.now()))
+        return condition()
+
     def taking_off(self) -> bool:
-        """Armed and off the ground: a take-off already under way."""
+        """Armed (as believed) and off the ground: a take-off under way."""
         st = self.state
-        return st.armed and (st.alt_rel_m > TAKING_OFF_M or st.landed_state in (mavlink.MAV_LANDED_STATE_TAKEOFF,
-                                                                                 mavlink.MAV_LANDED_STATE_IN_AIR))
+        return self.believed()[0] and (st.alt_rel_m > TAKING_OFF_M or st.landed_state in (
+            mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR))
+
+    async def stand_down(self) -> None:
+        """A vehicle left out of the mission: held in the air (the hold mode), disarmed on the ground, so
+        that it cannot launch later on its own; best effort (one tracked command)."""
+        if self.taking_off():
+            await self.exit_action("hold")
+        elif self.believed()[0]:
+            await self.commands.send(self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0))
 
     def climbed(self, alt_m: float) -> bool:
         return self.state.alt_rel_m >= 0.9 * alt_m

@@ -1,10 +1,11 @@
-"""PX4 multicopter: arm → NAV_TAKEOFF (AUTO.TAKEOFF, param7 AMSL) → stream setpoints (proof of life) →
+"""PX4 multicopter: arm → NAV_TAKEOFF (AUTO.TAKEOFF, param7 AMSL) right after it (COM_DISARM_PRFLT disarms a
+vehicle left on the ground: then back to the arm) → stream setpoints (proof of life) →
 OFFBOARD → velocity + yaw (mask 2503) every tick. custom_mode = main << 16 | sub << 24. Hold = AUTO.LOITER."""
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from .base import Autopilot
+from .base import Autopilot, Step
 
 PROOF_OF_LIFE_S = 1.0            # setpoints streamed this long before asking for OFFBOARD
 
@@ -27,13 +28,12 @@ class PX4(Autopilot):
         custom = self.modes[name]
         return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF, 0, 0, 0, 0)
 
-    async def launch(self, alt_m, deadline_s, on_refusal=None):
-        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                                  deadline_s, on_refusal)
+    def launch_step(self, alt_m):
+        if not self.believed()[0]:
+            return self.arm_step()
         home_amsl_m = self.state.alt_amsl_m - self.state.alt_rel_m
-        await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan,
-                                                                  math.nan, math.nan, home_amsl_m + alt_m),
-                                  5.0, on_refusal, done=self.taking_off)
+        return Step("takeoff", self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                                            home_amsl_m + alt_m))
 
     async def enter_guided(self, deadline_s, on_refusal=None):
         await self.clock.sleep(PROOF_OF_LIFE_S)
