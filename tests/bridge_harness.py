@@ -108,18 +108,21 @@ def read_truth(path):
     return data[:, 0, 0], data[:, :, 2:4]
 
 
-def read_neighbors(trajectory_csv, n):
-    """The bridge's trajectory.csv → tick times (T,) and neighbours (T, N, 2) as 0-based indices, −1 empty."""
+def read_neighbors(trajectory_csv, n, sysids=None):
+    """The bridge's trajectory.csv → tick times (T,) and neighbours (T, N, 2) as 0-based sysid indices, −1 empty.
+    sysids: the sysid of each of its columns (metrics.json's bridge.sysids; default 1..N): a vehicle left out
+    before the formation has none."""
+    sysids = list(range(1, n + 1)) if sysids is None else list(sysids)
     times, nbs = [], []
     with open(trajectory_csv) as f:
         next(f)
         for k, line in enumerate(f):
             cells = line.rstrip("\n").split(",")
-            if k % n == 0:
+            if k % len(sysids) == 0:
                 times.append(float(cells[0]))
                 nbs.append(np.full((n, 2), -1))
-            ids = [int(x) - 1 for x in cells[7].split(";") if x]
-            nbs[-1][int(cells[1]) - 1, :len(ids)] = ids
+            ids = [sysids[int(x) - 1] - 1 for x in cells[7].split(";") if x]
+            nbs[-1][sysids[int(cells[1]) - 1] - 1, :len(ids)] = ids
     return np.array(times), np.array(nbs)
 
 
@@ -162,7 +165,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     for sysid, (start, end) in (unreachable or {}).items():
         away[:, sysid - 1] = (t >= start) & (t <= end + REJOIN_S)
     away |= blind[:, None]
-    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n)
+    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n, bridge["bridge"]["sysids"])
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
     return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until & ~blind])),
@@ -244,17 +247,20 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
-                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1):
+                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1, flavour="arducopter",
+                from_arming=True):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
-    vehicle's first arming), ``bridge_extra`` to gcs-swarm;
+    vehicle's first arming, or with ``from_arming`` False from boot: a link faulty from the first packet),
+    ``bridge_extra`` to gcs-swarm;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
     restarted one); ``killed``: it killed the bridge (see ``judge``'s unguided_from); ``config`` the scenario
     file both processes read. Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
-    sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
-                       vehicles=vehicles, seed=seed, extra=("--faults-from-arming", *sim_extra), config=config)
+    sim, _ = start_sim(procs, flavour, ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
+                       vehicles=vehicles, seed=seed, config=config,
+                       extra=(*(["--faults-from-arming"] if from_arming else []), *sim_extra))
     url = f"udpout:127.0.0.1:{port}"
 
     def start(name="gcs_swarm", log_dir=run):

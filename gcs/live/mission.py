@@ -46,7 +46,7 @@ EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a
 ACTIONS = ("hold", "rtl", "land")
 GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
 BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
-STREAMS_RETRY_S = 2.0             # no position this long after the stream request: request again
+STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
 
 
 MIN_VEHICLES = 3                  # the smallest triangular mesh
@@ -210,7 +210,7 @@ class Mission:
             self.flight_task.cancel()
 
     def _tick(self, now: float) -> None:
-        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold")]
+        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold", "left out")]
         if flying:
             newest = min(self.telemetry.vehicles[s].age_s(now) for s in self.sysids)
             if newest > self.o.link_timeout_s:
@@ -331,12 +331,7 @@ class Mission:
     async def _launch(self, s: int) -> None:
         ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
         self.phase[s] = "streams"
-        end = self.clock.now() + self.o.wait_s
-        while v.position_m is None:               # requested again until positions arrive (a lossy link)
-            if self.clock.now() >= end:
-                raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
-            await ap.request_streams(self.o.rate_hz)
-            await ap.until(lambda: v.position_m is not None, STREAMS_RETRY_S)
+        await self._request_streams(s)
         if self.o.setpoint_timeout_s is not None:
             name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
             self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
@@ -363,6 +358,25 @@ class Mission:
             self._leave_out([s], str(e))
             self.stood_down.add(s)
             await self.autopilots[s].stand_down()
+
+    async def _request_streams(self, s: int) -> None:
+        """Streams requested until positions arrive at half the rate asked or more (a lossy link loses requests
+        and ACKs alike; a vehicle's default stream may already be slower), for at most wait_s; then on with a
+        slower stream (noted), or MissionError if no position came at all."""
+        ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.o.rate_hz
+        end = self.clock.now() + self.o.wait_s
+        while True:
+            await ap.request_streams(rate)
+            before = v.counts.get("GLOBAL_POSITION_INT", 0)
+            await self.clock.sleep(STREAMS_CHECK_S)
+            hz = (v.counts.get("GLOBAL_POSITION_INT", 0) - before) / STREAMS_CHECK_S
+            if hz >= 0.5 * rate:
+                return
+            if self.clock.now() >= end:
+                if v.position_m is None:
+                    raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
+                self.view.note(f"vehicle {s}: positions at {hz:.1f} Hz, not {rate:g}: flying on")
+                return
 
     async def _fly(self) -> None:
         await self._preflight()

@@ -1,0 +1,58 @@
+"""A lossy link from the first packet (issue 14): whole missions, launch included, with vehicle_sim's faults
+from boot (not ``--faults-from-arming``), for every flavour: 10 % and 30 % packet loss each way, and 200 ms
+latency each way. 5 vehicles on the short course (configs/short.yaml: one obstacle, a target 210 m away,
+10 m altitude), 20× speed, the schemes taken in turn. Judged from vehicle_sim's ground truth over the whole
+flight (d_min > d_safety, no obstacle entered, the swarm at the target, every vehicle in its hold mode
+after), and from the bridge: exit 0, its last line saying it arrived with the rules kept.
+
+Each case flies its own seed; ``RUN_INDEX`` (set by benchmarks/recorded_runs.py) moves every case to further
+seeds, so that benchmarks/reliability.py measures many (docs/reliability.md).
+"""
+import os
+
+import pytest
+
+from bridge_harness import ROOT, assert_safe_and_complete, fly_faulted
+
+SHORT = ROOT / "configs" / "short.yaml"
+FAULTS = {"loss30": ["--loss", "0.3"], "latency200-loss10": ["--latency", "0.2", "--loss", "0.1"]}
+FLAVOURS = ["arducopter", "arduplane", "px4"]
+SCHEMES = ["free-leader", "fixed-leader", "no-leader"]
+HOLD = {"arducopter": 5, "arduplane": 12, "px4": (4 << 16) | (3 << 24)}       # LOITER, LOITER, AUTO.LOITER
+N = 5
+# After arrival a plane circles its LOITER point (WP_LOITER_RAD, 60 m by default) on its own: on this short
+# course a trailing plane's circle can reach back into the obstacle (the truth judges clearance to the end).
+PLANE_LOITER_RADIUS_M = 30
+CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
+
+
+def last_line(log: str) -> str:
+    return [line for line in log.splitlines() if line.startswith("gcs-swarm: exit")][-1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flavour,fault", CASES, ids=[f"{f}-{x}" for f, x in CASES])
+def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path, flavour, fault):
+    k = CASES.index((flavour, fault))
+    seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
+    loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
+    r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False, flavour=flavour, config=SHORT,
+                    scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed, timeout_s=120)
+    assert "formation phase" in r["log"] and "left out" not in r["log"], r["log"][-3000:]
+    assert_safe_and_complete(r, min_setpoints=0 if flavour == "arduplane" else 300)
+    assert r["modes"] == {i: HOLD[flavour] for i in range(1, N + 1)}
+    line = last_line(r["log"])
+    assert line.startswith("gcs-swarm: exit 0: arrived at t = ") and "rules kept" in line, line
+
+
+@pytest.mark.slow
+def test_a_vehicle_never_heard_is_left_out_and_the_others_fly_the_mission(procs, tmp_path):
+    """Vehicle 4 is silent from boot (seed 0 puts it at the back of the start, so that nobody flies over it
+    on the ground: the truth is 2-D): after --wait the formation flies without it."""
+    r = fly_faulted(procs, tmp_path, sim_extra=["--loss", "0.1", "--silent", "4@0"], bridge_extra=["--wait", "5"],
+                    from_arming=False, config=SHORT, vehicles=N, seed=0, arrival_ids={1, 2, 3, 5}, timeout_s=120)
+    assert_safe_and_complete(r, min_setpoints=300)
+    assert r["bridge"]["bridge"]["sysids"] == [1, 2, 3, 5] and "4" in r["bridge"]["bridge"]["left_out"]
+    assert r["modes"] == {i: HOLD["arducopter"] for i in (1, 2, 3, 5)}
+    line = last_line(r["log"])
+    assert line.startswith("gcs-swarm: exit 0: arrived at t = ") and "left out: 4" in line, line
