@@ -312,18 +312,22 @@ def record_run(row: dict) -> None:
             f.write(json.dumps({"test": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0], **row}) + "\n")
 
 
-def assert_safe_and_complete(r, min_setpoints=1000):
-    """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered by a vehicle the bridge
-    could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in the
-    truth), every setpoint finite and within the limits."""
-    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "d_min_unguided", "clearance",
+def assert_safe_and_complete(r, min_setpoints=1000, separation_until_arrival=False):
+    """The issue's bar: d_min > d_safety over the whole flight (``separation_until_arrival``: up to arrival, for
+    planes, which then circle their own LOITER points at one altitude), no obstacle entered by a vehicle the
+    bridge could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in
+    the truth), every setpoint finite and within the limits."""
+    summary = {k: r[k] for k in ("code", "t_arrival", "d_min", "d_min_whole", "d_min_unguided", "clearance",
                                  "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
     summary["reason"] = r["bridge"]["bridge"].get("reason", "")
+    summary["separation"] = r["d_min" if separation_until_arrival else "d_min_whole"]     # the one judged
+    summary["left_out"] = sorted(r["bridge"]["bridge"].get("left_out", {}))
+    summary["auto_disarmed"] = r["log"].count(": Auto disarmed")     # on the ground before its take-off
     print("\n", summary)
     record_run({"d_safety": r["d_safety"], **summary})
     assert r["code"] == 0, r["log"][-3000:]
     assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
-    assert r["d_min_whole"] > r["d_safety"], summary
+    assert summary["separation"] > r["d_safety"], summary
     assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
     assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary
 

@@ -217,33 +217,17 @@ class Mission:
                 raise MissionError(f"link lost: nothing heard from any vehicle for {newest:.1f} s")
         if any(p == "hold" for p in self.phase.values()):
             return                                # exit actions under way: no more setpoints
-        alt = self.s.altitude_m
         if self.t0 is None:
-            for s in self.sysids:
-                if self.phase[s] == "ready":
-                    ap = self.autopilots[s]
-                    ap.send_wait(self._bearing(self.telemetry.vehicles[s].position_m, self._target(0.0)), alt)
-            flying = [s for s in self.sysids if s not in self.left_out]
-            if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
-                                                        for s in flying):
-                self._start_formation(now)
+            self._wait_tick(now)
             return
         if self.arrival.done():
             return
         t = now - self.t0
         target = self._target(t)
-        position, heading, speed = self.telemetry.arrays(self.members)
-        vs = [self.telemetry.vehicles[s] for s in self.members]
-        age = np.array([v.age_s(now) for v in vs])
-        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen or v.sysid in self.left_out for v in vs])
-        state = State(position, heading, speed)
-        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
-        if self.o.predict:
-            lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), self.o.stale_s) for v in vs]
-            state = formation.predict(state, np.where(fresh, lead, 0.0))
-        arrived = formation.arrived(self.s, position, fresh, target)
-        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology, ghosts)
-        self.record.add(t, state, tick, target)
+        tick, seen, position = self._guide(now, self.members, set(self.members) - set(self.left_out), target,
+                                           self.o.scheme, self.topology)
+        arrived = formation.arrived(self.s, position, tick.fresh, target)
+        self.record.add(t, seen, tick, target)
         self.last_tick = tick
         if arrived:
             self.t_arrival = t
@@ -251,12 +235,54 @@ class Mission:
             return
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
-        for k, s in enumerate(self.members):
-            if tick.fresh[k]:
-                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), alt)
+        self._send(tick, self.members)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
-            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members) if fresh[k]])
+            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
+                                                if tick.fresh[k]])
+
+    def _wait_tick(self, now: float) -> None:
+        """Before the formation: a ready vehicle that can hover hovers; one that cannot (a plane) flies the
+        guidance toward the target with the others that are ready, avoiding the rest where they are and every
+        obstacle (uncoordinated, two planes converged to 3.6 m in one lossy-link test run); then the formation
+        starts once every vehicle not left out is ready in its guided mode, if enough are."""
+        ready = [s for s in self.sysids if self.phase[s] == "ready"]
+        for s in ready:
+            if self.autopilots[s].hovers:
+                self.autopilots[s].send_wait(self.s.altitude_m)
+        movers = {s for s in ready if not self.autopilots[s].hovers}
+        if movers:
+            seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
+            tick, _, _ = self._guide(now, seen, movers, self._target(0.0), Scheme.FREE_LEADER, None)
+            self._send(tick, seen)
+        flying = [s for s in self.sysids if s not in self.left_out]
+        if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
+                                                    for s in flying):
+            self._start_formation(now)
+
+    def _guide(self, now, ids, guided, target, scheme, topology):
+        """One guidance step over the vehicles ``ids`` (each with a position) toward target: those in ``guided``
+        whose telemetry is fresh get setpoints, the others are avoided where they may be (``formation.ghosts``).
+        → (tick, the state seen at this tick, the positions as measured)."""
+        position, heading, speed = self.telemetry.arrays(ids)
+        vs = [self.telemetry.vehicles[s] for s in ids]
+        age = np.array([v.age_s(now) for v in vs])
+        fresh = (age <= self.o.stale_s) & np.array([not v.frozen and v.sysid in guided for v in vs])
+        state = State(position, heading, speed)
+        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
+        seen = state                              # where each vehicle was at this tick, as measured
+        if self.o.predict:
+            age = np.array([min(v.sample_age_s(now), self.o.stale_s) for v in vs])
+            up = np.array([v.delay_s or 0.0 for v in vs])
+            seen = formation.predict(state, np.where(fresh, age, 0.0))
+            state = formation.predict(state, np.where(fresh, np.minimum(age + up, self.o.stale_s), 0.0))
+        return formation.step(self.s, scheme, state, fresh, target, topology, ghosts), seen, position
+
+    def _send(self, tick, ids) -> None:
+        for k, s in enumerate(ids):
+            if tick.fresh[k]:
+                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]),
+                                                 self.s.altitude_m)
 
     def _start_formation(self, now: float) -> None:
         vs = self.telemetry.vehicles
@@ -273,10 +299,6 @@ class Mission:
 
     def _target(self, t):
         return np.asarray(self.s.target.position_at(t), dtype=float)
-
-    @staticmethod
-    def _bearing(p, target) -> float:
-        return float(np.arctan2(target[1] - p[1], target[0] - p[0])) if p is not None else 0.0
 
     def _title(self, now) -> str:
         t = "-" if self.t0 is None else f"{now - self.t0:.1f}"

@@ -124,6 +124,8 @@ class PX4(Multirotor, Vehicle):
         self.hover()
         if self.takeoff_alt_m is None:
             self.takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
+        if self.airborne:                         # a take-off resent while climbing: climb on to it
+            self.swarm.hold_altitude(self.i, self.takeoff_alt_m)
         return ACCEPTED
 
     last_setpoint = None

@@ -23,6 +23,3 @@ class ArduCopter(Autopilot):
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
-
-    def send_wait(self, target_bearing_rad, alt_m):
-        self.send_velocity_yaw(*self.safe(self.state.heading_rad, 0.0, speed_min_m_s=0.0), alt_m)

@@ -23,6 +23,7 @@ class ArduPlane(Autopilot):
     modes = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5, "FBWB": 6,
              "CRUISE": 7, "AUTOTUNE": 8, "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "RTL"   # landing needs a mission
+    hovers = False
     sent_heading_deg = sent_speed_m_s = None
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
@@ -53,6 +54,3 @@ class ArduPlane(Autopilot):
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self._send(*self.safe(heading_rad, speed_m_s), alt_m)
-
-    def send_wait(self, target_bearing_rad, alt_m):
-        self._send(*self.safe(target_bearing_rad, self.limits.speed_ref_m_s), alt_m)

@@ -42,6 +42,7 @@ class Autopilot:
     modes: dict = {}                       # name → custom_mode
     guided_mode = hold_mode = rtl_mode = land_mode = ""
     streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
+    hovers = True                          # waits for the swarm in place (a plane flies the guidance meanwhile)
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
@@ -130,7 +131,7 @@ class Autopilot:
             msg = self.links.mav.request_data_stream_encode(self.sysid, 1, group, max(1, round(hz)), 1)
             self.links.send(self.sysid, msg)
 
-    # --- lifecycle (a flavour fills launch_step, send_setpoint, send_wait) ---
+    # --- lifecycle (a flavour fills launch_step and send_setpoint) ---
     def believed(self) -> tuple[bool, int | None]:
         """(armed, custom_mode) from the newest evidence: the last HEARTBEAT, or an ACCEPTED arm or mode ACK
         that arrived after it (a link keeps the order, so a later heartbeat tells of the later state)."""
@@ -157,8 +158,9 @@ class Autopilot:
         round sends the step its state calls for (``launch_step``: mode, arm, take-off), so a vehicle that
         disarms (DISARM_DELAY) or leaves the mode goes back to the step it needs, as often as the deadline
         allows. An ACCEPTED arm leads to the take-off at once; the take-off is resent until the vehicle
-        climbs, ACK or not. A lost ACK is resent at once, a refusal after retry_s. RefusedError at the deadline,
-        naming the last refusal."""
+        climbs, ACK or not, each time after retry_s without a climb (a climbing vehicle may not take a second
+        one kindly). Another step whose ACK is lost is resent at once (arm and mode are idempotent), a refused
+        one after retry_s. RefusedError at the deadline, naming the last refusal."""
         end, refusal = self.clock.now() + deadline_s, ""
         self.assumed.clear()
         while not self.taking_off():
@@ -172,7 +174,7 @@ class Autopilot:
             result = await self.commands.send(step.command, retries=0)
             if result == ACCEPTED and step.effect is not None:
                 self.assumed[step.effect[0]] = (step.effect[1], self.clock.now())
-            elif result == ACCEPTED:                        # the take-off: its proof is the climb
+            elif result in (ACCEPTED, NO_ACK) and step.effect is None:   # the take-off: its proof is the climb
                 await self.until(self.taking_off, self.retry_s)
             elif result not in (NO_ACK, SUPERSEDED):
                 refusal = f"{step.what}: {result_name(result)} {self.state.status_text}".rstrip()
@@ -219,9 +221,9 @@ class Autopilot:
         """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude."""
         raise NotImplementedError
 
-    def send_wait(self, target_bearing_rad: float, alt_m: float) -> None:
-        """While the rest of the swarm climbs: hover (copters) or fly toward the target slowly (planes)."""
-        raise NotImplementedError
+    def send_wait(self, alt_m: float) -> None:
+        """While the rest of the swarm climbs: hover at the formation altitude (a vehicle that ``hovers``)."""
+        self.send_velocity_yaw(*self.safe(self.state.heading_rad, 0.0, speed_min_m_s=0.0), alt_m)
 
     async def exit_action(self, action: str) -> int:
         """hold | rtl | land: the flavour's mode for it."""
