@@ -18,9 +18,9 @@ def run_tests(tests, runs: int, load: int = 0):
     failed = defaultdict(int)
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
     try:
-        for _ in range(runs):
+        for k in range(runs):                   # RUN_INDEX: a test that takes a seed may move to further ones
             out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rfx", "-p", "no:cacheprovider", *tests],
-                                 cwd=ROOT, env=env, capture_output=True, text=True).stdout
+                                 cwd=ROOT, env={**env, "RUN_INDEX": str(k)}, capture_output=True, text=True).stdout
             for line in out.splitlines():
                 if line.startswith(("FAILED ", "XFAIL ")):
                     failed[line.split()[1].split("::")[-1]] += 1

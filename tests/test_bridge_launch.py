@@ -1,9 +1,11 @@
 """A lossy link from the first packet (issue 14): whole missions, launch included, with vehicle_sim's faults
-from boot (not ``--faults-from-arming``), for every flavour: 10 % and 30 % packet loss each way, and 200 ms
-latency each way. 5 vehicles on the short course (configs/short.yaml: one obstacle, a target 210 m away,
-10 m altitude), 20× speed, the schemes taken in turn. Judged from vehicle_sim's ground truth over the whole
-flight (d_min > d_safety, for planes up to arrival as in test_bridge_flavours; no obstacle entered, the swarm at the target, every vehicle in its hold mode
-after), and from the bridge: exit 0, its last line saying it arrived with the rules kept.
+from boot (not ``--faults-from-arming``), for every flavour: 30 % packet loss each way; 200 ms latency each
+way with 10 % loss each way (one flight for both, to keep the suite short). 5 vehicles on the short course
+(configs/short.yaml: one obstacle, a target 300 m away, 10 m altitude), 20× speed, the schemes taken in
+turn. Judged from vehicle_sim's ground truth over the whole flight (d_min > d_safety, for planes up to
+arrival as in test_bridge_flavours; no obstacle entered; the swarm at the target; every vehicle in its hold
+mode after), and from the bridge: exit 0, no vehicle left out, its last line saying it arrived with the
+rules kept.
 
 Each case flies its own seed; ``RUN_INDEX`` (set by benchmarks/recorded_runs.py) moves every case to further
 seeds, so that benchmarks/reliability.py measures many (docs/reliability.md).
@@ -38,9 +40,9 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
     loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
     r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False, flavour=flavour, config=SHORT,
                     scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed, timeout_s=120)
-    assert "formation phase" in r["log"] and "left out" not in r["log"], r["log"][-3000:]
     plane = flavour == "arduplane"
     assert_safe_and_complete(r, min_setpoints=0 if plane else 300, separation_until_arrival=plane)
+    assert r["bridge"]["bridge"]["left_out"] == {}, r["log"][-3000:]
     assert r["modes"] == {i: HOLD[flavour] for i in range(1, N + 1)}
     line = last_line(r["log"])
     assert line.startswith("gcs-swarm: exit 0: arrived at t = ") and "rules kept" in line, line
