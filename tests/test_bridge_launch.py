@@ -25,6 +25,9 @@ N = 5
 # After arrival a plane circles its LOITER point (WP_LOITER_RAD, 60 m by default) on its own: on this short
 # course a trailing plane's circle can reach back into the obstacle (the truth judges clearance to the end).
 PLANE_LOITER_RADIUS_M = 30
+# On a loaded machine vehicle_sim stalls: one run's longest gap was 7.8 simulated s (0.4 s of wall time at 20×),
+# and the bridge, whose clock runs on at full scale while nothing is heard, took it for a lost link (5 s).
+LINK_TIMEOUT = ["--link-timeout", "10"]
 CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
 
 
@@ -38,8 +41,8 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
     k = CASES.index((flavour, fault))
     seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
     loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
-    r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False, flavour=flavour, config=SHORT,
-                    scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed, timeout_s=120)
+    r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, bridge_extra=LINK_TIMEOUT, from_arming=False,
+                    flavour=flavour, config=SHORT,                    scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed, timeout_s=120)
     plane = flavour == "arduplane"
     assert_safe_and_complete(r, min_setpoints=0 if plane else 300, separation_until_arrival=plane)
     assert r["bridge"]["bridge"]["left_out"] == {}, r["log"][-3000:]
@@ -52,8 +55,8 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
 def test_a_vehicle_never_heard_is_left_out_and_the_others_fly_the_mission(procs, tmp_path):
     """Vehicle 4 is silent from boot (seed 0 puts it at the back of the start, so that nobody flies over it
     on the ground: the truth is 2-D): after --wait the formation flies without it."""
-    r = fly_faulted(procs, tmp_path, sim_extra=["--loss", "0.1", "--silent", "4@0"], bridge_extra=["--wait", "5"],
-                    from_arming=False, config=SHORT, vehicles=N, seed=0, arrival_ids={1, 2, 3, 5}, timeout_s=120)
+    r = fly_faulted(procs, tmp_path, sim_extra=["--loss", "0.1", "--silent", "4@0"],
+                    bridge_extra=["--wait", "5", *LINK_TIMEOUT], from_arming=False, config=SHORT, vehicles=N, seed=0, arrival_ids={1, 2, 3, 5}, timeout_s=120)
     assert_safe_and_complete(r, min_setpoints=300)
     assert r["bridge"]["bridge"]["sysids"] == [1, 2, 3, 5] and "4" in r["bridge"]["bridge"]["left_out"]
     assert r["modes"] == {i: HOLD["arducopter"] for i in (1, 2, 3, 5)}

@@ -262,14 +262,21 @@ class Mission:
 
     def _guide(self, now, ids, guided, target, scheme, topology):
         """One guidance step over the vehicles ``ids`` (each with a position) toward target: those in ``guided``
-        whose telemetry is fresh get setpoints, the others are avoided where they may be (``formation.ghosts``).
+        whose telemetry is fresh get setpoints, the others are avoided where they may be (``formation.ghosts``:
+        a stale one along its last velocity for its age; one not guided at all, such as a plane about to launch
+        or climbing on its take-off heading, along its nose at no less than the cruise speed for the whole
+        horizon ahead).
         → (tick, the state seen at this tick, the positions as measured)."""
         position, heading, speed = self.telemetry.arrays(ids)
         vs = [self.telemetry.vehicles[s] for s in ids]
         age = np.array([v.age_s(now) for v in vs])
-        fresh = (age <= self.o.stale_s) & np.array([not v.frozen and v.sysid in guided for v in vs])
+        ours = np.array([v.sysid in guided for v in vs])
+        fresh = (age <= self.o.stale_s) & ours & ~np.array([v.frozen for v in vs])
         state = State(position, heading, speed)
-        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
+        p = self.s.parameters
+        ahead = state._replace(speed_m_s=np.where(ours, speed, np.maximum(speed, p.speed_ref_m_s)))
+        ghosts = formation.ghosts(ahead, np.where(ours, age, np.maximum(age, self.ghost_horizon_s)),
+                                  p.vehicle_radius_m, self.ghost_horizon_s)
         seen = state                              # where each vehicle was at this tick, as measured
         if self.o.predict:
             age = np.array([min(v.sample_age_s(now), self.o.stale_s) for v in vs])
