@@ -42,7 +42,8 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
     seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
     loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
     r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, bridge_extra=LINK_TIMEOUT, from_arming=False,
-                    flavour=flavour, config=SHORT,                    scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed, timeout_s=120)
+                    flavour=flavour, config=SHORT, scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed,
+                    timeout_s=120)
     plane = flavour == "arduplane"
     assert_safe_and_complete(r, min_setpoints=0 if plane else 300, separation_until_arrival=plane)
     assert r["bridge"]["bridge"]["left_out"] == {}, r["log"][-3000:]
