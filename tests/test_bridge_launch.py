@@ -28,6 +28,9 @@ PLANE_LOITER_RADIUS_M = 30
 # On a loaded machine vehicle_sim stalls: one run's longest gap was 7.8 simulated s (0.4 s of wall time at 20×),
 # and the bridge, whose clock runs on at full scale while nothing is heard, took it for a lost link (5 s).
 LINK_TIMEOUT = ["--link-timeout", "10"]
+# ... and a bridge starved for 50 ms of wall time sends no setpoint for 1 s of flight: PX4's COM_OF_LOSS_T
+# (1 s) then fails offboard (one benchmark run's PX4 swarm never arrived so); 3 s, as ArduCopter's GUID_TIMEOUT.
+SETPOINT_TIMEOUT = {"px4": ["--setpoint-timeout", "3"]}
 CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
 
 
@@ -41,7 +44,8 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
     k = CASES.index((flavour, fault))
     seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
     loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
-    r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, bridge_extra=LINK_TIMEOUT, from_arming=False,
+    r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False,
+                    bridge_extra=LINK_TIMEOUT + SETPOINT_TIMEOUT.get(flavour, []),
                     flavour=flavour, config=SHORT, scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed,
                     timeout_s=120)
     plane = flavour == "arduplane"
@@ -63,3 +67,28 @@ def test_a_vehicle_never_heard_is_left_out_and_the_others_fly_the_mission(procs,
     assert r["modes"] == {i: HOLD["arducopter"] for i in (1, 2, 3, 5)}
     line = last_line(r["log"])
     assert line.startswith("gcs-swarm: exit 0: arrived at t = ") and "left out: 4" in line, line
+
+
+@pytest.mark.slow
+def test_copters_that_disarm_before_their_take_off_are_armed_again(procs, tmp_path):
+    """DISARM_DELAY 1 s (ArduCopter's default is 10) over 30 % loss and 100 ms latency each way: an arm whose ACK
+    is lost, resent and answered takes the take-off past the delay, so copters disarm on the ground; the launch,
+    following their state, arms them again until each climbs."""
+    r = fly_faulted(procs, tmp_path, sim_extra=["--loss", "0.3", "--latency", "0.1", "--param", "DISARM_DELAY=1"],
+                    bridge_extra=LINK_TIMEOUT, from_arming=False, config=SHORT, vehicles=N, seed=1, timeout_s=150)
+    assert_safe_and_complete(r, min_setpoints=300)
+    assert r["bridge"]["bridge"]["left_out"] == {} and r["modes"] == {i: HOLD["arducopter"] for i in range(1, N + 1)}
+    print("auto-disarmed on the ground:", r["log"].count(": Auto disarmed"))
+
+
+@pytest.mark.slow
+def test_a_px4_out_of_offboard_in_flight_gets_no_setpoints_and_the_others_arrive(procs, tmp_path):
+    """Vehicle 3 falls silent 25 s after arming for 5 s (in the formation phase): its offboard failsafe puts it
+    in AUTO.LOITER. Heard again, it is not put back in OFFBOARD (a failsafe or a pilot is not fought): no
+    setpoints, avoided where it hovers; the other four arrive."""
+    r = fly_faulted(procs, tmp_path, flavour="px4", sim_extra=["--silent", "3@25-30"], bridge_extra=LINK_TIMEOUT,
+                    config=SHORT, vehicles=N, seed=2, arrival_ids={1, 2, 4, 5}, timeout_s=150)
+    assert_safe_and_complete(r, min_setpoints=300)
+    assert r["t0"] < r["events"][3, "heard"] < r["t0"] + r["t_arrival"], (r["t0"], r["events"])
+    assert "vehicle 3: in AUTO.LOITER, not OFFBOARD: no setpoints, avoided where it is" in r["log"], r["log"][-3000:]
+    assert r["modes"][3] == HOLD["px4"]

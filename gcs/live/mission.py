@@ -119,6 +119,7 @@ class Mission:
         self.left_out = {}                        # sysid → why it cannot fly this mission
         self.members = self.sysids                # the formation's columns: every vehicle with a position
         self.stood_down = set()                   # left out and held or disarmed (no exit action then)
+        self.unguided = set()                     # in the formation but out of their guided mode
         self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
@@ -225,8 +226,8 @@ class Mission:
             return
         t = now - self.t0
         target = self._target(t)
-        tick, seen, position = self._guide(now, self.members, set(self.members) - set(self.left_out), target,
-                                           self.o.scheme, self.topology)
+        tick, seen, position = self._guide(now, self.members, self._commandable(), target, self.o.scheme,
+                                           self.topology)
         arrived = formation.arrived(self.s, position, tick.fresh, target)
         self.record.add(t, seen, tick, target)
         self.last_tick = tick
@@ -241,6 +242,24 @@ class Mission:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
             self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
                                                 if tick.fresh[k]])
+
+    def _commandable(self) -> set:
+        """The formation's vehicles that take setpoints now: not left out, and in their guided mode by their last
+        heartbeat. One that leaves it (a failsafe, PX4's offboard loss; a pilot) is not fought for: it gets no
+        setpoint, is avoided where it is and counts for no arrival until it is back, noted both ways."""
+        ours = set()
+        for s in self.members:
+            if s in self.left_out:
+                continue
+            guided = self.autopilots[s].guided
+            if guided != (s not in self.unguided):
+                self.view.note(f"vehicle {s}: back in {self.autopilots[s].mode}: guided again" if guided else
+                               f"vehicle {s}: in {self.autopilots[s].mode}, not {self.autopilots[s].guided_mode}: "
+                               "no setpoints, avoided where it is")
+                (self.unguided.discard if guided else self.unguided.add)(s)
+            if guided:
+                ours.add(s)
+        return ours
 
     def _wait_tick(self, now: float) -> None:
         """Before the formation: a ready vehicle that can hover hovers; one that cannot (a plane) flies the
