@@ -2,8 +2,8 @@ name: short
 description: "Scenario 1's vehicles and parameters on a short course: one obstacle between the start and a target 300 m away, formation altitude 10 m. A whole mission, launch included, in about 40 s of flight (the launch tests, tests/test_bridge_launch.py)."
 start: {center_m: [150.0, 150.0], spacing_m: 40.0, min_separation_m: 20.0, heading_spread_deg: 30.0}
 target: {position_m: [360.0, 360.0]}
-obstacles:
-  - {center_m: [235.0, 238.0], radius_m: 20.0}
+obstacles:                  # 120 m from the start centre, 175 m from the target: clear of planes waiting for
+  - {center_m: [235.0, 238.0], radius_m: 20.0}   # the swarm, and of their LOITER circles after arrival
 parameters:                 # as configs/scenario1.yaml
   speed_ref_m_s: 5.0
   speed_min_m_s: 2.0
