@@ -34,7 +34,7 @@ def separation(r) -> float:
 
 def launch_table(rows) -> None:
     """The launch tests: vehicles left out, and ground auto-disarms before a take-off that the launch recovered."""
-    launch = {name: rs for name, rs in rows.items() if "first_packet" in name or "never_heard" in name}
+    launch = {name: rs for name, rs in rows.items() if rs[0]["test"].startswith("tests/test_bridge_launch.py")}
     if not launch:
         return
     print("\n| launch test | runs (seeds) | missions completed | vehicles left out | auto-disarms on the ground "
