@@ -209,8 +209,8 @@ def test_telemetry_converts_units_once_and_drops_reordered_positions():
     v = tel.handle(gpi(2000), 1.0)
     assert np.allclose(v.position_m, (100.0, 200.0), atol=0.02) and math.isclose(v.alt_rel_m, 30.0)
     assert math.isclose(v.heading_rad, 0.0, abs_tol=1e-9) and math.isclose(v.speed_m_s, 3.0)   # moving east
-    tel.handle(gpi(1900, ve_cm=0, hdg=0), 2.0)                               # late packet: dropped
-    assert v.dropped == 1 and v.time_boot_s == 2.0
+    tel.handle(gpi(1900, ve_cm=0, hdg=0), 2.0)                               # late packet: refused
+    assert tel.implausible.counts == {1: 1} and v.time_boot_s == 2.0
     tel.handle(gpi(2100, ve_cm=0, hdg=0), 3.0)                               # hovering: compass heading north
     assert math.isclose(v.heading_rad, 0.5 * math.pi)
     other = mavlink.MAVLink_heartbeat_message(2, 3, 0, 4, 3, 3)

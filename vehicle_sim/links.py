@@ -11,6 +11,7 @@ import socket
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.mavlink import signing
+from gcs.mavlink.links import forget_partial_frame
 
 from .faults import Channel
 
@@ -25,16 +26,6 @@ def _parser(key=None):
     if key is not None:
         signing.setup(p, key, signing.radio_status_only, sign_outgoing=False)
     return p
-
-
-def _forget_partial_frame(parser) -> bool:
-    """A datagram holds whole frames: bytes left over are garbage, not the start of the next one."""
-    if parser.buf_len() == 0:
-        return False
-    parser.buf, parser.buf_index = bytearray(), 0
-    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
-    parser.have_prefix_error = False
-    return True
 
 
 class Link:
@@ -99,7 +90,7 @@ class Link:
                         v.handle(msg, t_s)
                     except Exception:                # a bug must not take down the other vehicles
                         log.exception("vehicle %d: failed handling %s", v.sysid, msg.get_type())
-        if self.datagrams and _forget_partial_frame(parser):
+        if self.datagrams and forget_partial_frame(parser):
             self.bad_packets += 1
             log.debug("%s: dropped a partial frame", self.url)
 

@@ -27,6 +27,7 @@ from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
+from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..guidance.model import State
@@ -353,9 +354,11 @@ class Mission:
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
         self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None,
-                           signing_key=o.signing_key, require_signed=o.require_signed)
+                           signing_key=o.signing_key, require_signed=o.require_signed, pin_sysids=self.sysids,
+                           quiet_s=o.stale_s, clock=self.clock.now)
         origin = self.s.origin
-        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
+        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
+                                   Limits(self.s.parameters.speed_max_m_s))
         self.telemetry.on_statustext = self._on_statustext
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -390,6 +393,9 @@ class Mission:
             print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
         return code
 
+    def _per_vehicle(self, refusals) -> dict:
+        return {s: refusals.counts.get(s, 0) for s in self.sysids}
+
     def _write_logs(self, log_dir, code, exit_modes):
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
         if flight is None:
@@ -397,7 +403,8 @@ class Mission:
         bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
-                  "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
+                  "bad_frames": self.links.bad_frames, "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
+                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign), "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)

@@ -5,6 +5,11 @@ Any pymavlink connection string works (``udpin:``, ``udpout:``, ``udp:``, ``tcp:
 vehicle is answered on the link it was last heard on. Every message in and out goes to the ``.tlog``
 (8-byte big-endian µs timestamp + the raw packet, what ``mavlogdump.py`` reads).
 
+UDP is read a datagram at a time, so every frame is known by its sender (a datagram holds whole frames: a
+partial one left at its end is garbage). The expected sysids are pinned to their first source
+(``gcs.mavlink.sources``): frames claiming them from elsewhere are dropped (``sources.foreign``), and on a
+``udpin`` link only the pinned peers are answered (pymavlink answers every peer it ever heard).
+
 With a signing key every link signs all it sends (one link_id per link); unsigned telemetry is accepted
 unless ``require_signed`` (then only RADIO_STATUS may be unsigned, as on ArduPilot); a wrongly signed or
 replayed packet is always dropped (counted in ``bad_frames``).
@@ -18,9 +23,13 @@ os.environ.setdefault("MAVLINK20", "1")           # speak MAVLink 2 from the fir
 from pymavlink import mavutil  # noqa: E402
 
 from . import signing  # noqa: E402
+from .sources import Sources  # noqa: E402
 
 log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_READ = 2000
+MAX_DATAGRAM = 65535
+MAV_TYPE_GCS = 6
+NETWORK = ("udp", "tcp", "mcast")         # connection strings of network links (the rest: serial devices)
 
 
 class LinkError(RuntimeError):
@@ -37,6 +46,34 @@ def _open(url: str, sysid: int, compid: int):
                                           autoreconnect=True, dialect="ardupilotmega")
     except Exception as e:                                            # pymavlink raises many kinds
         raise LinkError(f"cannot open {url!r}: {e}") from e
+
+
+def forget_partial_frame(parser) -> bool:
+    """A datagram holds whole frames: bytes left in the parser after one are garbage, not the next frame's start."""
+    if parser.buf_len() == 0:
+        return False
+    parser.buf, parser.buf_index = bytearray(), 0
+    parser.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+    return True
+
+
+def _read_datagrams(conn) -> None:
+    """Make a pymavlink UDP connection parse one datagram's frames before it reads the next (it appends the
+    next datagram first), and record the sender of the datagram being parsed in ``conn.sender``."""
+    conn.sender = None
+
+    def recv(n=None):
+        if conn.mav.buf_len():
+            return b""
+        try:
+            data, conn.sender = conn.port.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return b""
+        if conn.udp_server:
+            conn.clients.add(conn.sender)
+        return data
+    conn.recv = recv
 
 
 class TLog:
@@ -59,7 +96,9 @@ class Links:
     ``send(sysid, msg)`` on the vehicle's link; ``broadcast(msg)`` (heartbeats) on every link."""
 
     def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None, signing_key: bytes | None = None,
-                 require_signed: bool = False):
+                 require_signed: bool = False, pin_sysids=(), quiet_s: float = 1.5, clock=time.monotonic):
+        """pin_sysids: the vehicles pinned to their first source; quiet_s: how long (clock() seconds) their
+        old source must be silent before they may move."""
         if not urls:
             raise LinkError("no --connect given")
         self.urls = list(urls)
@@ -74,6 +113,17 @@ class Links:
             allow = signing.radio_status_only if require_signed else signing.any_unsigned
             for i, conn in enumerate(self.conns):
                 signing.setup(conn.mav, signing_key, allow, link_id=i)
+        for conn in self.conns:
+            if isinstance(conn, mavutil.mavudp):
+                _read_datagrams(conn)
+        network = [url for url in self.urls if url.startswith(NETWORK)]
+        if signing_key is None and network:
+            log.warning("%s: network link without signing: anyone who reaches it can send telemetry for the "
+                        "vehicles and commands to them. Positions are checked for plausibility and each vehicle is "
+                        "pinned to its first source, but only --signing-key FILE (the same key on the vehicles) "
+                        "authenticates them", ", ".join(network))
+        self.sources = Sources(pin_sysids, quiet_s, self._source_name)
+        self.clock = clock
         self.tlog = TLog(tlog_path) if tlog_path else None
         self.route: dict[int, int] = {}          # sysid → index of the link it was last heard on
         self.bad_frames = 0
@@ -110,15 +160,23 @@ class Links:
                 log.warning("%s: receive failed: %s", self.urls[i], e)
                 break
             if msg is None:
+                if hasattr(conn, "sender") and forget_partial_frame(conn.mav):
+                    self.bad_frames += 1
+                    log.debug("%s: dropped a partial frame", self.urls[i])
+                    continue
                 break
-            if msg.get_type() == "BAD_DATA":
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
                 self.bad_frames += 1
                 log.debug("%s: dropped bad data: %s", self.urls[i], getattr(msg, "reason", ""))
                 continue
-            self.last_heard_wall[i] = time.monotonic()
             if self.tlog:
                 self.tlog.write(msg.get_msgbuf())
             src = msg.get_srcSystem()
+            autopilot = kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != MAV_TYPE_GCS
+            if not self.sources.accept(src, (i, getattr(conn, "sender", None)), autopilot, self.clock()):
+                continue
+            self.last_heard_wall[i] = time.monotonic()
             if msg.get_srcComponent() == 1 or src not in self.route:
                 self.route[src] = i
             try:
@@ -130,9 +188,20 @@ class Links:
         self._register(i)                        # tcpin/tcp reconnects change the descriptor
 
     # --- sending ---
-    def _send_on(self, i: int, msg) -> None:
+    def _source_name(self, source) -> str:
+        i, addr = source
+        return self.urls[i] if addr is None else f"{self.urls[i]} from {addr[0]}:{addr[1]}"
+
+    def _send_on(self, i: int, msg, to=None) -> None:
+        """Send on link i; on a udpin link, to the peers ``to`` (default: every peer pinned on it, or, with none
+        pinned yet, every peer heard)."""
+        conn = self.conns[i]
+        if getattr(conn, "udp_server", False):
+            to = to or self.sources.addresses(i)
+            if to:
+                conn.clients = set(to)
         try:
-            self.conns[i].mav.send(msg)
+            conn.mav.send(msg)
         except Exception as e:
             log.warning("%s: send failed: %s", self.urls[i], e)
             return
@@ -144,7 +213,8 @@ class Links:
         i = self.route.get(sysid)
         if i is None:
             return False
-        self._send_on(i, msg)
+        _, addr = self.sources.pinned.get(sysid, (i, None))
+        self._send_on(i, msg, None if addr is None else {addr})
         return True
 
     def broadcast(self, msg) -> None:

@@ -1,9 +1,12 @@
 """Per-sysid telemetry in SI units and the shared ENU frame; units are converted here, once.
 
-Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Position
-messages whose time_boot_ms runs backwards are dropped (reordered packets), unless the jump is large enough
-to be a reboot. Positions: GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin.
-Out-of-range lat/lon/alt is dropped and logged; nothing from a dropped message reaches the state.
+Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Positions:
+GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin. Out-of-range lat/lon/alt
+is dropped and logged; nothing from a dropped message reaches the state. Every position then passes the
+plausibility gate (``gcs.mavlink.plausibility``) against the vehicle's last accepted one: a time_boot_ms
+that does not advance (a late or duplicated packet) or runs ahead of ours, a jump farther than the vehicle
+can fly or climb since, is refused, counted per vehicle (``implausible``) and logged once per burst. A
+vehicle whose fixes keep being refused ages as if silent: it goes stale where it last really was.
 
 Frozen telemetry (a vehicle whose time_boot_ms advances while its position does not, though it reports
 moving faster than ``MOVING_M_S``: a moving vehicle must move, 0.1 s at 0.5 m/s is 5 cm, five times the
@@ -26,11 +29,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import geodesy
+from . import plausibility
+from .refusals import Refusals
 
 log = logging.getLogger(__name__)
 MOVING_M_S = 0.5                 # below this ground speed the velocity says nothing about heading
-REBOOT_JUMP_S = 10.0
-ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage             # time_boot_ms this far backwards is a reboot, not a reordered packet
+ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage
 UNKNOWN_HDG = 65535
 TIMESYNC_WINDOW = 8              # replies kept per vehicle (1 Hz requests: the last 8 s)
 TIMESYNC_MAX_RTT_S = 5.0
@@ -74,6 +78,7 @@ class VehicleState:
     speed_m_s: float = 0.0
     time_boot_s: float | None = None
     position_at: float | None = None            # ground clock when the last position arrived
+    fix: plausibility.Fix | None = None         # the last position the gate accepted
     # misc
     landed_state: int = 0
     status_text: str = ""
@@ -109,11 +114,15 @@ class VehicleState:
 class Telemetry:
     """sysid → VehicleState for the expected sysids; everything else is ignored (and counted)."""
 
-    def __init__(self, expected, frame: LocalFrame):
+    def __init__(self, expected, frame: LocalFrame, limits: plausibility.Limits = plausibility.Limits()):
+        """limits: the envelope the plausibility gate holds positions to (default: no speed or climb limit,
+        only the clock is checked)."""
         self.expected = set(expected)
         self.frame = frame
+        self.limits = limits
         self.vehicles = {s: VehicleState(s) for s in sorted(self.expected)}
         self.ignored = 0
+        self.implausible = Refusals("GLOBAL_POSITION_INT")
         self.on_statustext = None               # callback(sysid, severity, text)
         self._timesync_sent = deque(maxlen=TIMESYNC_WINDOW)   # ts1 of our recent requests
 
@@ -148,9 +157,6 @@ class Telemetry:
 
     def _global_position_int(self, v, msg, now):
         t = msg.time_boot_ms * 1e-3
-        if v.time_boot_s is not None and t <= v.time_boot_s and v.time_boot_s - t < REBOOT_JUMP_S:
-            v.dropped += 1                                       # late or duplicated packet
-            return
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         vn, ve = msg.vx * 0.01, msg.vy * 0.01
         alt_amsl, alt_rel = msg.alt * 1e-3, msg.relative_alt * 1e-3
@@ -163,6 +169,13 @@ class Telemetry:
             log.info("vehicle %d: dropped GLOBAL_POSITION_INT out of range (lat %s lon %s alt %s)", v.sysid,
                      lat, lon, alt_amsl)
             return
+        position = self.frame.enu(lat, lon)
+        fix = plausibility.Fix(t, now, float(position[0]), float(position[1]), alt_rel, math.hypot(vn, ve))
+        why = plausibility.refusal(v.fix, fix, self.limits)
+        if why is not None:
+            self.implausible.add(v.sysid, now, why)
+            return
+        v.fix = fix
         sample = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy)
         frozen = sample == v.sample and math.hypot(vn, ve) >= MOVING_M_S
         if frozen != v.frozen:
@@ -172,10 +185,10 @@ class Telemetry:
         if frozen:
             return                                               # nothing new: the data keeps ageing
         v.position_at = now
-        v.position_m = self.frame.enu(lat, lon)
+        v.position_m = position
         v.alt_rel_m, v.alt_amsl_m = alt_rel, alt_amsl
         v.velocity_ne_m_s = (vn, ve)
-        v.speed_m_s = math.hypot(vn, ve)
+        v.speed_m_s = fix.speed_m_s
         if v.speed_m_s >= MOVING_M_S:
             v.heading_rad = math.atan2(vn, ve) % (2 * math.pi)
         elif msg.hdg != UNKNOWN_HDG:

@@ -1,0 +1,84 @@
+"""Source pinning on a real udpin link (gcs.mavlink.links + sources): a vehicle is bound to the address its
+first autopilot heartbeat came from; the same sysid from another address is dropped and counted, and is not
+answered; the vehicle moves only after its old source has been quiet; each datagram's frames are known by
+their sender."""
+import asyncio
+import socket
+import time
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from bridge_harness import free_port
+from gcs.mavlink.links import Links
+
+QUIET_S = 0.3
+
+
+class Peer:
+    """A UDP socket speaking MAVLink as sysid 1, as a vehicle (or a forger of it) would."""
+
+    def __init__(self, port):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.to = ("127.0.0.1", port)
+        self.mav = mavlink.MAVLink(None, 1, 1)
+
+    def frame(self, kind):
+        m = (self.mav.heartbeat_encode(2, 3, 0, 0, 4) if kind == "heartbeat" else
+             self.mav.global_position_int_encode(1000, 0, 0, 0, 0, 0, 0, 0, 0))
+        return m.pack(self.mav)
+
+    def send(self, *kinds, tail=b""):
+        self.sock.sendto(b"".join(self.frame(k) for k in kinds) + tail, self.to)
+
+    def heard(self) -> list:
+        got, parser = [], mavlink.MAVLink(None)
+        try:
+            while True:
+                got += parser.parse_buffer(self.sock.recv(65535)) or []
+        except (socket.timeout, BlockingIOError):
+            return got
+
+
+def test_a_vehicle_is_pinned_to_its_first_source_and_moves_only_after_it_went_quiet(caplog):
+    port = free_port()
+    links = Links([f"udpin:127.0.0.1:{port}"], pin_sysids=[1], quiet_s=QUIET_S)
+    got, loop = [], asyncio.new_event_loop()
+    links.attach(loop, lambda m, i: got.append((m.get_type(), links.conns[i].sender[1])))
+    vehicle, forger = Peer(port), Peer(port)
+    vehicle_port, forger_port = vehicle.sock.getsockname()[1], forger.sock.getsockname()[1]
+
+    def read():                                   # what the loop's reader does once the socket is readable
+        time.sleep(0.05)
+        links._readable(0)
+    try:
+        vehicle.send("heartbeat", "position", tail=b"\xfd\x09\x00")        # two frames, then a partial one
+        read()
+        assert got == [("HEARTBEAT", vehicle_port), ("GLOBAL_POSITION_INT", vehicle_port)]
+        assert links.bad_frames == 1
+        forger.send("heartbeat")
+        forger.send("position")
+        vehicle.send("position")                                            # both in the socket at once
+        read()
+        assert got[2:] == [("GLOBAL_POSITION_INT", vehicle_port)]
+        assert links.sources.foreign.counts == {1: 2}
+        assert "frame from a foreign source refused" in caplog.text        # the burst's first is logged
+        links.send(1, links.mav.heartbeat_encode(6, 8, 0, 0, 4))
+        assert [m.get_type() for m in vehicle.heard()] == ["HEARTBEAT"] and forger.heard() == []
+        time.sleep(QUIET_S)                                                 # the vehicle's old source falls quiet
+        forger.send("position")
+        read()
+        assert links.sources.foreign.counts == {1: 3}                       # a move needs an autopilot heartbeat
+        forger.send("heartbeat", "position")
+        read()
+        assert got[3:] == [("HEARTBEAT", forger_port), ("GLOBAL_POSITION_INT", forger_port)]
+        assert "vehicle 1: moved from" in caplog.text
+        vehicle.send("position")
+        read()
+        assert links.sources.foreign.counts == {1: 4} and len(got) == 5    # now the old source is the foreign one
+    finally:
+        links.close()
+        loop.close()
+        vehicle.sock.close()
+        forger.sock.close()
