@@ -5,7 +5,7 @@ import sys
 
 from gcs.config import ConfigError
 
-from .faults import Faults, parse_event, parse_window
+from .faults import GLITCH_S, Faults, parse_event, parse_window
 from gcs.mavlink.signing import load_key
 
 from .flavours import FLAVOURS
@@ -58,8 +58,12 @@ def parser() -> argparse.ArgumentParser:
                    help="vehicle falls silent (sends and hears nothing) at simulated time S, until E if given")
     p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
+    p.add_argument("--gps-glitch", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
+                   help="the vehicle's reported position jumps --gps-glitch-m away at S and back at E "
+                        f"(default S + {GLITCH_S:g} s)")
+    p.add_argument("--gps-glitch-m", type=float, default=200.0, metavar="M")
     p.add_argument("--faults-from-arming", action="store_true",
-                   help="--silent/--freeze times count from each vehicle's first arming, not from boot")
+                   help="--silent/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="boot value of a parameter")
     p.add_argument("--signing-key", metavar="FILE",
@@ -78,8 +82,10 @@ def main(argv=None) -> int:
     try:
         silent_at = {sysid: start for sysid, start, _ in a.silent}
         silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
+        glitch = {sysid: (start, start + GLITCH_S if end == float("inf") else end) for sysid, start, end in a.gps_glitch}
         faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
-                        silent_until_s=silent_until, from_arming=a.faults_from_arming)
+                        silent_until_s=silent_until, glitch_s=glitch, glitch_m=a.gps_glitch_m,
+                        from_arming=a.faults_from_arming)
         key = load_key(a.signing_key) if a.signing_key else None
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),

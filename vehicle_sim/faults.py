@@ -1,11 +1,13 @@
 """Faults, deterministic from the seed: packet loss and delay per direction, vehicles that fall silent,
-vehicles whose telemetry freezes. Times are simulated seconds: of boot, or, with ``from_arming``, since each
+vehicles whose telemetry freezes, GPS glitches (the reported position jumps away, then back). Times are simulated seconds: of boot, or, with ``from_arming``, since each
 vehicle first armed (so a fault lands at the same point of a mission however long the ground station took
 to start)."""
 from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+
+GLITCH_S = 1.0                 # a GPS glitch's default length
 
 
 @dataclass(frozen=True)
@@ -16,6 +18,8 @@ class Faults:
     silent_at_s: dict = field(default_factory=dict)   # sysid → time it stops sending and hearing
     silent_until_s: dict = field(default_factory=dict)  # sysid → time it is heard again (absent: never)
     freeze_at_s: dict = field(default_factory=dict)   # sysid → time its telemetry values freeze
+    glitch_s: dict = field(default_factory=dict)      # sysid → (start, end) of a GPS glitch
+    glitch_m: float = 200.0                # how far the glitched position jumps (seeded direction)
     from_arming: bool = False              # the times above count from each vehicle's first arming
 
     def __post_init__(self):

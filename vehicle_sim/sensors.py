@@ -1,5 +1,5 @@
-"""What the vehicles' sensors report: the true state through the autopilot's geodesy, GPS noise on top,
-computed for all vehicles at once and cached per physics step."""
+"""What the vehicles' sensors report: the true state through the autopilot's geodesy, GPS noise and any
+glitch's offset on top, computed for all vehicles at once and cached per physics step."""
 import math
 
 import numpy as np
@@ -16,6 +16,11 @@ class Sensors:
         self.to_ne, self.to_latlon = geodesy.PROJECTIONS[projection]
         self.gps_noise_m, self.rng = gps_noise_m, rng
         self.ekf_origin_m = np.array(ekf_origin_m, dtype=float)   # (N, 2) ENU where each vehicle booted
+        self.glitch_m = np.zeros_like(self.ekf_origin_m)          # (N, 2) ENU offset of a GPS glitch
+        self._t_s = None
+
+    def set_glitch(self, i: int, offset_m) -> None:
+        self.glitch_m[i] = offset_m
         self._t_s = None
 
     def latlon(self, position_enu_m):
@@ -35,6 +40,7 @@ class Sensors:
         p = s.position_m
         if self.gps_noise_m > 0:
             p = p + self.rng.normal(0.0, self.gps_noise_m, p.shape)
+        p = p + self.glitch_m
         self.lat, self.lon = self.latlon(p)
         self.local = p - self.ekf_origin_m
         self.velocity = s.ground_velocity_m_s()

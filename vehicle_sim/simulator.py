@@ -117,6 +117,15 @@ class Simulator:
             if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t:
                 log.warning("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
                 v.freeze(t_s)
+            start, end = f.glitch_s.get(v.i + 1, (math.inf, math.inf))
+            glitched = bool(self.sensors.glitch_m[v.i].any())
+            if not glitched and start <= t < end:
+                angle = np.random.default_rng([self.o.seed, 3, v.i]).uniform(0.0, 2 * math.pi)
+                self.sensors.set_glitch(v.i, f.glitch_m * np.array((math.cos(angle), math.sin(angle))))
+                log.warning("vehicle %d GPS glitch: its position jumps %.0f m at %.1f s", v.i + 1, f.glitch_m, t_s)
+            elif glitched and t >= end:
+                self.sensors.set_glitch(v.i, (0.0, 0.0))
+                log.warning("vehicle %d GPS glitch ends at %.1f s", v.i + 1, t_s)
 
     def tick(self, t_s):
         """Step the physics up to t_s, then let every vehicle react and talk."""

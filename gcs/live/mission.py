@@ -358,7 +358,7 @@ class Mission:
                            quiet_s=o.stale_s, clock=self.clock.now)
         origin = self.s.origin
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
-                                   Limits(self.s.parameters.speed_max_m_s))
+                                   Limits(self.s.parameters.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -403,8 +403,9 @@ class Mission:
         bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
-                  "bad_frames": self.links.bad_frames, "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
-                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign), "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz}
+                  "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz,
+                  "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
+                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)

@@ -29,6 +29,12 @@ class Clock:
         """Vehicle seconds (arbitrary epoch)."""
         return self.loop.time() * self.scale - self.held_back_s
 
+    def unpaced(self) -> float:
+        """Vehicle seconds as the wall clock times the scale, never held back (another epoch than ``now``): no
+        vehicle's clock runs faster, a simulator's speedup being a ceiling. The plausibility gate's clock: a
+        held-back ``now`` would make a vehicle's clock look ahead of ours."""
+        return self.loop.time() * self.scale
+
     def pace(self, heard) -> None:
         """heard: (sysid, its latest time_boot s, ground time it arrived) per vehicle. Hold the clock back so
         it is at most lead_s further along than the most advanced vehicle heard within the last lead_s."""

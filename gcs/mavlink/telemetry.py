@@ -114,12 +114,12 @@ class VehicleState:
 class Telemetry:
     """sysid → VehicleState for the expected sysids; everything else is ignored (and counted)."""
 
-    def __init__(self, expected, frame: LocalFrame, limits: plausibility.Limits = plausibility.Limits()):
-        """limits: the envelope the plausibility gate holds positions to (default: no speed or climb limit,
-        only the clock is checked)."""
+    def __init__(self, expected, frame: LocalFrame, limits: plausibility.Limits = plausibility.Limits(), clock=None):
+        """limits: the envelope the plausibility gate holds positions to (default: no speed limit); clock: our
+        time for the gate (default: the ``now`` given to ``handle``; the bridge's is ``Clock.unpaced``)."""
         self.expected = set(expected)
         self.frame = frame
-        self.limits = limits
+        self.limits, self.clock = limits, clock
         self.vehicles = {s: VehicleState(s) for s in sorted(self.expected)}
         self.ignored = 0
         self.implausible = Refusals("GLOBAL_POSITION_INT")
@@ -169,14 +169,18 @@ class Telemetry:
             log.info("vehicle %d: dropped GLOBAL_POSITION_INT out of range (lat %s lon %s alt %s)", v.sysid,
                      lat, lon, alt_amsl)
             return
+        sample = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy)
+        if t == v.time_boot_s and sample == v.sample:
+            v.dropped += 1                                       # the same report twice
+            return
         position = self.frame.enu(lat, lon)
-        fix = plausibility.Fix(t, now, float(position[0]), float(position[1]), alt_rel, math.hypot(vn, ve))
+        heard = self.clock() if self.clock else now
+        fix = plausibility.Fix(t, heard, float(position[0]), float(position[1]), alt_rel, math.hypot(vn, ve))
         why = plausibility.refusal(v.fix, fix, self.limits)
         if why is not None:
             self.implausible.add(v.sysid, now, why)
             return
         v.fix = fix
-        sample = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy)
         frozen = sample == v.sample and math.hypot(vn, ve) >= MOVING_M_S
         if frozen != v.frozen:
             log.warning("vehicle %d: telemetry %s at time_boot %.1f s", v.sysid,
