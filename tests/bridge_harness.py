@@ -244,18 +244,20 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
-                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1):
+                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1, sim_link=None,
+                bridge_url=None):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
-    vehicle's first arming), ``bridge_extra`` to gcs-swarm;
+    vehicle's first arming), ``bridge_extra`` to gcs-swarm; ``sim_link`` (vehicle_sim's link arguments) and
+    ``bridge_url`` (the bridge's --connect) replace the default: the simulator bound, the bridge sending to it;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
     restarted one); ``killed``: it killed the bridge (see ``judge``'s unguided_from); ``config`` the scenario
     file both processes read. Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
-    sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
+    sim, _ = start_sim(procs, "arducopter", sim_link or ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
                        vehicles=vehicles, seed=seed, extra=("--faults-from-arming", *sim_extra), config=config)
-    url = f"udpout:127.0.0.1:{port}"
+    url = bridge_url or f"udpout:127.0.0.1:{port}"
 
     def start(name="gcs_swarm", log_dir=run):
         return start_bridge(procs, [url], scheme, speedup, log_dir, vehicles=vehicles,
@@ -283,10 +285,11 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
 
 
 def fault_events(sim_log) -> dict:
-    """{(sysid, "silent" | "heard" | "frozen"): boot time s} of the scheduled faults, from vehicle_sim's log."""
-    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen"}
-    found = re.findall(r"vehicle (\d+) (falls silent|is heard again|telemetry freezes) at ([\d.]+) s",
-                       Path(sim_log).read_text())
+    """{(sysid, "silent" | "heard" | "frozen" | "glitch" | "recovers"): boot time s} of the scheduled faults, from
+    vehicle_sim's log."""
+    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen",
+             "GPS glitches": "glitch", "GPS recovers": "recovers"}
+    found = re.findall(rf"vehicle (\d+) ({'|'.join(kinds)}) at ([\d.]+) s", Path(sim_log).read_text())
     return {(int(sysid), kinds[kind]): float(t) for sysid, kind, t in found}
 
 

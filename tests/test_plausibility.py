@@ -24,16 +24,21 @@ def test_a_jump_to_700_m_is_refused_however_the_clock_is_forged():
     for t_boot in (100.1, 100.5, 101.0, 105.0, 0.0, 5000.0):         # honest, ahead, restarted, far ahead
         assert refusal(last, fix(t_boot, 5.1, east=700.0), LIMITS) is not None, t_boot
 
-def test_the_clock_must_advance_and_not_run_ahead_of_ours():
+def test_the_clock_must_advance_and_a_clock_ahead_of_ours_buys_no_reach():
     last = fix(100.0, 5.0)
     assert "does not advance" in refusal(last, fix(100.0, 5.1), LIMITS)          # duplicate
     assert "does not advance" in refusal(last, fix(99.0, 5.1), LIMITS)           # late
-    assert "ahead" in refusal(last, fix(102.0, 5.5), LIMITS)                     # 1.5 s ahead of ours
-    assert refusal(last, fix(100.9, 5.1), LIMITS) is None                        # within the latency slack
+    assert refusal(last, fix(160.0, 5.1, east=19.0), LIMITS) is None             # 60 s ahead: reach of 0.1 + 1 s
+    assert refusal(last, fix(160.0, 5.1, east=22.0), LIMITS) is not None
+
+
+def test_a_vehicle_whose_last_fix_came_late_is_not_locked_out():
+    late = fix(100.0, 8.5)                                                       # arrived 3.5 s late
+    assert refusal(late, fix(100.1, 8.6, east=1.2), LIMITS) is None              # the next one on time
 
 def test_a_rebooted_clock_is_judged_on_ours_alone():
     last = fix(300.0, 50.0, east=100.0)
-    assert refusal(last, fix(2.0, 52.0, east=120.0), LIMITS) is None             # 2 s since: 20 m is reachable
+    assert refusal(last, fix(2.0, 52.0, east=140.0), LIMITS) is None             # 2 s (+1) since: 50 m reach
     assert refusal(last, fix(2.0, 52.0, east=200.0), LIMITS) is not None
 
 def test_climbing_faster_than_any_autopilot_and_reporting_an_impossible_speed_are_refused():

@@ -1,7 +1,7 @@
 """Source pinning on a real udpin link (gcs.mavlink.links + sources): a vehicle is bound to the address its
 first autopilot heartbeat came from; the same sysid from another address is dropped and counted, and is not
-answered; the vehicle moves only after its old source has been quiet; each datagram's frames are known by
-their sender."""
+answered; the vehicle moves only after its old source has been quiet, and its first source wins it back; each
+datagram's frames are known by their sender."""
 import asyncio
 import socket
 import time
@@ -73,10 +73,12 @@ def test_a_vehicle_is_pinned_to_its_first_source_and_moves_only_after_it_went_qu
         forger.send("heartbeat", "position")
         read()
         assert got[3:] == [("HEARTBEAT", forger_port), ("GLOBAL_POSITION_INT", forger_port)]
-        assert "vehicle 1: moved from" in caplog.text
-        vehicle.send("position")
+        assert "vehicle 1: moved to" in caplog.text
+        vehicle.send("position")                                            # its first source wins it back
+        forger.send("position")
         read()
-        assert links.sources.foreign.counts == {1: 4} and len(got) == 5    # now the old source is the foreign one
+        assert got[5:] == [("GLOBAL_POSITION_INT", vehicle_port)] and links.sources.foreign.counts == {1: 4}
+        assert "vehicle 1: back on its first source" in caplog.text
     finally:
         links.close()
         loop.close()

@@ -122,10 +122,10 @@ class Simulator:
             if not glitched and start <= t < end:
                 angle = np.random.default_rng([self.o.seed, 3, v.i]).uniform(0.0, 2 * math.pi)
                 self.sensors.set_glitch(v.i, f.glitch_m * np.array((math.cos(angle), math.sin(angle))))
-                log.warning("vehicle %d GPS glitch: its position jumps %.0f m at %.1f s", v.i + 1, f.glitch_m, t_s)
+                log.warning("vehicle %d GPS glitches at %.1f s: its position jumps %.0f m", v.i + 1, t_s, f.glitch_m)
             elif glitched and t >= end:
                 self.sensors.set_glitch(v.i, (0.0, 0.0))
-                log.warning("vehicle %d GPS glitch ends at %.1f s", v.i + 1, t_s)
+                log.warning("vehicle %d GPS recovers at %.1f s", v.i + 1, t_s)
 
     def tick(self, t_s):
         """Step the physics up to t_s, then let every vehicle react and talk."""

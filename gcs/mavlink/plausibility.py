@@ -4,11 +4,14 @@ Pure: fixes in, the reason for a refusal (or None) out; no clock, no I/O, so the
 agent judge positions alike. Without signing anyone who reaches a link can send a well-formed position for
 any sysid (docs/reliability.md); the gate refuses what no vehicle of the envelope can do:
 
-- time: the vehicle's clock (time_boot_ms) must advance, and by no more than ours did since the last
-  accepted fix plus ``clock_slack_s`` (latency varies between fixes). A jump of ``clock_jump_s`` or more
-  either way is a restart (a rebooted autopilot): then only our clock counts, so a forged clock buys no reach.
+- time: the vehicle's clock (time_boot_ms) must advance (a late, duplicated or replayed report does not),
+  unless it went back by ``clock_jump_s`` or more: a restart (a rebooted autopilot).
 - horizontal: |p − p₀| ≤ V_max·(1 + speed_margin)·Δt + noise_m, Δt the vehicle's time between the fixes
-  (the time both positions were measured, whatever the link did with them); the margin covers wind on a
+  (the time both positions were measured, whatever the link did with them), but never more than ours since
+  the last accepted fix arrived plus ``clock_slack_s`` (after a restart: ours alone): a clock that runs ahead
+  buys no reach. It is not refused for that alone: a vehicle whose previous fix was delayed (a stalled link
+  or process) looks ahead of ours by the delay, and refusing it would lock it out for as long as the delay
+  lasted (measured: 3.5 s on a loaded machine at 20×, every later fix refused). The margin covers wind on a
   plane and a controller's overshoot, the noise two fixes' GPS error.
 - vertical: |h − h₀| ≤ climb_max_m_s·Δt + alt_noise_m (h above home).
 - the reported ground speed within V_max·(1 + speed_margin) + speed_noise_m_s (the bridge predicts
@@ -25,8 +28,8 @@ SPEED_NOISE_M_S = 1.0
 CLIMB_MAX_M_S = 10.0           # twice the fastest default climb or sink of the three (ArduPlane TECS_CLMB_MAX,
 #                                TECS_SINK_MAX: 5 m/s; ArduCopter WPNAV_SPEED_UP 2.5; PX4 MPC_Z_VEL_MAX_UP 3)
 ALT_NOISE_M = 5.0
-CLOCK_SLACK_S = 1.0            # how much more the vehicle's clock may advance than ours between two fixes
-CLOCK_JUMP_S = 10.0            # a clock change this large is a restart (reboot), judged on our clock alone
+CLOCK_SLACK_S = 1.0            # how much longer than ours the vehicle's time between two fixes may count
+CLOCK_JUMP_S = 10.0            # a clock going back this far is a restart (reboot), judged on our clock alone
 
 
 class Fix(NamedTuple):
@@ -61,16 +64,13 @@ def refusal(last: Fix | None, new: Fix, limits: Limits) -> str | None:
         return f"reported ground speed {new.speed_m_s:.1f} m/s beyond {speed_max:.1f} m/s"
     if last is None:
         return None
-    dt_boot, dt_ours = new.time_boot_s - last.time_boot_s, max(new.heard_s - last.heard_s, 0.0)
-    ahead = dt_boot - dt_ours
-    if abs(ahead) >= limits.clock_jump_s:                   # a restarted clock: our time alone
-        dt = dt_ours + limits.clock_slack_s
+    dt_boot, dt_ours = new.time_boot_s - last.time_boot_s, max(new.heard_s - last.heard_s, 0.0) + limits.clock_slack_s
+    if dt_boot <= -limits.clock_jump_s:                     # a restarted clock: our time alone
+        dt = dt_ours
     elif dt_boot <= 0:
         return f"time_boot_ms does not advance ({dt_boot:+.2f} s)"
-    elif ahead > limits.clock_slack_s:
-        return f"time_boot_ms runs {ahead:.2f} s ahead of the ground clock"
     else:
-        dt = dt_boot
+        dt = min(dt_boot, dt_ours)
     moved = math.hypot(new.east_m - last.east_m, new.north_m - last.north_m)
     reach = speed_max * dt + limits.noise_m
     if moved > reach:

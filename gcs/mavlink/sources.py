@@ -4,7 +4,9 @@ A source is (link index, peer address): the address is the UDP sender's (host, p
 serial links (one peer per link). Frames claiming a pinned sysid from any other source are foreign: dropped
 and counted (``foreign``). A vehicle that really moves (a second radio) is re-pinned by an autopilot
 heartbeat from its new source once nothing has come from the old one for ``quiet_s``; the move is logged.
-Frames of a sysid not pinned yet pass (nothing to compare them with).
+Its first source wins it back with any frame (also logged): a forger who took it over during an outage, or
+while a simulator stalled, holds it only until it is heard again where it was first. Frames of a sysid not
+pinned yet pass (nothing to compare them with).
 
 Without signing this is what keeps a peer elsewhere on the network from speaking for a vehicle; a peer that
 shares the vehicle's source (its router, its radio link) is left to the plausibility gate and to signing.
@@ -22,6 +24,7 @@ class Sources:
         self.quiet_s = quiet_s
         self.name = name                               # source → text for the log
         self.pinned: dict[int, tuple] = {}             # sysid → source
+        self.first: dict[int, tuple] = {}              # sysid → the source it was first pinned to
         self.heard: dict[int, float] = {}              # sysid → when its pinned source last spoke
         self.foreign = Refusals("frame from a foreign source")
 
@@ -35,13 +38,15 @@ class Sources:
             return True
         if pin is None:
             if heartbeat:
-                self.pinned[sysid], self.heard[sysid] = source, now
+                self.pinned[sysid] = self.first[sysid] = source
+                self.heard[sysid] = now
                 log.info("vehicle %d: pinned to %s", sysid, self.name(source))
             return True
         quiet = now - self.heard[sysid]
-        if heartbeat and quiet >= self.quiet_s:
-            log.warning("vehicle %d: moved from %s to %s (the old source quiet for %.1f s)", sysid,
-                        self.name(pin), self.name(source), quiet)
+        if source == self.first[sysid] or (heartbeat and quiet >= self.quiet_s):
+            log.warning("vehicle %d: %s %s (%s quiet for %.1f s)", sysid,
+                        "back on its first source," if source == self.first[sysid] else "moved to", self.name(source),
+                        self.name(pin), quiet)
             self.pinned[sysid], self.heard[sysid] = source, now
             return True
         self.foreign.add(sysid, now, f"from {self.name(source)}, pinned to {self.name(pin)}")
