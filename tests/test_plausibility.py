@@ -41,6 +41,12 @@ def test_a_rebooted_clock_is_judged_on_ours_alone():
     assert refusal(last, fix(2.0, 52.0, east=140.0), LIMITS) is None             # 2 s (+1) since: 50 m reach
     assert refusal(last, fix(2.0, 52.0, east=200.0), LIMITS) is not None
 
+def test_a_replayed_old_fix_of_a_moving_vehicle_is_refused():
+    now = fix(100.0, 55.0, east=300.0)                                           # flying east at 10 m/s
+    assert "does not advance" in refusal(now, fix(95.0, 55.1, east=250.0), LIMITS)            # 5 s old
+    assert "from the last accepted fix" in refusal(now, fix(70.0, 55.1, east=0.0), LIMITS)   # 30 s: a "reboot"
+
+
 def test_climbing_faster_than_any_autopilot_and_reporting_an_impossible_speed_are_refused():
     last = fix(100.0, 5.0, alt=30.0)
     assert refusal(last, fix(101.0, 6.0, alt=44.0), LIMITS) is None              # 10 m/s + 5 m

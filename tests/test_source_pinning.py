@@ -1,7 +1,8 @@
 """Source pinning on a real udpin link (gcs.mavlink.links + sources): a vehicle is bound to the address its
 first autopilot heartbeat came from; the same sysid from another address is dropped and counted, and is not
 answered; the vehicle moves only after its old source has been quiet, and its first source wins it back; each
-datagram's frames are known by their sender."""
+datagram's frames are known by their sender. Keyed (--require-signed), even frames from the vehicle's own address
+are taken only signed with the key, and once."""
 import asyncio
 import socket
 import time
@@ -9,28 +10,45 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from bridge_harness import free_port
+from gcs.mavlink import signing
 from gcs.mavlink.links import Links
 
 QUIET_S = 0.3
 
 
+def encoder(key=None):
+    mav = mavlink.MAVLink(None, 1, 1)
+    if key is not None:
+        signing.setup(mav, key, None)
+    return mav
+
+
+def reader(links):
+    """What the loop's reader does once the socket is readable."""
+    def read():
+        time.sleep(0.05)
+        links._readable(0)
+    return read
+
+
 class Peer:
     """A UDP socket speaking MAVLink as sysid 1, as a vehicle (or a forger of it) would."""
 
-    def __init__(self, port):
+    def __init__(self, port, key=None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.2)
         self.to = ("127.0.0.1", port)
-        self.mav = mavlink.MAVLink(None, 1, 1)
+        self.mav = encoder(key)
 
-    def frame(self, kind):
-        m = (self.mav.heartbeat_encode(2, 3, 0, 0, 4) if kind == "heartbeat" else
-             self.mav.global_position_int_encode(1000, 0, 0, 0, 0, 0, 0, 0, 0))
-        return m.pack(self.mav)
+    def frame(self, kind, mav=None):
+        mav = mav or self.mav
+        m = (mav.heartbeat_encode(2, 3, 0, 0, 4) if kind == "heartbeat" else
+             mav.global_position_int_encode(1000, 0, 0, 0, 0, 0, 0, 0, 0))
+        return m.pack(mav)
 
-    def send(self, *kinds, tail=b""):
-        self.sock.sendto(b"".join(self.frame(k) for k in kinds) + tail, self.to)
+    def send(self, *kinds, tail=b"", mav=None):
+        self.sock.sendto(b"".join(self.frame(k, mav) for k in kinds) + tail, self.to)
 
     def heard(self) -> list:
         got, parser = [], mavlink.MAVLink(None)
@@ -48,10 +66,7 @@ def test_a_vehicle_is_pinned_to_its_first_source_and_moves_only_after_it_went_qu
     links.attach(loop, lambda m, i: got.append((m.get_type(), links.conns[i].sender[1])))
     vehicle, forger = Peer(port), Peer(port)
     vehicle_port, forger_port = vehicle.sock.getsockname()[1], forger.sock.getsockname()[1]
-
-    def read():                                   # what the loop's reader does once the socket is readable
-        time.sleep(0.05)
-        links._readable(0)
+    read = reader(links)
     try:
         vehicle.send("heartbeat", "position", tail=b"\xfd\x09\x00")        # two frames, then a partial one
         read()
@@ -84,3 +99,26 @@ def test_a_vehicle_is_pinned_to_its_first_source_and_moves_only_after_it_went_qu
         loop.close()
         vehicle.sock.close()
         forger.sock.close()
+
+
+def test_keyed_even_the_vehicles_own_address_is_taken_only_signed_with_the_key_and_once():
+    key, port = b"k" * 32, free_port()
+    links = Links([f"udpin:127.0.0.1:{port}"], signing_key=key, require_signed=True, pin_sysids=[1])
+    got, loop = [], asyncio.new_event_loop()
+    links.attach(loop, lambda m, i: got.append(m.get_type()))
+    vehicle, read = Peer(port, key), reader(links)
+    try:
+        vehicle.send("heartbeat", "position")
+        read()
+        assert got == ["HEARTBEAT", "GLOBAL_POSITION_INT"] and links.bad_frames == 0
+        replay = vehicle.frame("position")
+        vehicle.sock.sendto(replay, vehicle.to)
+        vehicle.sock.sendto(replay, vehicle.to)                             # the same signed frame again
+        vehicle.send("position", mav=encoder(b"x" * 32))                    # signed with another key
+        vehicle.send("position", mav=encoder())                             # unsigned
+        read()
+        assert got[2:] == ["GLOBAL_POSITION_INT"] and links.bad_frames == 3
+    finally:
+        links.close()
+        loop.close()
+        vehicle.sock.close()
