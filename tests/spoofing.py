@@ -96,7 +96,8 @@ class SpoofingRelay:
                             data = self._moved(m, *self._drift(m)).pack(self._forger(m.get_srcSystem()))
                 self.bridge_side.sendto(data, self.bridge)
             else:
-                self.bridge_heard_at = time.monotonic()
+                if self.bridge_proc is not None and self.bridge_proc.poll() is None:
+                    self.bridge_heard_at = time.monotonic()
                 if self.sim is not None:
                     self.sim_side.sendto(data, self.sim)
 
