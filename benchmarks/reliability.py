@@ -1,4 +1,4 @@
-"""docs/reliability.md's table: every fault test (tests/test_bridge_faults.py, test_bridge_signing.py) run
+"""docs/reliability.md's table: every fault test (tests/test_bridge_faults.py, test_bridge_signing.py, test_bridge_spoofing.py) run
 --runs times, each run's ground-truth judgement collected; plus the long fuzz run's result if given.
 ``--load K`` keeps K busy-looping processes running meanwhile, as on a loaded CI machine.
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from recorded_runs import run_tests
 
-TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py"]
+TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py", "tests/test_bridge_spoofing.py"]
 
 
 def main():

@@ -2,8 +2,8 @@
 
 Any pymavlink connection string works (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``,
 ``/dev/ttyUSB0,57600``). Messages from every link arrive through one callback with the link index; a
-vehicle is answered on the link it was last heard on. Every message in and out goes to the ``.tlog``
-(8-byte big-endian µs timestamp + the raw packet, what ``mavlogdump.py`` reads).
+vehicle is answered on the link it was last heard on. Every message in (foreign ones too) and out goes to the
+``.tlog`` (8-byte big-endian µs timestamp + the raw packet, what ``mavlogdump.py`` reads).
 
 UDP is read a datagram at a time, so every frame is known by its sender (a datagram holds whole frames: a
 partial one left at its end is garbage). The expected sysids are pinned to their first source
@@ -187,11 +187,11 @@ class Links:
                 break                            # socket is read next (pymavlink's own buffer only wakes no select)
         self._register(i)                        # tcpin/tcp reconnects change the descriptor
 
-    # --- sending ---
     def _source_name(self, source) -> str:
         i, addr = source
         return self.urls[i] if addr is None else f"{self.urls[i]} from {addr[0]}:{addr[1]}"
 
+    # --- sending ---
     def _send_on(self, i: int, msg, to=None) -> None:
         """Send on link i; on a udpin link, to the peers ``to`` (default: every peer pinned on it, or, with none
         pinned yet, every peer heard)."""
