@@ -82,3 +82,26 @@ def test_a_vehicle_flying_within_the_envelope_is_never_refused(seed, period_s):
         new = Fix(t_boot[k], heard[k], *position[k], 30.0 + climb[k], speed[k])
         assert refusal(last, new, LIMITS) is None, k
         last = new
+
+
+def test_telemetry_refuses_a_jump_whole_and_the_vehicle_ages_where_it_really_was():
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from gcs.mavlink.telemetry import LocalFrame, Telemetry
+    frame = LocalFrame(-35.363261, 149.165230)
+    tel = Telemetry([1], frame, LIMITS)
+
+    def gpi(t_ms, east_m, ve_cm=500):
+        lat, lon = frame.latlon(east_m, 0.0)
+        m = mavlink.MAVLink_global_position_int_message(t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), 614000,
+                                                        30000, 0, ve_cm, 0, 9000)
+        m._header = mavlink.MAVLink_header(m.id, srcSystem=1, srcComponent=1)
+        return m
+    v = tel.handle(gpi(10_000, 0.0), 1.0)
+    for k in range(1, 31):                                  # 3 s of fixes 800 m away, at 10 Hz
+        tel.handle(gpi(10_000 + 100 * k, 800.0 + k, ve_cm=1000), 1.0 + 0.1 * k)
+    assert tel.implausible.counts == {1: 30}
+    assert abs(v.position_m[0]) < 0.1 and v.speed_m_s == 5.0 and v.time_boot_s == 10.0
+    assert v.age_s(4.0) == 3.0                              # stale as if silent: ghost circles, no setpoints
+    tel.handle(gpi(13_100, 15.0), 4.1)                      # the real vehicle, 15 m on in 3.1 s
+    assert abs(v.position_m[0] - 15.0) < 0.1 and v.age_s(4.1) == 0.0
