@@ -4,9 +4,10 @@ Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (th
 GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin. Out-of-range lat/lon/alt
 is dropped and logged; nothing from a dropped message reaches the state. Every position then passes the
 plausibility gate (``gcs.mavlink.plausibility``) against the vehicle's last accepted one: a time_boot_ms
-that does not advance (a late or duplicated packet) or runs ahead of ours, a jump farther than the vehicle
-can fly or climb since, is refused, counted per vehicle (``implausible``) and logged once per burst. A
-vehicle whose fixes keep being refused ages as if silent: it goes stale where it last really was.
+that does not advance (a late or replayed report), a jump farther than the vehicle can fly or climb since
+(a clock running ahead of ours buys no reach), an impossible ground speed, is refused, counted per vehicle
+(``implausible``) and logged once per burst; an exact repeat is dropped. A vehicle whose fixes keep being
+refused ages as if silent: it goes stale where it last really was.
 
 Frozen telemetry (a vehicle whose time_boot_ms advances while its position does not, though it reports
 moving faster than ``MOVING_M_S``: a moving vehicle must move, 0.1 s at 0.5 m/s is 5 cm, five times the
