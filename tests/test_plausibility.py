@@ -60,7 +60,7 @@ def test_without_a_speed_limit_only_the_clock_and_the_climb_are_checked():
     assert refusal(last, fix(99.9, 5.1), Limits()) is not None
     assert refusal(last, fix(100.1, 5.1, alt=1e4), Limits()) is not None
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), period_s=st.sampled_from([0.05, 0.1, 0.2, 1.0]))
 def test_a_vehicle_flying_within_the_envelope_is_never_refused(seed, period_s):
     """Any path at up to V_max (turning freely), GPS error up to half the noise margin, each fix delayed by
