@@ -44,7 +44,8 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
     p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S", help="retry mode/arm this long")
     p.add_argument("--stale", type=float, default=1.5, metavar="S",
-                   help="telemetry older than this: no setpoints; a vehicle's source quiet this long: it may move to another")
+                   help="telemetry older than this: no setpoints; a vehicle's source quiet this long: it may move to "
+                        "another")
     p.add_argument("--setpoint-timeout", type=positive, metavar="S",
                    help="set each vehicle's own timeout on guidance setpoints at preflight (ArduCopter GUID_TIMEOUT, "
                         "PX4 COM_OF_LOSS_T): how long it flies the last one if this bridge dies or its link drops")
