@@ -38,6 +38,7 @@ def test_forgeries_from_another_address_are_dropped_by_source_pinning(procs, tmp
     sent, spoke = relay.sent["positions"] + relay.sent["heartbeats"], relay.sent_while_bridge_spoke
     assert spoke > 2000 and relay.sent["heartbeats"] > 0.15 * sent
     assert "vehicle 1: frame from a foreign source refused" in r["log"]
+    assert implausible[GLITCHED] >= 5                                   # the glitch's fixes (1 s at 10 Hz)
     # A forged heartbeat takes a vehicle whose source was quiet for --stale s (at 20x a 75 ms stall of a loaded
     # simulator); the vehicle's next frame from its first source takes it back. Each such theft is logged.
     thefts = r["log"].count("moved to")
@@ -49,8 +50,8 @@ def test_forgeries_from_another_address_are_dropped_by_source_pinning(procs, tmp
     # a starved bridge's socket overflows (the kernel drops datagrams, forgeries and telemetry alike)
     assert 0.8 * spoke <= sum(foreign.values()) <= sent and min(foreign.values()) > 0, (spoke, foreign)
     assert relay.answered == 0                  # nothing the bridge sends goes to the forger
-    # none reached the gate: it refused only the glitch's fixes (1 s at 10 Hz), and no real one
-    assert implausible[GLITCHED] >= 5 and all(n == 0 for s, n in implausible.items() if s != GLITCHED), implausible
+    # none reached the gate: it refused only the glitch's fixes, and no real one
+    assert all(n == 0 for s, n in implausible.items() if s != GLITCHED), implausible
 
 
 @pytest.mark.slow
