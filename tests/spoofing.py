@@ -153,16 +153,21 @@ def fly_spoofed(procs, tmp_path, foreign=False, vehicles=5, sim_extra=(), speedu
 
 
 def view_against_truth(r):
-    """From the bridge's trajectory.csv: (the largest step of any vehicle between two ticks, the largest step
-    beyond what V_max flies in the time between them (a starved bridge ticks seconds apart; after a starved
-    simulator the paced clock is held back and t goes back: no time), the largest distance at a tick between
-    where the bridge saw a vehicle and where it truly was)."""
+    """From the bridge's trajectory.csv: (the largest step of any vehicle between two ticks; the largest step
+    beyond what V_max flies in the time since the vehicle was last seen moving there, the time between the
+    ticks plus any ticks before at which its position stood still (stale: kept where last heard; after a
+    starved simulator the paced clock is held back and t goes back: that counts no time); the largest distance
+    at a tick between where the bridge saw a vehicle and where it truly was)."""
     data = np.genfromtxt(r["run"] / "trajectory.csv", delimiter=",", skip_header=1, usecols=(0, 1, 2, 3))
     n = int(data[:, 1].max())
     data = data[:len(data) // n * n].reshape(-1, n, 4)
     ticks, view = data[:, 0, 0], data[:, :, 2:4]
-    step = np.linalg.norm(np.diff(view, axis=0), axis=-1)
-    flyable = r["scenario"].parameters.speed_max_m_s * np.maximum(np.diff(ticks), 0.0)[:, None]
+    step = np.linalg.norm(np.diff(view, axis=0), axis=-1)                     # (T-1, N)
+    dt = np.maximum(np.diff(ticks), 0.0)
+    unseen = np.zeros_like(step)                                               # time spent standing still before
+    for k in range(1, len(step)):
+        unseen[k] = np.where(step[k - 1] == 0.0, unseen[k - 1] + dt[k - 1], 0.0)
+    flyable = r["scenario"].parameters.speed_max_m_s * (dt[:, None] + unseen)
     t, truth = read_truth(r["truth"])
     rows = np.clip(np.searchsorted(t, r["t0"] + ticks), 0, len(t) - 1)
     return float(step.max()), float((step - flyable).max()), float(np.linalg.norm(view - truth[rows], axis=-1).max())

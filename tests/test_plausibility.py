@@ -105,3 +105,4 @@ def test_telemetry_refuses_a_jump_whole_and_the_vehicle_ages_where_it_really_was
     assert v.age_s(4.0) == 3.0                              # stale as if silent: ghost circles, no setpoints
     tel.handle(gpi(13_100, 15.0), 4.1)                      # the real vehicle, 15 m on in 3.1 s
     assert abs(v.position_m[0] - 15.0) < 0.1 and v.age_s(4.1) == 0.0
+    assert v.age_s(0.5) == 0.0                              # our clock held back since: no negative age

@@ -97,7 +97,9 @@ class VehicleState:
         return bool(self.base_mode & 128)       # MAV_MODE_FLAG_SAFETY_ARMED
 
     def age_s(self, now: float) -> float:
-        return math.inf if self.position_at is None else now - self.position_at
+        """Since the last position arrived; never negative: the paced clock may have been held back since (a
+        negative age predicted positions backwards, 40 m in one loaded run)."""
+        return math.inf if self.position_at is None else max(now - self.position_at, 0.0)
 
     @property
     def delay_s(self) -> float | None:
