@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import formation, liveview
+from . import liveview
+from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
 from ..guidance.envelope import Envelope
@@ -39,8 +40,6 @@ from .ticks import TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 ACTIONS = ("hold", "rtl", "land")
-GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
-BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
 PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 
 
@@ -66,7 +65,7 @@ class Options:
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
-    #                                           (formation.ghosts); None: its setpoint timeout + BRAKING_S
+    #                                           (formation.ghosts); None: formation.ghost_horizon_s
     predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
     require_signed: bool = False      # and ignore unsigned telemetry
@@ -122,7 +121,7 @@ class Mission:
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
-                                (o.setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S)
+                                formation.ghost_horizon_s(o.setpoint_timeout_s))
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -218,17 +217,10 @@ class Mission:
             return
         t = now - self.t0
         target = self._target(t)
-        position, heading, speed = self.telemetry.arrays(self.sysids)
-        vs = [self.telemetry.vehicles[s] for s in self.sysids]
-        age = np.array([v.age_s(now) for v in vs])
-        fresh = (age <= self.o.stale_s) & ~np.array([v.frozen for v in vs])
-        state = State(position, heading, speed)
-        ghosts = formation.ghosts(state, age, self.s.parameters.vehicle_radius_m, self.ghost_horizon_s)
-        if self.o.predict:
-            lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), self.o.stale_s) for v in vs]
-            state = formation.predict(state, np.where(fresh, lead, 0.0))
-        arrived = formation.arrived(self.s, position, fresh, target)
-        tick = formation.step(self.s, self.o.scheme, state, fresh, target, self.topology, ghosts)
+        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.sysids, now, target,
+                                                        self.topology, self.o.stale_s, self.ghost_horizon_s,
+                                                        self.o.predict)
+        fresh = tick.fresh
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
@@ -443,7 +435,8 @@ class Mission:
                   "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
-        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
+        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
+                                   replay_html=self.o.figure)
         summary["bridge"] = bridge
         (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary
