@@ -2,8 +2,9 @@
 
 Any pymavlink connection string works (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``,
 ``/dev/ttyUSB0,57600``). Messages from every link arrive through one callback with the link index; a
-vehicle is answered on the link it was last heard on. Every message in (foreign ones too) and out goes to the
-``.tlog`` (8-byte big-endian µs timestamp + the raw packet, what ``mavlogdump.py`` reads).
+vehicle is answered on the link it was last heard on. Every message in (but foreign ones: the log holds what
+the bridge took, so that a replay sees what it saw) and out goes to the ``.tlog`` (8-byte big-endian µs
+timestamp + the raw packet, what ``mavlogdump.py`` reads).
 
 UDP is read a datagram at a time, so every frame is known by its sender (a datagram holds whole frames: a
 partial one left at its end is garbage). The expected sysids are pinned to their first source
@@ -170,12 +171,12 @@ class Links:
                 self.bad_frames += 1
                 log.debug("%s: dropped bad data: %s", self.urls[i], getattr(msg, "reason", ""))
                 continue
-            if self.tlog:
-                self.tlog.write(msg.get_msgbuf())
             src = msg.get_srcSystem()
             autopilot = kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != MAV_TYPE_GCS
             if not self.sources.accept(src, (i, getattr(conn, "sender", None)), autopilot, self.clock()):
                 continue
+            if self.tlog:
+                self.tlog.write(msg.get_msgbuf())
             self.last_heard_wall[i] = time.monotonic()
             if msg.get_srcComponent() == 1 or src not in self.route:
                 self.route[src] = i

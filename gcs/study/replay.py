@@ -43,6 +43,7 @@ from ..guidance import geofence
 from ..guidance.control import Scheme
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
+from ..mavlink.plausibility import Limits
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..scenario import Scenario
 
@@ -279,7 +280,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
     check_frame(logged, s, frame, path)
     scale = time_scale(logged) if scale is None else scale
     ticks = bursts(logged)
-    telemetry = Telemetry(logged.vehicles, frame)
+    telemetry = Telemetry(logged.vehicles, frame, Limits(s.parameters.envelope.speed_max_m_s))   # gated as live
     now = ground_clock(logged, scale)
     vehicles, index = logged.vehicles, {v: i for i, v in enumerate(logged.vehicles)}
     if ticks:
