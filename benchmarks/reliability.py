@@ -1,7 +1,8 @@
 """docs/reliability.md's tables: every fault test (tests/test_bridge_faults.py, test_bridge_signing.py,
-test_bridge_launch.py) run --runs times, each run's ground-truth judgement collected; plus the long fuzz run's
-result if given. The launch tests fly a further seed in each run (RUN_INDEX). ``--load K`` keeps K
-busy-looping processes running meanwhile, as on a loaded CI machine; ``--tests`` picks the files.
+test_bridge_spoofing.py, test_bridge_launch.py) run --runs times, each run's ground-truth judgement collected;
+plus the long fuzz run's result if given. The launch tests fly a further seed in each run (RUN_INDEX).
+``--load K`` keeps K busy-looping processes running meanwhile, as on a loaded CI machine; ``--tests`` picks
+the files.
 
     PYTHONPATH=. python benchmarks/reliability.py --runs 3 [--load 1] [--fuzz fuzz.json] > table.md
     PYTHONPATH=. python benchmarks/reliability.py --runs 8 --tests tests/test_bridge_launch.py > launch.md
@@ -12,7 +13,8 @@ from pathlib import Path
 
 from recorded_runs import run_tests
 
-TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py", "tests/test_bridge_launch.py"]
+TESTS = ["tests/test_bridge_faults.py", "tests/test_bridge_signing.py", "tests/test_bridge_spoofing.py",
+         "tests/test_bridge_launch.py"]
 
 
 def main():

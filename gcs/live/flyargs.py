@@ -57,7 +57,9 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
                    help=f"the formation flies without the vehicles that cannot launch while at least K can; "
                         f"fewer: the mission stops (default {MIN_VEHICLES}, the smallest mesh; the number of "
                         f"vehicles: every one must launch)")
-    p.add_argument("--stale", type=float, default=1.5, metavar="S", help="telemetry older than this: no setpoints")
+    p.add_argument("--stale", type=float, default=1.5, metavar="S",
+                   help="telemetry older than this: no setpoints; a vehicle's source quiet this long: it may move to "
+                        "another")
     p.add_argument("--setpoint-timeout", type=positive, metavar="S",
                    help="set each vehicle's own timeout on guidance setpoints at preflight (ArduCopter GUID_TIMEOUT, "
                         "PX4 COM_OF_LOSS_T): how long it flies the last one if this bridge dies or its link drops")

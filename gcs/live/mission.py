@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import formation, liveview, rules
+from . import liveview, rules
+from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
 from ..guidance.envelope import Envelope
@@ -35,6 +36,7 @@ from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
+from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..guidance.model import State
@@ -45,8 +47,6 @@ from .ticks import TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
 ACTIONS = ("hold", "rtl", "land")
-GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
-BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
 STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
 PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 MIN_VEHICLES = 3                  # the smallest triangular mesh
@@ -75,7 +75,7 @@ class Options:
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
-    #                                           (formation.ghosts); None: its setpoint timeout + BRAKING_S
+    #                                           (formation.ghosts); None: formation.ghost_horizon_s
     predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything sent
     require_signed: bool = False      # and ignore unsigned telemetry
@@ -136,7 +136,7 @@ class Mission:
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
-                                (o.setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S)
+                                formation.ghost_horizon_s(o.setpoint_timeout_s))
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -226,10 +226,11 @@ class Mission:
             return
         t = now - self.t0
         target = self._target(t)
-        tick, seen, position = self._guide(now, self.members, self._commandable(), target, self.o.scheme,
-                                           self.topology)
-        arrived = formation.arrived(self.s, position, tick.fresh, target)
-        self.record.add(t, seen, tick, target)
+        commandable = self._commandable()
+        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
+                                                        target, self.topology, self.o.stale_s, self.ghost_horizon_s,
+                                                        self.o.predict, guided=[s in commandable for s in self.members])
+        self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
             self.t_arrival = t
@@ -273,37 +274,14 @@ class Mission:
         movers = {s for s in ready if not self.autopilots[s].hovers}
         if movers:
             seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
-            tick, _, _ = self._guide(now, seen, movers, self._target(0.0), Scheme.FREE_LEADER, None)
+            _, tick, _ = formation.from_telemetry(self.s, Scheme.FREE_LEADER, self.telemetry, seen, now,
+                                                  self._target(0.0), None, self.o.stale_s, self.ghost_horizon_s,
+                                                  self.o.predict, guided=[s in movers for s in seen])
             self._send(tick, seen)
         flying = [s for s in self.sysids if s not in self.left_out]
         if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
                                                     for s in flying):
             self._start_formation(now)
-
-    def _guide(self, now, ids, guided, target, scheme, topology):
-        """One guidance step over the vehicles ``ids`` (each with a position) toward target: those in ``guided``
-        whose telemetry is fresh get setpoints, the others are avoided where they may be (``formation.ghosts``:
-        a stale one along its last velocity for its age; one not guided at all, such as a plane about to launch
-        or climbing on its take-off heading, along its nose at no less than the cruise speed for the whole
-        horizon ahead).
-        → (tick, the state seen at this tick, the positions as measured)."""
-        position, heading, speed = self.telemetry.arrays(ids)
-        vs = [self.telemetry.vehicles[s] for s in ids]
-        age = np.array([v.age_s(now) for v in vs])
-        ours = np.array([v.sysid in guided for v in vs])
-        fresh = (age <= self.o.stale_s) & ours & ~np.array([v.frozen for v in vs])
-        state = State(position, heading, speed)
-        p = self.s.parameters
-        ahead = state._replace(speed_m_s=np.where(ours, speed, np.maximum(speed, p.speed_ref_m_s)))
-        ghosts = formation.ghosts(ahead, np.where(ours, age, np.maximum(age, self.ghost_horizon_s)),
-                                  p.vehicle_radius_m, self.ghost_horizon_s)
-        seen = state                              # where each vehicle was at this tick, as measured
-        if self.o.predict:
-            age = np.array([min(v.sample_age_s(now), self.o.stale_s) for v in vs])
-            up = np.array([v.delay_s or 0.0 for v in vs])
-            seen = formation.predict(state, np.where(fresh, age, 0.0))
-            state = formation.predict(state, np.where(fresh, np.minimum(age + up, self.o.stale_s), 0.0))
-        return formation.step(self.s, scheme, state, fresh, target, topology, ghosts), seen, position
 
     def _send(self, tick, ids) -> None:
         for k, s in enumerate(ids):
@@ -494,9 +472,11 @@ class Mission:
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
         self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None,
-                           signing_key=o.signing_key, require_signed=o.require_signed)
+                           signing_key=o.signing_key, require_signed=o.require_signed, pin_sysids=self.sysids,
+                           quiet_s=o.stale_s, clock=self.clock.now)
         origin = self.s.origin
-        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
+        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
+                                   Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -549,6 +529,9 @@ class Mission:
             rule = f"rules kept ({verdict.figures})"
         return f"gcs-swarm: exit {code}: {outcome}; {rule}"
 
+    def _per_vehicle(self, refusals) -> dict:
+        return {s: refusals.counts.get(s, 0) for s in self.sysids}
+
     def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:
             return None
@@ -558,10 +541,13 @@ class Mission:
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
                   "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz,
                   "envelope": envelope_json(self.s.parameters.envelope),
-                  "vehicle_envelopes": {s: envelope_json(e) for s, e in self.vehicle_envelopes.items()}}
+                  "vehicle_envelopes": {s: envelope_json(e) for s, e in self.vehicle_envelopes.items()},
+                  "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
+                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
-        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
+        summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
+                                   replay_html=self.o.figure)
         summary["bridge"] = bridge
         (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary
