@@ -108,18 +108,21 @@ def read_truth(path):
     return data[:, 0, 0], data[:, :, 2:4]
 
 
-def read_neighbors(trajectory_csv, n):
-    """The bridge's trajectory.csv → tick times (T,) and neighbours (T, N, 2) as 0-based indices, −1 empty."""
+def read_neighbors(trajectory_csv, n, sysids=None):
+    """The bridge's trajectory.csv → tick times (T,) and neighbours (T, N, 2) as 0-based sysid indices, −1 empty.
+    sysids: the sysid of each of its columns (metrics.json's bridge.sysids; default 1..N): a vehicle left out
+    before the formation has none."""
+    sysids = list(range(1, n + 1)) if sysids is None else list(sysids)
     times, nbs = [], []
     with open(trajectory_csv) as f:
         next(f)
         for k, line in enumerate(f):
             cells = line.rstrip("\n").split(",")
-            if k % n == 0:
+            if k % len(sysids) == 0:
                 times.append(float(cells[0]))
                 nbs.append(np.full((n, 2), -1))
-            ids = [int(x) - 1 for x in cells[7].split(";") if x]
-            nbs[-1][int(cells[1]) - 1, :len(ids)] = ids
+            ids = [sysids[int(x) - 1] - 1 for x in cells[7].split(";") if x]
+            nbs[-1][sysids[int(cells[1]) - 1] - 1, :len(ids)] = ids
     return np.array(times), np.array(nbs)
 
 
@@ -162,7 +165,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     for sysid, (start, end) in (unreachable or {}).items():
         away[:, sysid - 1] = (t >= start) & (t <= end + REJOIN_S)
     away |= blind[:, None]
-    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n)
+    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n, bridge["bridge"]["sysids"])
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
     return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until & ~blind])),
@@ -244,18 +247,22 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
-                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1):
+                arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1, sim_link=None,
+                bridge_url=None, flavour="arducopter", from_arming=True):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
-    vehicle's first arming), ``bridge_extra`` to gcs-swarm;
+    vehicle's first arming, or with ``from_arming`` False from boot: a link faulty from the first packet),
+    ``bridge_extra`` to gcs-swarm; ``sim_link`` (vehicle_sim's link arguments) and
+    ``bridge_url`` (the bridge's --connect) replace the default: the simulator bound, the bridge sending to it;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
     restarted one); ``killed``: it killed the bridge (see ``judge``'s unguided_from); ``config`` the scenario
     file both processes read. Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
-    sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
-                       vehicles=vehicles, seed=seed, extra=("--faults-from-arming", *sim_extra), config=config)
-    url = f"udpout:127.0.0.1:{port}"
+    sim, _ = start_sim(procs, flavour, sim_link or ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
+                       vehicles=vehicles, seed=seed, config=config,
+                       extra=(*(["--faults-from-arming"] if from_arming else []), *sim_extra))
+    url = bridge_url or f"udpout:127.0.0.1:{port}"
 
     def start(name="gcs_swarm", log_dir=run):
         return start_bridge(procs, [url], scheme, speedup, log_dir, vehicles=vehicles,
@@ -283,10 +290,11 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
 
 
 def fault_events(sim_log) -> dict:
-    """{(sysid, "silent" | "heard" | "frozen"): boot time s} of the scheduled faults, from vehicle_sim's log."""
-    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen"}
-    found = re.findall(r"vehicle (\d+) (falls silent|is heard again|telemetry freezes) at ([\d.]+) s",
-                       Path(sim_log).read_text())
+    """{(sysid, "silent" | "heard" | "frozen" | "glitch" | "recovers"): boot time s} of the scheduled faults, from
+    vehicle_sim's log."""
+    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen",
+             "GPS glitches": "glitch", "GPS recovers": "recovers"}
+    found = re.findall(rf"vehicle (\d+) ({'|'.join(kinds)}) at ([\d.]+) s", Path(sim_log).read_text())
     return {(int(sysid), kinds[kind]): float(t) for sysid, kind, t in found}
 
 
@@ -306,18 +314,22 @@ def record_run(row: dict) -> None:
             f.write(json.dumps({"test": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0], **row}) + "\n")
 
 
-def assert_safe_and_complete(r, min_setpoints=1000):
-    """The issue's bar: d_min > d_safety over the whole flight, no obstacle entered by a vehicle the bridge
-    could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in the
-    truth), every setpoint finite and within the limits."""
-    summary = {k: r[k] for k in ("code", "t_arrival", "d_min_whole", "d_min_unguided", "clearance",
+def assert_safe_and_complete(r, min_setpoints=1000, separation_until_arrival=False):
+    """The issue's bar: d_min > d_safety over the whole flight (``separation_until_arrival``: up to arrival, for
+    planes, which then circle their own LOITER points at one altitude), no obstacle entered by a vehicle the
+    bridge could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in
+    the truth), every setpoint finite and within the limits."""
+    summary = {k: r[k] for k in ("code", "t_arrival", "d_min", "d_min_whole", "d_min_unguided", "clearance",
                                  "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
     summary["reason"] = r["bridge"]["bridge"].get("reason", "")
+    summary["separation"] = r["d_min" if separation_until_arrival else "d_min_whole"]     # the one judged
+    summary["left_out"] = sorted(r["bridge"]["bridge"].get("left_out", {}))
+    summary["auto_disarmed"] = r["log"].count(": Auto disarmed")     # on the ground before its take-off
     print("\n", summary)
     record_run({"d_safety": r["d_safety"], **summary})
     assert r["code"] == 0, r["log"][-3000:]
     assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
-    assert r["d_min_whole"] > r["d_safety"], summary
+    assert summary["separation"] > r["d_safety"], summary
     assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
     assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary
 

@@ -1,9 +1,13 @@
 """Per-sysid telemetry in SI units and the shared ENU frame; units are converted here, once.
 
-Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Position
-messages whose time_boot_ms runs backwards are dropped (reordered packets), unless the jump is large enough
-to be a reboot. Positions: GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin.
-Out-of-range lat/lon/alt is dropped and logged; nothing from a dropped message reaches the state.
+Only the expected sysids are tracked; HEARTBEAT counts only from component 1 (the autopilot). Positions:
+GLOBAL_POSITION_INT through the autopilot geodesy to ENU from the scenario origin. Out-of-range lat/lon/alt
+is dropped and logged; nothing from a dropped message reaches the state. Every position then passes the
+plausibility gate (``gcs.mavlink.plausibility``) against the vehicle's last accepted one: a time_boot_ms
+that does not advance (a late or replayed report), a jump farther than the vehicle can fly or climb since
+(a clock running ahead of ours buys no reach), an impossible ground speed, is refused, counted per vehicle
+(``implausible``) and logged once per burst; an exact repeat is dropped. A vehicle whose fixes keep being
+refused ages as if silent: it goes stale where it last really was.
 
 Frozen telemetry (a vehicle whose time_boot_ms advances while its position does not, though it reports
 moving faster than ``MOVING_M_S``: a moving vehicle must move, 0.1 s at 0.5 m/s is 5 cm, five times the
@@ -26,11 +30,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import geodesy
+from . import plausibility
+from .refusals import Refusals
 
 log = logging.getLogger(__name__)
 MOVING_M_S = 0.5                 # below this ground speed the velocity says nothing about heading
-REBOOT_JUMP_S = 10.0
-ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage             # time_boot_ms this far backwards is a reboot, not a reordered packet
+ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage
 UNKNOWN_HDG = 65535
 TIMESYNC_WINDOW = 8              # replies kept per vehicle (1 Hz requests: the last 8 s)
 TIMESYNC_MAX_RTT_S = 5.0
@@ -74,6 +79,7 @@ class VehicleState:
     speed_m_s: float = 0.0
     time_boot_s: float | None = None
     position_at: float | None = None            # ground clock when the last position arrived
+    fix: plausibility.Fix | None = None         # the last position the gate accepted
     # misc
     landed_state: int = 0
     status_text: str = ""
@@ -91,7 +97,9 @@ class VehicleState:
         return bool(self.base_mode & 128)       # MAV_MODE_FLAG_SAFETY_ARMED
 
     def age_s(self, now: float) -> float:
-        return math.inf if self.position_at is None else now - self.position_at
+        """Since the last position arrived; never negative: the paced clock may have been held back since (a
+        negative age predicted positions backwards, 40 m in one loaded run)."""
+        return math.inf if self.position_at is None else max(now - self.position_at, 0.0)
 
     @property
     def delay_s(self) -> float | None:
@@ -109,11 +117,15 @@ class VehicleState:
 class Telemetry:
     """sysid → VehicleState for the expected sysids; everything else is ignored (and counted)."""
 
-    def __init__(self, expected, frame: LocalFrame):
+    def __init__(self, expected, frame: LocalFrame, limits: plausibility.Limits = plausibility.Limits(), clock=None):
+        """limits: the envelope the plausibility gate holds positions to (default: no speed limit); clock: our
+        time for the gate (default: the ``now`` given to ``handle``; the bridge's is ``Clock.unpaced``)."""
         self.expected = set(expected)
         self.frame = frame
+        self.limits, self.clock = limits, clock
         self.vehicles = {s: VehicleState(s) for s in sorted(self.expected)}
         self.ignored = 0
+        self.implausible = Refusals("GLOBAL_POSITION_INT")
         self.on_statustext = None               # callback(sysid, severity, text)
         self._timesync_sent = deque(maxlen=TIMESYNC_WINDOW)   # ts1 of our recent requests
 
@@ -148,9 +160,6 @@ class Telemetry:
 
     def _global_position_int(self, v, msg, now):
         t = msg.time_boot_ms * 1e-3
-        if v.time_boot_s is not None and t <= v.time_boot_s and v.time_boot_s - t < REBOOT_JUMP_S:
-            v.dropped += 1                                       # late or duplicated packet
-            return
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         vn, ve = msg.vx * 0.01, msg.vy * 0.01
         alt_amsl, alt_rel = msg.alt * 1e-3, msg.relative_alt * 1e-3
@@ -164,6 +173,17 @@ class Telemetry:
                      lat, lon, alt_amsl)
             return
         sample = (msg.lat, msg.lon, msg.alt, msg.vx, msg.vy)
+        if t == v.time_boot_s and sample == v.sample:
+            v.dropped += 1                                       # the same report twice
+            return
+        position = self.frame.enu(lat, lon)
+        heard = self.clock() if self.clock else now
+        fix = plausibility.Fix(t, heard, float(position[0]), float(position[1]), alt_rel, math.hypot(vn, ve))
+        why = plausibility.refusal(v.fix, fix, self.limits)
+        if why is not None:
+            self.implausible.add(v.sysid, now, why)
+            return
+        v.fix = fix
         frozen = sample == v.sample and math.hypot(vn, ve) >= MOVING_M_S
         if frozen != v.frozen:
             log.warning("vehicle %d: telemetry %s at time_boot %.1f s", v.sysid,
@@ -172,10 +192,10 @@ class Telemetry:
         if frozen:
             return                                               # nothing new: the data keeps ageing
         v.position_at = now
-        v.position_m = self.frame.enu(lat, lon)
+        v.position_m = position
         v.alt_rel_m, v.alt_amsl_m = alt_rel, alt_amsl
         v.velocity_ne_m_s = (vn, ve)
-        v.speed_m_s = math.hypot(vn, ve)
+        v.speed_m_s = fix.speed_m_s
         if v.speed_m_s >= MOVING_M_S:
             v.heading_rad = math.atan2(vn, ve) % (2 * math.pi)
         elif msg.hdg != UNKNOWN_HDG:

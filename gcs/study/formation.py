@@ -143,22 +143,29 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
 
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
-                   fresh=None) -> tuple[State, Tick, bool]:
+                   fresh=None, guided=None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
     (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
 
     Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
-    commanded). Stale vehicles are avoided as ``ghosts``; with ``predicted`` the fresh ones are guided from
-    where they will be when the setpoint takes effect (``predict``: the sample's age plus the uplink delay, at
-    most stale_s). Arrival is judged on the measured positions."""
+    commanded); and, if ``guided`` (N,) is given, among those the bridge may command (the live mission: not
+    left out, in their guided mode, or the ready planes before the formation). Stale vehicles are avoided as
+    ``ghosts``; one not guided at all (a plane about to launch or climbing on its take-off heading, one out of
+    its guided mode) along its nose at no less than the cruise speed for the whole horizon ahead. With
+    ``predicted`` the fresh ones are guided from where they will be when the setpoint takes effect
+    (``predict``: the sample's age plus the uplink delay, at most stale_s). Arrival is judged on the measured
+    positions of the fresh."""
     position, heading, speed = telemetry.arrays(sysids)
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])
     if fresh is None:
         fresh = (age <= stale_s) & ~np.array([v.frozen for v in vs])
-    fresh = np.asarray(fresh, dtype=bool)
+    ours = np.ones(len(vs), dtype=bool) if guided is None else np.asarray(guided, dtype=bool)
+    fresh = np.asarray(fresh, dtype=bool) & ours
     state = State(position, heading, speed)
-    ghost = ghosts(state, age, s.parameters.vehicle_radius_m, ghost_horizon_s)
+    ahead = state._replace(speed_m_s=np.where(ours, speed, np.maximum(speed, s.parameters.speed_ref_m_s)))
+    ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, ghost_horizon_s)), s.parameters.vehicle_radius_m,
+                   ghost_horizon_s)
     if predicted:
         lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
         state = predict(state, np.where(fresh, lead, 0.0))

@@ -1,12 +1,12 @@
 """ArduCopter: GUIDED → arm → NAV_TAKEOFF right after the arm (a copter armed on the ground disarms itself
-after DISARM_DELAY) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every tick, well inside
-GUID_TIMEOUT. Hold = LOITER."""
+after DISARM_DELAY: then back to the arm) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every
+tick, well inside GUID_TIMEOUT. Hold = LOITER."""
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from ...guidance.envelope import Envelope
-from .base import GRAVITY_M_S2, Autopilot
+from .base import GRAVITY_M_S2, Autopilot, Step
 
 
 class ArduCopter(Autopilot):
@@ -25,15 +25,13 @@ class ArduCopter(Autopilot):
         accel = min(wpnav_accel_cm_s2 / 100.0, GRAVITY_M_S2 * math.tan(math.radians(angle_max_cdeg / 100.0)))
         return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, accel, accel)
 
-    async def launch(self, alt_m, deadline_s, on_refusal=None):
-        await self.enter_guided(deadline_s, on_refusal)
-        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                                  deadline_s, on_refusal)
-        await self.until_accepted("takeoff", lambda: self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0,
-                                                                  alt_m), 5.0, on_refusal, done=self.taking_off)
+    def launch_step(self, alt_m):
+        armed, mode = self.believed()
+        if mode != self.modes["GUIDED"]:
+            return self.mode_step("GUIDED")
+        if not armed:
+            return self.arm_step()
+        return Step("takeoff", self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m))
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
-
-    def send_wait(self, target_bearing_rad, alt_m):
-        self.send_velocity_yaw(*self.safe(self.state.heading_rad, 0.0, speed_min_m_s=0.0), alt_m)

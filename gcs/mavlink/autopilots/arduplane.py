@@ -1,4 +1,5 @@
-"""ArduPlane: TAKEOFF mode → arm (it launches and climbs) → GUIDED at altitude → GUIDED_CHANGE_HEADING
+"""ArduPlane: TAKEOFF mode → arm (it launches and climbs by itself; out of TAKEOFF or disarmed before it is
+airborne: back to that step) → GUIDED at altitude → GUIDED_CHANGE_HEADING
 (course over ground, compass degrees in [0, 360)) and GUIDED_CHANGE_SPEED (airspeed) as COMMAND_INT,
 tracked for their ACKs; resent when they change or once a second (the targets hold in between).
 Hold = LOITER."""
@@ -28,6 +29,7 @@ class ArduPlane(Autopilot):
     modes = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5, "FBWB": 6,
              "CRUISE": 7, "AUTOTUNE": 8, "AUTO": 10, "RTL": 11, "LOITER": 12, "TAKEOFF": 13, "GUIDED": 15}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "RTL"   # landing needs a mission
+    hovers = False
     sent_heading_deg = sent_speed_m_s = None
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
@@ -46,12 +48,11 @@ class ArduPlane(Autopilot):
                         TURN_EFFICIENCY * GRAVITY_M_S2 * math.tan(math.radians(roll_deg)),
                         0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max)
 
-    async def launch(self, alt_m, deadline_s, on_refusal=None):
-        await self.until_accepted("mode TAKEOFF", lambda: self.command(mavlink.MAV_CMD_DO_SET_MODE,
-                                                                       *self.mode_params("TAKEOFF")),
-                                  deadline_s, on_refusal)
-        await self.until_accepted("arm", lambda: self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
-                                  deadline_s, on_refusal)
+    def launch_step(self, alt_m):
+        armed, mode = self.believed()
+        if mode != self.modes["TAKEOFF"]:
+            return self.mode_step("TAKEOFF")
+        return None if armed else self.arm_step()
 
     def _send(self, heading_rad, speed_m_s, alt_m):
         now = self.clock.now()
@@ -74,6 +75,3 @@ class ArduPlane(Autopilot):
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m):
         self._send(*self.safe(heading_rad, speed_m_s), alt_m)
-
-    def send_wait(self, target_bearing_rad, alt_m):
-        self._send(*self.safe(target_bearing_rad, self.limits.speed_ref_m_s), alt_m)
