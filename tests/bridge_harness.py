@@ -146,7 +146,8 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     from gcs.study import metrics
     t, pos = read_truth(truth_csv)
     bridge = json.loads((Path(run_dir) / "metrics.json").read_text())
-    t0 = min((bridge.get("bridge") or bridge["watch"])["formation_start_boot_s"].values())   # a bridge's or a watcher's
+    run = bridge.get("bridge") or bridge["watch"]               # a bridge's run directory or a watcher's
+    t0 = min(run["formation_start_boot_s"].values())
     n = pos.shape[1]
     target = scenario.target.position_at(np.maximum(t - t0, 0.0))
     cols = np.arange(n) if arrival_ids is None else np.asarray(sorted(arrival_ids)) - 1
@@ -165,7 +166,7 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     for sysid, (start, end) in (unreachable or {}).items():
         away[:, sysid - 1] = (t >= start) & (t <= end + REJOIN_S)
     away |= blind[:, None]
-    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n, bridge["bridge"]["sysids"])
+    ticks, nbs = read_neighbors(Path(run_dir) / "trajectory.csv", n, run.get("sysids") or run["ids"])
     rows = np.clip(np.searchsorted(t, t0 + ticks), 0, len(t) - 1)
     d_mean = float(np.nanmean(metrics.d_mean(pos[rows], nbs)))
     return {"t0": t0, "t_arrival": t_arrival, "d_min": float(np.nanmin(d_min_t[until & ~blind])),

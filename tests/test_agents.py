@@ -44,11 +44,11 @@ def speeds_after(truth_csv, sysid, boot_s):
 
 
 def test_a_state_survives_the_bus_encoding_and_garbage_is_dropped():
-    st = swarmbus.State(3, "formation", 1.7e9, 12.5, (10.0, -4.25), 1.0, 5.5, 1.7e9 - 3, (1.0, 2.0), 9.0, (1, 2),
+    st = swarmbus.State(3, "formation", 1.7e9, 12.5, (10.0, -4.25), 10.0, 1.0, 5.5, 1.7e9 - 3, (1.0, 2.0), 9.0, (1, 2),
                         True, -0.2, False, None)
     back = swarmbus.decode(swarmbus.encode(st), {1, 2, 3})
     assert back.id == 3 and back.position_m == (10.0, -4.25) and back.neighbours == (1, 2) and back.leader
-    env = swarmbus.State(2, "ready", 1.7e9, 1.0, (0.0, 0.0), 0.0, 0.0, envelope=(2.0, 12.0, 1.0, math.inf, 3.0))
+    env = swarmbus.State(2, "ready", 1.7e9, 1.0, (0.0, 0.0), 10.0, 0.0, 0.0, envelope=(2.0, 12.0, 1.0, math.inf, 3.0))
     assert swarmbus.decode(swarmbus.encode(env), {2}).envelope == (2.0, 12.0, 1.0, math.inf, 3.0)
     for garbage in (b"", b"\xff\x00", b"[]", b'{"id": 3}', swarmbus.encode(st._replace(id=9)),
                     swarmbus.encode(st).replace(b'"h":1.0', b'"h":NaN'), swarmbus.encode(st._replace(phase="x")),

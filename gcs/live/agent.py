@@ -32,6 +32,8 @@ from . import liveview, swarmbus
 from .mission import Mission, MissionError, Options
 from ..guidance.control import Scheme
 from ..guidance.envelope import Envelope
+from ..mavlink import plausibility
+from ..mavlink.refusals import Refusals
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..study import formation
 
@@ -68,7 +70,8 @@ class Agent(Mission):
         self.start_m = None                          # (N, 2) positions at the formation start, NaN where unknown
         self.ready_at = None
         self.bus = None
-        self.arrived_heard = False
+        self.gate = plausibility.Limits(self.s.parameters.envelope.speed_max_m_s)
+        self.implausible = Refusals("swarm state")
 
     # --- the bus ---
     def _wall_of(self, vehicle_t: float) -> float:
@@ -78,18 +81,27 @@ class Agent(Mission):
         return self.clock.now() - max(time.time() - wall_s, 0.0) * self.clock.scale
 
     def _hear(self) -> dict:
-        """The newest state of every other vehicle into ``self.others`` (its age from the fix's wall time);
-        → id → State."""
+        """The newest state of every other vehicle into ``self.others`` (its age from the fix's wall time),
+        through the same plausibility gate as the bridge's telemetry (``gcs.mavlink.plausibility``: the time of
+        its fix must advance, it cannot have moved or climbed farther than the envelope allows); → id → State
+        (refused ones too: their phase and formation start still count)."""
         heard = {}
-        for vid, (st, _) in list(self.bus.latest.items()):
+        for vid, (st, heard_wall_s) in list(self.bus.latest.items()):
             if vid == self.swarm.vehicle_id:
                 continue
             heard[vid] = st
             v = self.others.vehicles[vid]
-            at = self._vehicle_of(st.fix_wall_s)
-            if v.position_at is None or at > v.position_at:
-                v.position_m, v.heading_rad, v.speed_m_s = np.array(st.position_m), st.heading_rad, st.speed_m_s
-                v.position_at, v.time_boot_s = at, st.boot_s
+            if v.fix is not None and st.boot_s == v.fix.time_boot_s:
+                continue                                 # nothing new since the last tick
+            fix = plausibility.Fix(st.boot_s, heard_wall_s * self.clock.scale, *st.position_m, st.alt_m,
+                                   st.speed_m_s)
+            why = plausibility.refusal(v.fix, fix, self.gate)
+            if why is not None:
+                self.implausible.add(vid, self.clock.now(), why)
+                continue
+            v.fix, v.position_m, v.alt_rel_m = fix, np.array(st.position_m), st.alt_m
+            v.heading_rad, v.speed_m_s = st.heading_rad, st.speed_m_s
+            v.position_at, v.time_boot_s = self._vehicle_of(st.fix_wall_s), st.boot_s
         return heard
 
     def _publish(self) -> None:
@@ -97,8 +109,9 @@ class Agent(Mission):
         if own.position_m is None:
             return
         state = swarmbus.State(self.swarm.vehicle_id, self.phase[self.sysid], self._wall_of(own.position_at),
-                               own.time_boot_s, tuple(own.position_m), own.heading_rad if math.isfinite(
-                                   own.heading_rad) else 0.0, own.speed_m_s, arrived=self.t_arrival is not None)
+                               own.time_boot_s, tuple(own.position_m), own.alt_rel_m,
+                               own.heading_rad if math.isfinite(own.heading_rad) else 0.0, own.speed_m_s,
+                               arrived=self.t_arrival is not None)
         if self.t0 is not None:
             tick = self.last_tick
             nb = tick.neighbors[self.me] if tick is not None else ()
@@ -125,32 +138,43 @@ class Agent(Mission):
         if self.phase[self.sysid] == "hold":
             return
         if self.t0 is None:
-            self._wait_tick(now, heard)
+            self._wait_for_swarm(now, heard)
         else:
             self._formation_tick(now, heard)
 
-    def _wait_tick(self, now: float, heard: dict) -> None:
+    def _guide(self, now: float, scheme: Scheme, target, topology, guided):
+        """formation.from_telemetry over the whole swarm as heard; guided: whom the guidance may count on to
+        follow it (the others are avoided along their nose for the horizon, as the bridge avoids them)."""
+        return formation.from_telemetry(self.s, scheme, self.others, self.ids, now, target, topology, self.o.stale_s,
+                                        self.ghost_horizon_s, self.o.predict, guided=guided)
+
+    def _wait_for_swarm(self, now: float, heard: dict) -> None:
+        """Ready: hover (a plane flies the guidance toward the target, every other vehicle avoided); start the
+        formation on everybody heard ready, on a start heard, or after start_timeout_s."""
         ap = self.autopilots.get(self.sysid)
         if self.phase[self.sysid] != "ready" or not ap.guided:
             return
-        own = self.telemetry.vehicles[self.sysid]
-        target = self._target(0.0)
-        ap.send_wait(float(np.arctan2(target[1] - own.position_m[1], target[0] - own.position_m[0])), self.s.altitude_m)
+        if ap.hovers:
+            ap.send_wait(self.s.altitude_m)
+        else:
+            _, tick, _ = self._guide(now, Scheme.FREE_LEADER, self._target(0.0), None,
+                                     [k == self.me for k in range(len(self.ids))])
+            self._send_own(tick)
         self.ready_at = now if self.ready_at is None else self.ready_at
         fresh = {vid for vid, st in heard.items() if self.others.vehicles[vid].age_s(now) <= self.o.stale_s}
         ready = {vid for vid in fresh if heard[vid].phase in ("ready", "formation")} | {self.swarm.vehicle_id}
         starts = [st.start_wall_s for st in heard.values() if st.start_wall_s is not None]
         if starts:
-            self._start_formation(now, min(starts), heard, "joining the formation started by another agent")
+            self._join_formation(now, min(starts), heard, "joining the formation started by another agent")
         elif len(ready) == len(self.ids):
-            self._start_formation(now, self._wall_of(now), heard, "every vehicle heard ready")
+            self._join_formation(now, self._wall_of(now), heard, "every vehicle heard ready")
         elif now - self.ready_at > self.swarm.start_timeout_s:
             missing = ", ".join(str(i) for i in self.ids if i not in ready)
-            self._start_formation(now, self._wall_of(now), heard,
-                                  f"{self.swarm.start_timeout_s:g} s ready without hearing vehicle(s) {missing}: "
-                                  f"starting with the {len(ready)} heard ready")
+            self._join_formation(now, self._wall_of(now), heard,
+                                 f"{self.swarm.start_timeout_s:g} s ready without hearing vehicle(s) {missing}: "
+                                 f"starting with the {len(ready)} heard ready")
 
-    def _start_formation(self, now: float, start_wall_s: float, heard: dict, why: str) -> None:
+    def _join_formation(self, now: float, start_wall_s: float, heard: dict, why: str) -> None:
         for vid, st in heard.items():
             if st.envelope is not None:
                 try:
@@ -191,9 +215,10 @@ class Agent(Mission):
         t = now - self.t0
         target = self._target(t)
         position, _, _ = self.others.arrays(self.ids)
-        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.others, self.ids, now, target,
-                                                        self._topology(heard, position), self.o.stale_s,
-                                                        self.ghost_horizon_s, self.o.predict)
+        ours = self.sysid in self._commandable()
+        guided = [ours if k == self.me else vid in heard and heard[vid].phase == "formation"
+                  for k, vid in enumerate(self.ids)]
+        _, tick, arrived = self._guide(now, self.o.scheme, target, self._topology(heard, position), guided)
         self.last_tick = tick
         if arrived or any(st.arrived for st in heard.values()):
             self.t_arrival = t
@@ -201,6 +226,9 @@ class Agent(Mission):
             return
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
+        self._send_own(tick)
+
+    def _send_own(self, tick) -> None:
         if tick.fresh[self.me]:
             self.autopilots[self.sysid].send_setpoint(float(tick.heading_rad[self.me]), float(tick.speed_m_s[self.me]),
                                                       self.s.altitude_m)
@@ -223,12 +251,15 @@ class Agent(Mission):
         return [liveview.Row(self.swarm.vehicle_id, ap.name if ap else "?", ap.mode if ap else "?", v.armed,
                              self.phase[self.sysid], role, nbrs, v.speed_m_s, dist, v.age_s(now))]
 
-    def _write_logs(self, log_dir, code, exit_modes):
+    def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         summary = {"agent": {"vehicle_id": self.swarm.vehicle_id, "swarm": self.swarm.name, "sysid": self.sysid,
                              "flavour": getattr(self.autopilots.get(self.sysid), "name", None), "exit_code": code,
                              "reason": self.reason, "exit": exit_modes, "formation_start_wall_s": self.start_wall_s,
                              "formation_start_boot_s": self.start_boot_s.get(self.sysid), "t_arrival": self.t_arrival,
-                             "commands_sent": self.commands.sent, "bus": self.bus.stats()}}
+                             "commands_sent": self.commands.sent, "bus": self.bus.stats(),
+                             "implausible_states": self.implausible.counts,
+                             "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
+                             "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}}
         if log_dir is not None:
             (log_dir / "agent.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary

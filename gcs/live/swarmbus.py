@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 log = logging.getLogger(__name__)
 PREFIX = "gcs-swarm"
-PHASES = ("wait", "streams", "launch", "climb", "ready", "formation", "hold")
+PHASES = ("wait", "streams", "launch", "climb", "ready", "formation", "hold", "left out")   # gcs.live.mission
 
 
 class State(NamedTuple):
@@ -34,6 +34,7 @@ class State(NamedTuple):
     fix_wall_s: float
     boot_s: float
     position_m: tuple             # (x, y)
+    alt_m: float                  # above home
     heading_rad: float
     speed_m_s: float
     start_wall_s: float | None = None     # the formation start it flies by (Unix s), once started
@@ -48,7 +49,7 @@ class State(NamedTuple):
 
 def encode(s: State) -> bytes:
     d = {"id": s.id, "ph": s.phase, "t": round(s.fix_wall_s, 4), "b": round(s.boot_s, 3),
-         "p": [round(x, 3) for x in s.position_m], "h": round(s.heading_rad, 4), "v": round(s.speed_m_s, 3)}
+         "p": [round(x, 3) for x in s.position_m], "a": round(s.alt_m, 2), "h": round(s.heading_rad, 4), "v": round(s.speed_m_s, 3)}
     if s.start_wall_s is not None:
         d.update(t0=round(s.start_wall_s, 4), p0=[round(x, 3) for x in s.start_m], b0=round(s.start_boot_s, 3),
                  nb=list(s.neighbours), L=int(s.leader), u=round(s.turn_rate_rad_s, 4))
@@ -81,7 +82,8 @@ def decode(payload: bytes, ids) -> State | None:
             return None
         started = "t0" in d
         env = d.get("env")
-        return State(vid, d["ph"], _finite(d["t"]), _finite(d["b"]), _pair(d["p"]), _finite(d["h"]), _finite(d["v"]),
+        return State(vid, d["ph"], _finite(d["t"]), _finite(d["b"]), _pair(d["p"]), _finite(d["a"]), _finite(d["h"]),
+                     _finite(d["v"]),
                      _finite(d["t0"]) if started else None, _pair(d["p0"]) if started else None,
                      _finite(d["b0"]) if started else None,
                      tuple(int(k) for k in d["nb"] if int(k) in ids) if started else (),

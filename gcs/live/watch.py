@@ -5,7 +5,8 @@ first agent published it records, ``rate_hz`` times a vehicle second, every vehi
 heading, speed, neighbours, role, turn rate as its own agent flew them) into the run directory the bridge
 writes: trajectory.csv, metrics.json (``watch``: the agents' formation starts, ``formation_start_boot_s`` per
 vehicle, the bus traffic), trajectories.png. It ends when an agent publishes the swarm's arrival (or on Ctrl-C,
-or when nothing has been heard for ``silence_s``), and never sends anything but its own subscription, so
+or when nothing has been heard for ``silence_s``); exit 3, as the bridge, when the record broke a rule
+(``gcs.live.rules``: separation, an obstacle, the fence). It never sends anything but its own subscription, so
 killing it changes nothing in flight.
 """
 import json
@@ -18,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import liveview, swarmbus
-from .mission import Record
+from . import liveview, rules, swarmbus
+from .mission import EXIT_FAILED, EXIT_OK, EXIT_RULE_BROKEN, Record
 from ..guidance.control import Scheme
 from ..guidance.model import State
 from ..scenario import Scenario
@@ -132,20 +133,26 @@ class Watch:
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
         if flight is None:
             self.view.note(f"no formation heard ({self.stop_reason})")
-            return 1
-        watch = {"swarm": self.o.name, "vehicles": self.ids, "stopped": self.stop_reason,
+            return EXIT_FAILED
+        verdict = rules.judge(flight, self.s, self.ids)
+        code = EXIT_RULE_BROKEN if verdict.broken else EXIT_OK if self.t_arrival is not None else EXIT_FAILED
+        watch = {"swarm": self.o.name, "ids": self.ids, "stopped": self.stop_reason,
                  "formation_start_boot_s": {vid: st.start_boot_s for vid, st in latest.items()
                                             if st.start_boot_s is not None},
-                 "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz, "bus": self.bus.stats()}
+                 "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz, "bus": self.bus.stats(),
+                 "rules_broken": list(verdict.broken), "exit_code": code}
         if self.o.log_dir is None:
             print(json.dumps(watch, indent=2), file=self.view.stream, flush=True)
-            return 0
+            return code
         out = Path(self.o.log_dir)
         summary = runlog.write_run(out, flight, self.s, self.o.scheme, 0, figure=self.o.figure)
         summary["watch"] = watch
         runlog.write_metrics(out, summary)
         self.view.note(f"wrote {out}/trajectory.csv, metrics.json" + (", trajectories.png" if self.o.figure else ""))
-        return 0 if self.t_arrival is not None else 1
+        print(f"gcs-swarm watch: exit {code}: " + ("RULES BROKEN: " + "; ".join(verdict.broken) if verdict.broken
+                                                   else f"rules kept ({verdict.figures})"),
+              file=self.view.stream, flush=True)
+        return code
 
 
 def add_arguments(p) -> None:
