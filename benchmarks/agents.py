@@ -27,7 +27,6 @@ from bridge_harness import ROOT, Processes, judge, offline, start_swarm  # noqa:
 
 BAND = {"free-leader": 0.30, "fixed-leader": 0.20, "no-leader": 0.50}
 TICK_S = os.sysconf("SC_CLK_TCK")
-PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
 def flights(args) -> None:
@@ -54,12 +53,13 @@ def flights(args) -> None:
 
 
 def sample(pid):
-    """(CPU s, resident bytes) of a live process, from /proc."""
+    """(CPU s, resident bytes, proportional set size bytes: its private memory plus its share of the shared)
+    of a live process, from /proc."""
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
-    with open(f"/proc/{pid}/statm") as f:
-        rss = int(f.read().split()[1]) * PAGE
-    return (int(fields[11]) + int(fields[12])) / TICK_S, rss
+    with open(f"/proc/{pid}/smaps_rollup") as f:
+        kb = {line.split(":")[0]: int(line.split()[1]) for line in f if line.split(":")[0] in ("Rss", "Pss")}
+    return (int(fields[11]) + int(fields[12])) / TICK_S, kb["Rss"] * 1024, kb["Pss"] * 1024
 
 
 def scale(args) -> None:
@@ -68,7 +68,8 @@ def scale(args) -> None:
     n = args.vehicles
     t_start = time.monotonic()
     try:
-        _, agents, (watcher,), _ = start_swarm(procs, tmp, ROOT / args.config, "free-leader", 1, n)
+        _, agents, (watcher,), _ = start_swarm(procs, tmp, ROOT / args.config, "free-leader", 1, n,
+                                               extra=["--start-timeout", args.start_timeout])
         end = time.monotonic() + 600
         while time.monotonic() < end and not all("formation phase" in p.log_path.read_text() for p in agents.values()):
             assert all(p.poll() is None for p in agents.values()), "an agent ended before the formation"
@@ -77,11 +78,13 @@ def scale(args) -> None:
         before = {k: sample(p.pid) for k, p in agents.items()}
         sim_before = sample(procs.procs[0].pid)
         t0 = time.monotonic()
-        rss = {k: [] for k in agents}
+        rss, pss = {k: [] for k in agents}, {k: [] for k in agents}
         while time.monotonic() - t0 < args.window:
             time.sleep(2.0)
             for k, p in agents.items():
-                rss[k].append(sample(p.pid)[1])
+                _, r, q = sample(p.pid)
+                rss[k].append(r)
+                pss[k].append(q)
         after = {k: sample(p.pid) for k, p in agents.items()}
         sim_after = sample(procs.procs[0].pid)
         span = time.monotonic() - t0
@@ -90,6 +93,7 @@ def scale(args) -> None:
         procs.stop_all()
     cpu = np.array([(after[k][0] - before[k][0]) / span for k in agents])
     mem = np.array([np.mean(rss[k]) for k in agents]) / 2**20
+    prop = np.array([np.mean(pss[k]) for k in agents]) / 2**20
     bus = [json.loads((tmp / f"agent{k}" / "agent.json").read_text())["agent"]["bus"] for k in agents
            if (tmp / f"agent{k}" / "agent.json").exists()]
     out = np.array([b["bytes_out_per_s"] for b in bus if b["bytes_out_per_s"]])
@@ -99,6 +103,7 @@ def scale(args) -> None:
                       "agents' CPU in all, cores": round(cpu.sum(), 2),
                       "vehicle_sim CPU, cores": round((sim_after[0] - sim_before[0]) / span, 2),
                       "agent RSS MiB": {"mean": round(mem.mean(), 1), "max": round(mem.max(), 1)},
+                      "agent PSS MiB": {"mean": round(prop.mean(), 1), "max": round(prop.max(), 1)},
                       "bus payload published per vehicle, bytes/s": {"mean": round(out.mean(), 1),
                                                                      "max": round(out.max(), 1)},
                       "bytes per state": round(per_msg.mean(), 1), "agents reporting": len(bus),
@@ -114,6 +119,8 @@ def main() -> None:
     sc.add_argument("--vehicles", type=int, default=50)
     sc.add_argument("--window", type=float, default=30.0, help="wall s measured from the formation start")
     sc.add_argument("--config", default="configs/scenario1.yaml")
+    sc.add_argument("--start-timeout", type=float, default=300.0, help="the agents' --start-timeout: at real time a "
+                    "loaded machine launches 50 vehicles over minutes")
     args = p.parse_args()
     (flights if args.what == "flights" else scale)(args)
 
