@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parents[1] / "tests")]
 from bridge_harness import ROOT, Processes, judge, offline, start_swarm  # noqa: E402
+from gcs.live import swarmbus  # noqa: E402
 
 BAND = {"free-leader": 0.30, "fixed-leader": 0.20, "no-leader": 0.50}
 TICK_S = os.sysconf("SC_CLK_TCK")
@@ -68,14 +69,16 @@ def scale(args) -> None:
     n = args.vehicles
     t_start = time.monotonic()
     try:
-        _, agents, (watcher,), _ = start_swarm(procs, tmp, ROOT / args.config, "free-leader", 1, n,
-                                               extra=["--start-timeout", args.start_timeout])
+        _, agents, (watcher,), name = start_swarm(procs, tmp, ROOT / args.config, "free-leader", 1, n,
+                                                  extra=["--start-timeout", args.start_timeout])
+        listener = swarmbus.Bus(name, range(1, n + 1))            # the bus as a watcher hears it
         end = time.monotonic() + 600
         while time.monotonic() < end and not all("formation phase" in p.log_path.read_text() for p in agents.values()):
             assert all(p.poll() is None for p in agents.values()), "an agent ended before the formation"
             time.sleep(1.0)
         started = time.monotonic() - t_start
         before = {k: sample(p.pid) for k, p in agents.items()}
+        heard = listener.stats()
         sim_before = sample(procs.procs[0].pid)
         t0 = time.monotonic()
         rss, pss = {k: [] for k in agents}, {k: [] for k in agents}
@@ -86,9 +89,15 @@ def scale(args) -> None:
                 rss[k].append(r)
                 pss[k].append(q)
         after = {k: sample(p.pid) for k, p in agents.items()}
+        heard = {k: v - heard[k] for k, v in listener.stats().items() if k in ("received", "bytes_in")}
+        listener.close()
         sim_after = sample(procs.procs[0].pid)
         span = time.monotonic() - t0
         load = os.getloadavg()
+        for p in agents.values():                                  # each holds its vehicle and writes agent.json
+            p.terminate()
+        for p in agents.values():
+            p.wait(timeout=60)
     finally:
         procs.stop_all()
     cpu = np.array([(after[k][0] - before[k][0]) / span for k in agents])
@@ -104,8 +113,11 @@ def scale(args) -> None:
                       "vehicle_sim CPU, cores": round((sim_after[0] - sim_before[0]) / span, 2),
                       "agent RSS MiB": {"mean": round(mem.mean(), 1), "max": round(mem.max(), 1)},
                       "agent PSS MiB": {"mean": round(prop.mean(), 1), "max": round(prop.max(), 1)},
-                      "bus payload published per vehicle, bytes/s": {"mean": round(out.mean(), 1),
-                                                                     "max": round(out.max(), 1)},
+                      "bus payload heard per vehicle in the window, states/s":
+                          round(heard["received"] / span / n, 2),
+                      "bus payload heard per vehicle in the window, bytes/s": round(heard["bytes_in"] / span / n, 1),
+                      "bus payload published per vehicle over its life, bytes/s": {"mean": round(out.mean(), 1),
+                                                                                  "max": round(out.max(), 1)},
                       "bytes per state": round(per_msg.mean(), 1), "agents reporting": len(bus),
                       "load average": load, "run directory": str(tmp)}, indent=2))
 

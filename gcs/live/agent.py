@@ -72,6 +72,7 @@ class Agent(Mission):
         self.bus = None
         self.gate = plausibility.Limits(self.s.parameters.envelope.speed_max_m_s)
         self.implausible = Refusals("swarm state")
+        self._judged = {}                            # id → time_boot of the last state put through the gate
 
     # --- the bus ---
     def _wall_of(self, vehicle_t: float) -> float:
@@ -91,8 +92,9 @@ class Agent(Mission):
                 continue
             heard[vid] = st
             v = self.others.vehicles[vid]
-            if v.fix is not None and st.boot_s == v.fix.time_boot_s:
+            if self._judged.get(vid) == st.boot_s:
                 continue                                 # nothing new since the last tick
+            self._judged[vid] = st.boot_s
             fix = plausibility.Fix(st.boot_s, heard_wall_s * self.clock.scale, *st.position_m, st.alt_m,
                                    st.speed_m_s)
             why = plausibility.refusal(v.fix, fix, self.gate)
