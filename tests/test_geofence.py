@@ -120,11 +120,6 @@ def test_batched_shapes_match_one_run_at_a_time():
     assert geofence.signed_distance_m(p, SQUARE.polygon_m).shape == (3, 4, 6)
 
 
-def test_without_a_fence_apply_returns_the_setpoints_themselves():
-    sp = object()
-    assert geofence.apply(None, None, sp) is sp
-
-
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 

@@ -34,7 +34,7 @@ def random_scene(seed, n=7):
 CASES = [(Scheme.FIXED_LEADER, False), (Scheme.FIXED_LEADER, True), (Scheme.FREE_LEADER, False),
          (Scheme.NO_LEADER, False)]
 CASE_IDS = ["fixed", "fixed-two-neighbours", "free-leader", "no-leader"]
-PARAMS = [Params(), Params(obstacles_all_around=True, obstacle_slowdown=True)]
+PARAMS = [Params(), Params(obstacles_all_around=True, obstacle_slowdown=True), Params(safety_filter=True)]
 
 
 def run(state, target, obstacles, params, scheme, two_neighbours, topology=None):
@@ -69,7 +69,7 @@ def test_random_scenes_contain_vehicle_and_obstacle_threats():
 
 # ---- invariances ------------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on"])
+@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on", "safety-filter"])
 @pytest.mark.parametrize("scheme, two", CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("seed", range(6))
 def test_permuting_vehicle_ids_permutes_setpoints_and_neighbours(seed, scheme, two, params):
@@ -86,7 +86,7 @@ def test_permuting_vehicle_ids_permutes_setpoints_and_neighbours(seed, scheme, t
     assert_same(got, expected)
 
 
-@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on"])
+@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on", "safety-filter"])
 @pytest.mark.parametrize("scheme, two", CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("seed", range(6))
 def test_translating_the_scene_leaves_setpoints_unchanged(seed, scheme, two, params):
@@ -99,7 +99,7 @@ def test_translating_the_scene_leaves_setpoints_unchanged(seed, scheme, two, par
     assert_same(got, base)
 
 
-@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on"])
+@pytest.mark.parametrize("params", PARAMS, ids=["as-written", "options-on", "safety-filter"])
 @pytest.mark.parametrize("scheme, two", CASES, ids=CASE_IDS)
 @pytest.mark.parametrize("seed", range(6))
 def test_rotating_the_scene_rotates_headings_and_keeps_speeds(seed, scheme, two, params):
@@ -124,7 +124,7 @@ def test_runs_side_by_side_equal_runs_one_at_a_time(scheme, two):
     batch, _ = run(state, target, obstacles, Params(), scheme, two)
     for r, (s, t, _) in enumerate(scenes):
         one, _ = run(s, t, obstacles, Params(), scheme, two)
-        assert_same(guidance.Setpoints(*[f[r] for f in batch]), one)
+        assert_same(guidance.Setpoints(*[f[r] for f in batch[:4]]), one)
 
 
 # ---- scheme semantics (Sec. 5) ----------------------------------------------------------------------------------

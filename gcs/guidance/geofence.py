@@ -175,12 +175,3 @@ def keep_in(position_m, heading_rad, psi_setpoint, fence: Fence):
 
     psi = np.where(ok & is_inside, psi_sp, np.where(found & is_inside, nearest_end, psi_escape))
     return wrap_2pi(psi)
-
-
-def apply(fence: Fence | None, state, setpoints):
-    """The guidance's setpoints (``guidance.Setpoints``) with their headings kept in the fence (``keep_in``),
-    from the swarm state (``model.State``: positions m, headings rad); without a fence, the same object."""
-    if fence is None:
-        return setpoints
-    return setpoints._replace(heading_rad=keep_in(state.position_m, state.heading_rad, setpoints.heading_rad,
-                                                  fence))

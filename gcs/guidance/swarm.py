@@ -3,12 +3,13 @@
 Arrays in, arrays out: the same step serves the offline simulator and the MAVLink bridge. Leading
 axes beyond the vehicle axis are runs flown side by side (same scenario, same scheme).
 """
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from . import avoidance, awareness, control, neighbourhood, tfa
+from . import avoidance, awareness, control, geofence, neighbourhood, safety, tfa
 from .angles import norm, wrap_2pi
 from ..config import field
 from .control import Scheme
@@ -42,18 +43,28 @@ class Params:
     obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
     vehicles_closing_only: bool = False    # Eq. 11: only vehicles whose range is shrinking count
     obstacle_pairs: bool = False           # Eq. 12 on touching fixed obstacles (< 2 d_safety apart) at once
+    safety_filter: bool = False            # the last stage: gcs/guidance/safety.py keeps d_safety, obstacles, fence
+    safety_margin_m: float | None = field(None, minimum=0, exclusive=False)  # its margin (None: safety.divergence_m)
 
     @property
     def turn_rate_max_rad_s(self) -> float:
         return float(np.radians(self.turn_rate_max_deg_s))
 
-    @property
+    @functools.cached_property
     def envelope(self) -> Envelope:
         """The airframe's envelope: Table 1's speed band and turn rate, and the acceleration limits if given."""
         inf = float("inf")
         return Envelope(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
                         inf if self.lateral_accel_max_m_s2 is None else self.lateral_accel_max_m_s2,
                         inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2)
+
+
+    @functools.cached_property
+    def safety_rules(self) -> safety.Rules:
+        """The safety filter's rules: the envelope, d_safety, Δt, Eq. 14–15's gains and the margin."""
+        rules = safety.Rules(self.envelope, self.d_safety_m, 0.0, self.dt_s, self.k_psi_1_s, self.k_v_1_s)
+        return rules._replace(margin_m=safety.divergence_m(rules) if self.safety_margin_m is None
+                              else self.safety_margin_m)
 
 
 class Obstacles(NamedTuple):
@@ -70,6 +81,7 @@ class Setpoints(NamedTuple):
     speed_m_s: np.ndarray     # V^TTA (..., N)
     neighbors: np.ndarray     # N_i (..., N, 2), indices nearer first, awareness.NONE when empty
     leader: np.ndarray        # (..., N) bool
+    filtered: safety.Report | None = None  # what the safety filter changed (None: filter off)
 
 
 def velocity(state: State):
@@ -128,8 +140,9 @@ def neighbours_used(scheme: Scheme, position_m, to_target_m, near: neighbourhood
 
 
 def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: Scheme,
-         topology=None, vehicle_radius_m=None) -> Setpoints:
-    """Heading and speed references ψ^TTA, V^TTA for every vehicle (Sec. 4, 5).
+         topology=None, vehicle_radius_m=None, fence: geofence.Fence | None = None) -> Setpoints:
+    """Heading and speed references ψ^TTA, V^TTA for every vehicle (Sec. 4, 5), kept in the fence if one is
+    given (``geofence.keep_in``) and, with ``safety_filter``, made safe (``safety.apply``) as the last stage.
 
     target_m (..., 2) is P^f now; topology (..., N, 2) is the preassigned graph of the fixed scheme
     (required for it; see ``fixed_topology``); vehicle_radius_m overrides R̄_j per vehicle (..., N),
@@ -141,7 +154,9 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     radius = np.broadcast_to(params.vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m,
                              psi.shape)
     sense = params.d_safety_m if params.avoid_distance_m is None else params.avoid_distance_m
-    near = neighbourhood.find(p, float(np.max(radius, initial=0.0)) + sense)
+    rules = params.safety_rules if params.safety_filter else None
+    seen = float(np.max(radius, initial=0.0)) + sense
+    near = neighbourhood.find(p, seen if rules is None else max(seen, safety.sensing_radius_m(rules)))
     nb = neighbours_used(scheme, p, to_target, near, topology)
 
     count = np.sum(nb != awareness.NONE, axis=-1)
@@ -163,5 +178,11 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     psi_tta, v_tta = avoidance.avoid(p, psi, psi_ref, v_ref, target_bearing, threat,
                                      d_safety_m=sense, obstacle_slowdown=params.obstacle_slowdown,
                                      **speeds)
+    if fence is not None:
+        psi_tta = geofence.keep_in(p, psi, psi_tta, fence)
+    report = None
+    if rules is not None:
+        psi_tta, v_tta, report = safety.apply(state, psi_tta, v_tta, near, obstacles.center_m, obstacles.radius_m,
+                                              fence, rules)
     leader = ~has_nb if scheme is not Scheme.NO_LEADER else np.zeros_like(has_nb)
-    return Setpoints(psi_tta, v_tta, nb, leader)
+    return Setpoints(psi_tta, v_tta, nb, leader, report)

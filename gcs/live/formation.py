@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..guidance import geofence, tracking
+from ..guidance import tracking
 from .. import guidance
 from ..guidance.awareness import NONE
 from ..guidance.control import Scheme
@@ -124,7 +124,7 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
         return Tick(fresh, heading, speed, neighbors, leader, turn)
     sub = State(state.position_m[idx], state.heading_rad[idx], state.speed_m_s[idx])
     topo = None if topology is None else topology.over(idx)
-    sp = geofence.apply(s.fence, sub, guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo))
+    sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo, fence=s.fence)
     u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
                                  k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi

@@ -111,9 +111,29 @@ def subswarms(position_m, link_m: float) -> int:
     return int(connected_components(d < link_m, directed=False)[0])
 
 
+def filter_summary(report) -> dict | None:
+    """How often and how much the safety filter changed the paper's command, from its per-step ``Report``
+    (T, N) arrays: vehicle-steps changed (count and fraction), the heading change (deg) and |speed change|
+    (m/s) over those, mean and max, and the vehicle-steps boxed in (even the backup short of a constraint)."""
+    if report is None:
+        return None
+    changed = np.asarray(report.changed, dtype=bool)
+    heading = np.degrees(np.asarray(report.heading_change_rad)[changed])
+    speed = np.abs(np.asarray(report.speed_change_m_s)[changed])
+
+    def stat(values, how):
+        return round(float(how(values)), 6) if values.size else 0.0
+
+    return {"changed_vehicle_steps": int(changed.sum()), "changed_fraction": stat(changed, np.mean),
+            "heading_change_deg_mean": stat(heading, np.mean), "heading_change_deg_max": stat(heading, np.max),
+            "speed_change_m_s_mean": stat(speed, np.mean), "speed_change_m_s_max": stat(speed, np.max),
+            "boxed_in_vehicle_steps": int(np.sum(report.boxed_in))}
+
+
 def summary(flight, s, scheme, seed: int) -> dict:
     """metrics.json of a flight: the paper's indices over the whole flight and the claim measures; with a
-    keep-in fence, also its clearance (m, the smallest signed distance inside the polygon, negative outside)."""
+    keep-in fence, also its clearance (m, the smallest signed distance inside the polygon, negative outside);
+    with the safety filter, what it changed (``filter_summary``; null when off)."""
     p = s.parameters
     fence = s.fence
     pos = flight.position_m
@@ -147,4 +167,5 @@ def summary(flight, s, scheme, seed: int) -> dict:
         "duration_s": num(flight.t_s[-1]),
         "mean_abs_turn_rate_deg_s": num(np.degrees(np.abs(flight.turn_rate_rad_s).mean())),
         "subswarms_final": subswarms(pos[-1], 2.0 * p.d_desired_m),
+        "safety_filter": filter_summary(getattr(flight, "filtered", None)),
     }

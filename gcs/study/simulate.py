@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..guidance import geofence, model, tracking
+from ..guidance import model, safety, tracking
 from .. import guidance, scenario
 from ..guidance.control import Scheme
 from ..scenario import Scenario
@@ -26,6 +26,7 @@ class Flight:
     target_m: np.ndarray      # (T, 2)
     arrived: bool
     t_arrival_s: float | None
+    filtered: safety.Report | None = None   # (T, N) each: what the safety filter changed (None: filter off)
 
 
 def fly(s: Scenario, scheme: Scheme, n: int, seed: int) -> Flight:
@@ -84,6 +85,8 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
     rec = {k: np.empty((steps, b) + shape, dtype)
            for k, shape, dtype in (("position", (n, 2), float), ("heading", (n,), float), ("speed", (n,), float),
                                    ("neighbors", (n, 2), np.int16), ("leader", (n,), bool), ("turn", (n,), float))}
+    if p.safety_filter:
+        rec.update({k: np.empty((steps, b, n), dtype) for k, dtype in zip(safety.Report._fields, (bool, float, float, bool))})
     end = np.full(b, steps - 1)
     arrived = np.zeros(b, dtype=bool)
     t = np.arange(steps) * dt
@@ -94,12 +97,14 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
         rows = slice(None) if len(flying) == b else flying
         tgt = target[k, rows]
         now = np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= radius
-        sp = geofence.apply(fence, state, guidance.step(state, tgt, obstacles, p, scheme, topology))
+        sp = guidance.step(state, tgt, obstacles, p, scheme, topology, fence=fence)
         u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, sp.heading_rad, sp.speed_m_s,
                                        k_psi=p.k_psi_1_s, k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
         for key, value in (("position", state.position_m), ("heading", state.heading_rad),
                            ("speed", state.speed_m_s), ("neighbors", sp.neighbors), ("leader", sp.leader),
                            ("turn", u_psi)):
+            rec[key][k, rows] = value
+        for key, value in zip(safety.Report._fields, sp.filtered or ()):
             rec[key][k, rows] = value
         if now.any():
             end[flying[now]] = k
@@ -115,5 +120,6 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
         state = model.step(state, u_psi, u_v, dt, p.envelope)
     return [Flight(t[:e + 1], rec["position"][:e + 1, r], rec["heading"][:e + 1, r], rec["speed"][:e + 1, r],
                    rec["neighbors"][:e + 1, r].astype(int), rec["leader"][:e + 1, r], rec["turn"][:e + 1, r],
-                   target[:e + 1, r], bool(arrived[r]), float(t[e]) if arrived[r] else None)
+                   target[:e + 1, r], bool(arrived[r]), float(t[e]) if arrived[r] else None,
+                   safety.Report(*(rec[k][:e + 1, r] for k in safety.Report._fields)) if p.safety_filter else None)
             for r, e in enumerate(end)]

@@ -23,7 +23,8 @@ SEEDS = 10
 SUMMARY_FIELDS = ("scenario", "scheme", "vehicles", "seed", "arrived", "t_arrival_s", "duration_s",
                   "d_min", "d_max", "d_mean", "d_mean_near_obstacles", "d_mean_clear_of_obstacles",
                   "packing_density_min", "packing_density_mean",
-                  "packing_density_max", "min_obstacle_clearance_m", "mean_abs_turn_rate_deg_s", "subswarms_final")
+                  "packing_density_max", "min_obstacle_clearance_m", "mean_abs_turn_rate_deg_s", "subswarms_final",
+                  "filter_changed_fraction", "filter_boxed_in_vehicle_steps")
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,7 @@ def summarize(out: Path) -> Path:
         m = json.loads(metrics_file.read_text())
         density = m.pop("packing_density")
         m.update({f"packing_density_{k}": v for k, v in density.items()})
+        m.update({f"filter_{k}": v for k, v in (m.pop("safety_filter", None) or {}).items()})
         rows.append({k: m.get(k) for k in SUMMARY_FIELDS})
     rows.sort(key=lambda r: (r["scenario"], r["scheme"], r["vehicles"], r["seed"]))
     path = out / "summary.csv"

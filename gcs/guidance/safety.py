@@ -1,0 +1,385 @@
+"""Safety filter: the last stage of a guidance step, keeping vehicles apart, out of obstacles and in the fence.
+
+Not in the paper (a named departure, ``safety_filter``). The paper's avoidance (Eq. 10–13) acts on one threat
+at a time; this filter takes its (ψ^TTA, V^TTA) per vehicle and passes it unchanged when it is safe, else the
+admissible setpoint nearest to it. The rule is a *backup* safety filter (the discrete-time form of backup
+control barrier functions; Gurriet et al. 2018, Chen et al. 2021), checked by rolling the closed loop forward
+as DAIDALUS checks its (heading, speed) bands over a lookahead, and shared between the vehicles of a pair as the
+Robotarium's barrier certificates and ORCA share an avoidance:
+
+*Backup.* Every vehicle has one manoeuvre it can always fly: speed setpoint V_min, heading setpoint ψ + π/2
+re-issued every step (a left turn at the envelope's rate min(ψ̇_max, a_lat/V), tightening as it slows: a loiter)
+for an aircraft that cannot hover, heading held (braking straight to a stop) for one that can (V_min = 0).
+Its path B(x) from state x is rolled out over H steps of Eq. 14–15 and Eq. 1 (the same tracking law and model as
+the vehicle, ``tracking.commands`` and ``model.step`` in closed form) and closed by a disc that holds all of its
+future: the loiter's circle of curvature V/ψ̇(V) at step H (its centre moves by no more than the radius shrinks),
+or the braking's remaining stopping distance.
+
+*Admissible.* A setpoint c is admissible for vehicle i when its plan Π_i(c) — c for one step Δt, then the backup
+— keeps, at every sample (segments between samples) and in the closing disc:
+  · from each neighbour j's backup B(x_j), time-aligned, at least d_safety + margin (reciprocal: j checks its
+    own plan against i's backup; each takes its share, and neither needs the other's command);
+  · at least margin from every obstacle's surface, and margin inside the fence.
+A constraint the backup itself already misses (g_backup < 0: a state the filter did not make, e.g. the start or
+a neighbour that broke the rule) is relaxed to "no worse than the backup", so an answer always exists: the backup.
+
+*Invariance.* If every vehicle flies an admissible setpoint, each one's backup at the next step is the tail of
+the plan it checked, so it stays clear of obstacles and fence exactly (same model) and clear of every
+neighbour's old backup; a neighbour's new backup differs from its old one by at most δ (the divergence of one
+step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
+Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
+envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind,
+a lagging autopilot or a stale state eat the margin); obstacles do not move or grow. A vehicle cannot be boxed
+in: its backup is always admissible, and the plans are held to leave room for it (a fixed wing starts its loiter
+while its loiter circle still fits). docs/results.md measures what is left.
+
+Cost: only vehicles with something within reach of their plan are checked, and only those whose command fails
+search the candidates (``CANDIDATE_OFFSETS`` × speeds); no Python loop over vehicles or pairs.
+Shapes: (..., N) per vehicle with leading run axes; neighbours as ``neighbourhood.Neighbours``.
+"""
+import functools
+from typing import NamedTuple
+
+import numpy as np
+
+from . import geofence, model, tracking
+from .angles import norm, wrap_2pi, wrap_pi
+from .envelope import Envelope
+from .neighbourhood import NONE, Neighbours
+
+HORIZON_S = 2.0                 # backup rolled out this long before its closing disc
+# heading setpoints tried, relative to the vehicle's heading, in units of the heading error that saturates the
+# turn rate (ψ̇_max / k_ψ); ±π/2 (any larger error turns the same way at the full rate) are added
+CANDIDATE_OFFSETS = (-1.0, -2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
+
+
+class Rules(NamedTuple):
+    """What the filter needs of the scenario: the envelope, d_safety, the margin (m), the tracking gains and Δt."""
+
+    envelope: Envelope
+    d_safety_m: float
+    margin_m: float
+    dt_s: float
+    k_psi_1_s: float
+    k_v_1_s: float
+
+    @property
+    def steps(self) -> int:
+        return max(1, int(np.ceil(HORIZON_S / self.dt_s - 1e-9)))
+
+
+class Report(NamedTuple):
+    """What the filter did to each vehicle's command (..., N)."""
+
+    changed: np.ndarray            # bool: the paper's command was not admissible
+    heading_change_rad: np.ndarray  # |ψ_out − ψ_paper|, [0, π]
+    speed_change_m_s: np.ndarray    # V_out − V_paper
+    boxed_in: np.ndarray           # bool: even the backup misses a constraint by more than the margin
+
+
+class Path(NamedTuple):
+    """A rolled-out plan: samples (..., S) as x + iy in m, one per step from now, and the disc (centre (...)
+    x + iy, radius (...) m) holding everything after the last sample."""
+
+    points: np.ndarray
+    centre: np.ndarray
+    radius_m: np.ndarray
+
+    def take(self, index) -> "Path":
+        return Path(self.points[index], self.centre[index], self.radius_m[index])
+
+
+def _z(position_m):
+    """Positions (..., 2) m as x + iy (...)."""
+    return position_m[..., 0] + 1j * position_m[..., 1]
+
+
+def _turning_backup(rules: Rules) -> bool:
+    """A loiter (V_min > 0) or a straight stop (an aircraft that can hover)."""
+    return rules.envelope.speed_min_m_s > 0.0
+
+
+def backup_setpoint(heading_rad, rules: Rules):
+    """The backup's setpoints (ψ, V) from the current heading: (ψ + π/2, V_min) for a loiter, (ψ, 0) to stop."""
+    turn = 0.5 * np.pi if _turning_backup(rules) else 0.0
+    return wrap_2pi(heading_rad + turn), np.full(np.shape(heading_rad), rules.envelope.speed_min_m_s)
+
+
+def _commanded_turn_rad_s(rules: Rules) -> float:
+    """ω_c: the backup's commanded turn rate, Eq. 14 on a heading error of π/2 (0 when stopping)."""
+    return min(rules.envelope.turn_rate_max_rad_s, rules.k_psi_1_s * 0.5 * np.pi) if _turning_backup(rules) else 0.0
+
+
+@functools.lru_cache(maxsize=64)
+def _unlimited_profile(rules: Rules, steps: int):
+    """Without acceleration limits the backup's shape depends on the start speed V_0 only through the speed error
+    e_0 = V_0 − V_min, linearly: points = P_0 + e^{iψ_0}·(V_min·A + e_0·B), A and B (S + 1,) complex; and the turn
+    rate is ω_c throughout. → A, B, the factor q^S left of e_0 at the end, ω_c."""
+    dt, omega = rules.dt_s, _commanded_turn_rad_s(rules)
+    q = max(0.0, 1.0 - rules.k_v_1_s * dt) ** np.arange(steps + 1)
+    turn = dt * np.sinc(0.5 * omega * dt / np.pi) * np.exp(1j * omega * dt * (np.arange(steps) + 0.5))
+    a = np.concatenate(([0.0], np.cumsum(turn)))
+    b = np.concatenate(([0.0], np.cumsum(0.5 * (q[1:] + q[:-1]) * turn)))
+    return a, b, q[-1], omega
+
+
+def backup(state: model.State, rules: Rules, steps: int) -> Path:
+    """The backup's path from ``state`` over ``steps`` steps of Δt, in closed form (no loop over time), as
+    ``model.step`` flies Eq. 14–15's commands for ``backup_setpoint``: the speed error e to V_min shrinks by
+    min(k_V·e, a_lon)·Δt per step, the heading turns at min(ω_c, a_lat/V̄) (``_commanded_turn_rad_s``), the
+    position follows each step's exact arc. The closing disc: the loiter's circle of curvature at the end (left),
+    or half the remaining stopping distance ahead. → points (..., steps + 1) from now."""
+    env, dt, k_v = rules.envelope, rules.dt_s, rules.k_v_1_s
+    v0 = np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
+    e0 = v0 - env.speed_min_m_s
+    p0, a = _z(state.position_m), env.longitudinal_accel_max_m_s2
+    if np.isinf(a) and np.isinf(env.lateral_accel_max_m_s2):
+        shape_a, shape_b, q_end, omega = _unlimited_profile(rules, steps)
+        psi = state.heading_rad + omega * dt * steps
+        points = p0[..., None] + np.exp(1j * state.heading_rad)[..., None] * (
+            env.speed_min_m_s * shape_a + e0[..., None] * shape_b)
+        e_end = e0 * q_end
+        rate_end = omega
+    else:
+        n = np.arange(steps + 1)
+        q = max(0.0, 1.0 - k_v * dt)
+        e0 = e0[..., None]
+        if np.isinf(a):
+            e = e0 * q ** n
+        else:                                    # |u_V| = a_lon until k_V·e ≤ a_lon, then geometric
+            n0 = np.maximum(np.ceil((e0 - a / k_v) / (a * dt)), 0.0)
+            e = np.where(n <= n0, np.maximum(e0 - a * dt * n, 0.0),
+                         np.maximum(e0 - a * dt * n0, 0.0) * q ** np.maximum(n - n0, 0.0))
+        mean = env.speed_min_m_s + 0.5 * (e[..., 1:] + e[..., :-1])
+        omega = np.minimum(_commanded_turn_rad_s(rules), env.turn_rate_at(mean))             # (..., S)
+        turned = dt * np.cumsum(omega, axis=-1)
+        course = state.heading_rad[..., None] + turned - 0.5 * omega * dt
+        moves = mean * dt * np.sinc(0.5 * omega * dt / np.pi) * np.exp(1j * course)
+        points = np.concatenate((p0[..., None], p0[..., None] + np.cumsum(moves, axis=-1)), axis=-1)
+        psi, e_end = state.heading_rad + turned[..., -1], e[..., -1]
+        rate_end = np.minimum(_commanded_turn_rad_s(rules), env.turn_rate_at(env.speed_min_m_s + e_end))
+    ahead = np.exp(1j * psi)
+    if _turning_backup(rules):                   # the circle of curvature at the end, to the left
+        radius = (env.speed_min_m_s + e_end) / rate_end
+        return Path(points, points[..., -1] + 1j * radius * ahead, radius)
+    rest = e_end * (2.0 - min(k_v * dt, 1.0)) / (2.0 * k_v) + (0.0 if np.isinf(a) else e_end ** 2 / (2 * a))
+    return Path(points, points[..., -1] + 0.5 * rest * ahead, 0.5 * rest)
+
+
+def plan(state: model.State, psi_sp, v_sp, rules: Rules) -> Path:
+    """Π(c): the setpoints (ψ, V) (..., N) for one step of Eq. 14–15 and Eq. 1, then the backup; the same
+    number of samples as ``backup(state, rules, rules.steps + 1)``, time-aligned with it."""
+    env = rules.envelope
+    u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
+                                   k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+    after = backup(model.step(state, u_psi, u_v, rules.dt_s, env), rules, rules.steps)
+    return after._replace(points=np.concatenate((_z(state.position_m)[..., None], after.points), axis=-1))
+
+
+def reach_m(path: Path, start_m):
+    """How far from start_m (..., 2) the path and its closing disc go (...)."""
+    start = _z(start_m)
+    return np.maximum(np.abs(path.points - start[..., None]).max(axis=-1), np.abs(path.centre - start) + path.radius_m)
+
+
+@functools.lru_cache(maxsize=32)
+def divergence_m(rules: Rules) -> float:
+    """δ: how far a backup path moves when one step of any setpoint comes first (a full turn either way or none;
+    V_min, the current speed or V_max), at the worst of a few speeds across the band (m): the margin that keeps
+    the pairs' invariance (module docstring). The closing discs count by centre shift plus radius change."""
+    env = rules.envelope
+    turn, speed = np.meshgrid([-0.999 * np.pi, 0.0, 0.999 * np.pi], [env.speed_min_m_s, np.nan, env.speed_max_m_s])
+    v0 = np.linspace(env.speed_min_m_s, env.speed_max_m_s, 5)[:, None]
+    shape = (v0.size, turn.size)
+    state = model.State(np.zeros(shape + (2,)), np.zeros(shape), np.broadcast_to(v0, shape).copy())
+    v_sp = np.where(np.isnan(speed.ravel()), state.speed_m_s, speed.ravel())
+    now, then = backup(state, rules, rules.steps + 1), plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules)
+    spread = np.abs(then.points - now.points).max(axis=-1)
+    disc = np.abs(then.centre - now.centre) + np.abs(then.radius_m - now.radius_m)
+    return float(np.max(np.maximum(spread, disc)))
+
+
+@functools.lru_cache(maxsize=32)
+def sensing_radius_m(rules: Rules) -> float:
+    """How far a vehicle must see its neighbours for the filter (m): a plan (one step at V_max, then a backup
+    from V_max, the longest) and a neighbour's backup from V_max, d_safety + margin apart."""
+    env = rules.envelope
+    state = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, env.speed_max_m_s))
+    longest = float(reach_m(backup(state, rules, rules.steps + 1), state.position_m)[0])
+    return env.speed_max_m_s * rules.dt_s + 2.0 * longest + rules.d_safety_m + rules.margin_m
+
+
+def _segments_min(rel):
+    """Smallest distance from the origin to the polyline rel (..., S) x + iy (segments between samples) → (...)."""
+    a, d = rel[..., :-1], np.diff(rel, axis=-1)
+    dd = d.real * d.real + d.imag * d.imag
+    t = np.clip(-(a.real * d.real + a.imag * d.imag) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+    return np.abs(a + t * d).min(axis=-1)
+
+
+def _pair_gaps(own: Path, other: Path, need_m: float):
+    """g of a pair: the smallest of the time-aligned distance over the samples and the closing discs' gap,
+    minus need_m. Paths broadcast; → (...)."""
+    along = _segments_min(own.points - other.points)
+    ends = np.abs(own.centre - other.centre) - own.radius_m - other.radius_m
+    return np.minimum(along, ends) - need_m
+
+
+def _obstacle_gaps(own: Path, centre, radius_m, margin_m: float):
+    """g of a vehicle and an obstacle (centre x + iy): the path's and closing disc's clearance of its surface
+    minus the margin."""
+    along = _segments_min(own.points - centre[..., None])
+    ends = np.abs(own.centre - centre) - own.radius_m
+    return np.minimum(along, ends) - radius_m - margin_m
+
+
+def _fence_gaps(own: Path, fence: geofence.Fence, margin_m: float):
+    """g of a vehicle and the fence: the samples' and closing disc's depth inside the polygon minus the margin."""
+    xy = np.stack((own.points.real, own.points.imag), axis=-1)
+    along = geofence.signed_distance_m(xy, fence.polygon_m).min(axis=-1)
+    ends = geofence.signed_distance_m(np.stack((own.centre.real, own.centre.imag), axis=-1), fence.polygon_m)
+    return np.minimum(along, ends - own.radius_m) - margin_m
+
+
+@functools.lru_cache(maxsize=32)
+def _backup_reach_table(rules: Rules):
+    """Speeds (G,) across the band and an upper bound (G,) of the backup's reach from each (m, made monotone)."""
+    env = rules.envelope
+    speeds = np.linspace(env.speed_min_m_s, env.speed_max_m_s, 65)
+    state = model.State(np.zeros((speeds.size, 2)), np.zeros(speeds.size), speeds)
+    return speeds, np.maximum.accumulate(reach_m(backup(state, rules, rules.steps + 1), state.position_m)) + 1e-6
+
+
+def reach_bounds_m(speed_m_s, rules: Rules):
+    """Upper bounds (m) of how far from now a vehicle at speed V (...) gets on any plan (one step of any
+    setpoint, then the backup) and on its backup, from ``_backup_reach_table`` at the next speed up."""
+    env = rules.envelope
+    speeds, reach = _backup_reach_table(rules)
+    v = np.clip(speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
+    dv = min(env.longitudinal_accel_max_m_s2, rules.k_v_1_s * (env.speed_max_m_s - env.speed_min_m_s)) * rules.dt_s
+    at = lambda x: reach[np.minimum(np.searchsorted(speeds, x), speeds.size - 1)]   # noqa: E731
+    return np.minimum(v + dv, env.speed_max_m_s) * rules.dt_s + at(np.minimum(v + dv, env.speed_max_m_s)), at(v)
+
+
+class _Screen(NamedTuple):
+    """The constraints that can bind over the horizon, flattened rows r = run·N + i: pairs (own row, other
+    row), obstacles (own row, centre (P, 2), radius (P,)) and the rows near the fence."""
+
+    pair_own: np.ndarray
+    pair_other: np.ndarray
+    obstacle_own: np.ndarray
+    obstacle_center_m: np.ndarray
+    obstacle_radius_m: np.ndarray
+    fence_own: np.ndarray
+
+
+def _screen(state: model.State, near: Neighbours, obstacle_center_m, obstacle_radius_m, fence, rules: Rules):
+    """Every constraint within reach (``reach_bounds_m``): the rest hold whatever any vehicle does. The state
+    is flattened to rows (R,); near's rows (R, K); obstacles (M, ·) shared or (B, M, ·) per run."""
+    n = near.index.shape[-2]
+    run = np.arange(state.speed_m_s.size) // n
+    own_reach, backup_reach = reach_bounds_m(state.speed_m_s, rules)
+    index = np.reshape(near.index, (run.size, -1))
+    other = np.where(index == NONE, 0, run[:, None] * n + index)
+    close = ((index != NONE) & np.isfinite(np.reshape(near.distance_m, index.shape))
+             & (np.reshape(near.distance_m, index.shape)
+                < own_reach[:, None] + backup_reach[other] + rules.d_safety_m + rules.margin_m))
+    pair_own, slot = np.nonzero(close)
+    centre, radius = obstacle_center_m, obstacle_radius_m
+    if centre.ndim > 2:
+        centre, radius = centre.reshape(-1, *centre.shape[-2:])[run], radius.reshape(-1, radius.shape[-1])[run]
+    else:
+        centre, radius = centre[None], radius[None]
+    clear = norm(state.position_m[:, None, :] - centre) - radius                         # (R, M)
+    obstacle_own, m = np.nonzero(clear < own_reach[:, None] + rules.margin_m)
+    pick = (obstacle_own, m) if len(centre) > 1 else (np.zeros_like(m), m)
+    fence_own = np.zeros(0, dtype=int)
+    if fence is not None:
+        depth = geofence.signed_distance_m(state.position_m, fence.polygon_m)
+        fence_own = np.nonzero(depth < own_reach + rules.margin_m)[0]
+    return _Screen(pair_own, other[pair_own, slot], obstacle_own, centre[pick], radius[pick], fence_own)
+
+
+def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, rules: Rules):
+    """The gaps g (``_pair_gaps`` and its twins for obstacles and fence) of the rows (U,) flying the plans
+    ``paths`` (U, C, ...), for their screened constraints: → list of (owner (P,) index into rows, g (P, C)).
+    theirs: the backups of the rows theirs_at maps to (R,) → index into theirs."""
+    at = np.full(theirs_at.size, -1)
+    at[rows] = np.arange(rows.size)
+    out = []
+
+    u = at[screen.pair_own]
+    keep = u >= 0
+    if keep.any():
+        other = theirs.take((theirs_at[screen.pair_other[keep]], None))
+        out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m)))
+    u = at[screen.obstacle_own]
+    keep = u >= 0
+    if keep.any():
+        out.append((u[keep], _obstacle_gaps(paths.take(u[keep]), _z(screen.obstacle_center_m[keep])[:, None],
+                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m)))
+    u = at[screen.fence_own]
+    keep = u >= 0
+    if keep.any():
+        out.append((u[keep], _fence_gaps(paths.take(u[keep]), fence, rules.margin_m)))
+    return out
+
+
+def _candidates(state: model.State, psi_paper, v_paper, rules: Rules):
+    """Setpoints tried (U, C): index 0 the backup, then the paper's heading and the heading offsets (``CANDIDATE_
+    OFFSETS``, ±π/2) each with the paper's speed, the current speed, V_min and V_max."""
+    env = rules.envelope
+    saturating = env.turn_rate_max_rad_s / rules.k_psi_1_s
+    offsets = np.concatenate((np.asarray(CANDIDATE_OFFSETS) * min(saturating, 0.5 * np.pi), [0.5 * np.pi, -0.5 * np.pi]))
+    headings = np.concatenate((psi_paper[:, None], state.heading_rad[:, None] + offsets), axis=-1)    # (U, H)
+    speeds = np.stack((v_paper, np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s),
+                       np.full_like(v_paper, env.speed_min_m_s), np.full_like(v_paper, env.speed_max_m_s)), axis=-1)
+    psi = np.repeat(headings, speeds.shape[-1], axis=-1)
+    v = np.tile(speeds, headings.shape[-1])
+    b_psi, b_v = backup_setpoint(state.heading_rad, rules)
+    return np.concatenate((b_psi[:, None], wrap_2pi(psi)), axis=-1), np.concatenate((b_v[:, None], v), axis=-1)
+
+
+def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_center_m, obstacle_radius_m,
+          fence: geofence.Fence | None, rules: Rules):
+    """The admissible setpoints nearest to the paper's (ψ, V) (..., N) and what changed (``Report``).
+
+    near: each vehicle's neighbours within ``sensing_radius_m`` (positions as offsets; their heading and speed
+    from state); obstacles (M, 2), (M,) or per run (..., M, 2), (..., M); fence or None. Nearest: least
+    |ψ − ψ_paper|/π + |V − V_paper|/(V_max − V_min) among the admissible candidates (``_candidates``).
+    """
+    shape = np.shape(psi_paper)
+    s = model.State(np.reshape(state.position_m, (-1, 2)), np.ravel(state.heading_rad), np.ravel(state.speed_m_s))
+    psi_in, v_in = np.ravel(psi_paper).astype(float), np.ravel(v_paper).astype(float)
+    psi_out, v_out = psi_in.copy(), v_in.copy()
+    changed, boxed = np.zeros(psi_in.size, dtype=bool), np.zeros(psi_in.size, dtype=bool)
+    screen = _screen(s, near, obstacle_center_m, obstacle_radius_m, fence, rules)
+    check = np.unique(np.concatenate((screen.pair_own, screen.obstacle_own, screen.fence_own)))
+    if check.size:
+        need = np.unique(screen.pair_other)
+        theirs_at = np.full(psi_in.size, -1)
+        theirs_at[need] = np.arange(need.size)
+        theirs = backup(model.State(*(a[need] for a in s)), rules, rules.steps + 1)
+        first = plan(model.State(*(a[check] for a in s)), psi_in[check], v_in[check], rules).take((slice(None), None))
+        fails = np.zeros(check.size, dtype=bool)
+        for owner, gap in _gaps(check, first, screen, theirs, theirs_at, fence, rules):
+            fails[owner[gap[:, 0] < 0.0]] = True
+        rows = check[fails]
+        changed[rows] = True
+        if rows.size:
+            sub = model.State(*(a[rows] for a in s))
+            psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules)                   # (U, C)
+            wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
+            bad = np.zeros(psi_c.shape, dtype=bool)
+            for owner, gap in _gaps(rows, plan(wide, psi_c, v_c, rules), screen, theirs, theirs_at, fence, rules):
+                np.logical_or.at(bad, owner, gap < np.minimum(gap[:, :1], 0.0))   # relaxed to the backup's gap
+                boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True
+            env = rules.envelope
+            cost = (np.abs(wrap_pi(psi_c - psi_in[rows, None])) / np.pi
+                    + np.abs(v_c - v_in[rows, None]) / max(env.speed_max_m_s - env.speed_min_m_s, 1e-9))
+            pick = np.argmin(np.where(bad, np.inf, cost), axis=-1)
+            psi_out[rows] = psi_c[np.arange(rows.size), pick]
+            v_out[rows] = v_c[np.arange(rows.size), pick]
+    report = Report(changed.reshape(shape), np.abs(wrap_pi(psi_out - psi_in)).reshape(shape),
+                    (v_out - v_in).reshape(shape), boxed.reshape(shape))
+    return wrap_2pi(psi_out).reshape(shape), v_out.reshape(shape), report

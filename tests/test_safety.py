@@ -1,0 +1,237 @@
+"""The safety filter (gcs/guidance/safety.py) in closed loop with Eq. 14–15 and Eq. 1: its rules on small scenes.
+
+Every scene flies the filter on every vehicle (as guidance.step does), with the paper's command replaced by a
+blunt one (straight at each other, into the obstacle, out of the fence), and judges the whole flight.
+"""
+import numpy as np
+import pytest
+
+from gcs.guidance import Params, geofence, model, neighbourhood, safety, tracking
+from gcs.guidance.envelope import Envelope
+from gcs.guidance.model import State
+
+TABLE1 = Params(d_safety_m=10.0).safety_rules                       # V 2–12 m/s, 60 °/s, no acceleration limit
+COPTER = Params(d_safety_m=10.0, speed_min_m_s=0.0, lateral_accel_max_m_s2=2.5,
+                longitudinal_accel_max_m_s2=2.5).safety_rules
+PLANE = Params(d_safety_m=10.0, speed_min_m_s=8.0, speed_ref_m_s=12.0, speed_max_m_s=18.0, turn_rate_max_deg_s=25.0,
+               lateral_accel_max_m_s2=4.0, longitudinal_accel_max_m_s2=2.0).safety_rules
+ENVELOPES = {"table1": TABLE1, "copter": COPTER, "plane": PLANE}
+NONE_M = (np.zeros((0, 2)), np.zeros(0))
+
+
+def fly(state, command, rules, obstacles=NONE_M, fence=None, seconds=40.0):
+    """Fly the filter on ``command(state) → (ψ, V)`` for every vehicle; → positions (T, N, 2), speeds (T, N),
+    headings (T, N), reports."""
+    p, v, h, reports = [state.position_m], [state.speed_m_s], [state.heading_rad], []
+    for _ in range(int(seconds / rules.dt_s)):
+        psi_c, v_c = command(state)
+        near = neighbourhood.find(state.position_m, safety.sensing_radius_m(rules))
+        psi, speed, report = safety.apply(state, psi_c, v_c, near, *obstacles, fence, rules)
+        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
+                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=rules.envelope.turn_rate_max_rad_s)
+        state = model.step(state, u_psi, u_v, rules.dt_s, rules.envelope)
+        p.append(state.position_m), v.append(state.speed_m_s), h.append(state.heading_rad), reports.append(report)
+    return np.array(p), np.array(v), np.array(h), reports
+
+
+def closest_pair_m(p):
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+    d[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
+    return d.min()
+
+
+def toward(points):
+    """A command: every vehicle straight at its own goal point (N, 2), at V_max."""
+    def command(state):
+        d = points - state.position_m
+        return np.arctan2(d[:, 1], d[:, 0]) % (2 * np.pi), np.full(len(points), 1e3)
+    return command
+
+
+def ring(n, radius_m, speed_m_s):
+    a = np.arange(n) * 2 * np.pi / n
+    p = radius_m * np.column_stack((np.cos(a), np.sin(a)))
+    return State(p, (a + np.pi) % (2 * np.pi), np.full(n, speed_m_s)), -p
+
+
+def clip_speed(rules, command):
+    def clipped(state):
+        psi, v = command(state)
+        return psi, np.clip(v, rules.envelope.speed_min_m_s, rules.envelope.speed_max_m_s)
+    return clipped
+
+
+@pytest.mark.parametrize("name", ENVELOPES)
+def test_head_on_pair_keeps_d_safety(name):
+    rules = ENVELOPES[name]
+    v = rules.envelope.speed_max_m_s
+    state = State(np.array([[-80.0, 0.0], [80.0, 0.0]]), np.array([0.0, np.pi]), np.full(2, v))
+    p, _, _, reports = fly(state, clip_speed(rules, toward(np.array([[80.0, 0.0], [-80.0, 0.0]]))), rules, seconds=30)
+    assert closest_pair_m(p) >= rules.d_safety_m
+    assert any(r.changed.any() for r in reports)                    # it had to act: straight on collides
+    assert not any(r.boxed_in.any() for r in reports)
+
+
+@pytest.mark.parametrize("name", ENVELOPES)
+def test_ring_swap_crossing_at_the_centre_keeps_d_safety(name):
+    """Eight vehicles on a circle, each sent straight through the centre to the opposite point; the circle wide
+    enough (the sensing radius) that the start leaves room for every backup."""
+    rules = ENVELOPES[name]
+    radius = max(100.0, safety.sensing_radius_m(rules))
+    state, goals = ring(8, radius, rules.envelope.speed_max_m_s)
+    p, v, _, reports = fly(state, clip_speed(rules, toward(goals)), rules, seconds=2.5 * radius / 12.0)
+    assert closest_pair_m(p) >= rules.d_safety_m
+    assert (v >= rules.envelope.speed_min_m_s - 1e-9).all()
+    assert not any(r.boxed_in.any() for r in reports)
+
+
+def test_crossing_at_right_angles_keeps_d_safety():
+    state = State(np.array([[-100.0, 0.0], [0.0, -100.0]]), np.array([0.0, np.pi / 2]), np.full(2, 12.0))
+    p, _, _, _ = fly(state, toward(np.array([[300.0, 0.0], [0.0, 300.0]])), TABLE1, seconds=25)
+    assert closest_pair_m(p) >= TABLE1.d_safety_m
+
+
+def test_overtaking_a_slow_vehicle_keeps_d_safety():
+    """A vehicle at V_max behind one at 3 m/s on the same line, both told to fly straight on."""
+    state = State(np.array([[-60.0, 0.0], [0.0, 0.0]]), np.zeros(2), np.array([12.0, 3.0]))
+
+    def command(s):
+        return np.zeros(2), np.array([12.0, 3.0])
+    p, _, _, reports = fly(state, command, TABLE1, seconds=30)
+    assert closest_pair_m(p) >= TABLE1.d_safety_m
+    assert any(r.changed[0] for r in reports) and not any(r.changed[1] for r in reports)
+
+
+def test_far_apart_the_command_passes_unchanged():
+    rng = np.random.default_rng(1)
+    state = State(rng.uniform(-1, 1, (30, 2)) * 5 + np.arange(30)[:, None] * 200.0, rng.uniform(0, 6, 30),
+                  rng.uniform(2, 12, 30))
+    psi_c, v_c = rng.uniform(0, 2 * np.pi, 30), rng.uniform(2, 12, 30)
+    near = neighbourhood.find(state.position_m, safety.sensing_radius_m(TABLE1))
+    psi, v, report = safety.apply(state, psi_c, v_c, near, *NONE_M, None, TABLE1)
+    np.testing.assert_array_equal(psi, psi_c), np.testing.assert_array_equal(v, v_c)
+    assert not report.changed.any() and not report.heading_change_rad.any()
+
+
+def test_boxed_in_copter_stops_short_of_the_obstacle():
+    """A multirotor (V_min = 0, 2.5 m/s²) sent at V_max into an obstacle with hovering neighbours on both sides:
+    it brakes to a hold instead of entering."""
+    state = State(np.array([[0.0, 0.0], [0.0, 15.0], [0.0, -15.0]]), np.zeros(3), np.array([12.0, 0.0, 0.0]))
+    obstacles = (np.array([[90.0, 0.0]]), np.array([40.0]))
+
+    def command(s):
+        return np.zeros(3), np.array([12.0, 0.0, 0.0])
+    p, v, _, reports = fly(state, command, COPTER, obstacles, seconds=30)
+    clearance = np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1) - 40.0
+    assert clearance.min() > 0.0 and closest_pair_m(p) >= COPTER.d_safety_m
+    assert v[-1, 0] < 0.5                                            # holding
+    assert not any(r.boxed_in.any() for r in reports)
+
+
+def test_boxed_in_plane_loiters_out():
+    """A fixed wing (V_min = 8 m/s, 25 °/s, 4 m/s²) between two others, all three sent straight into a wall of
+    obstacles: none may stop, so each turns away in time and loiters clear, never below V_min. (Spaced wider than
+    the loiter circle at 12 m/s, 2·V²/a_lat = 72 m: closer, the start itself leaves no room for every backup.)"""
+    state = State(np.array([[0.0, 0.0], [0.0, 80.0], [0.0, -80.0]]), np.zeros(3), np.full(3, 12.0))
+    centres = np.column_stack((np.full(9, 260.0), np.linspace(-400, 400, 9)))
+    obstacles = (centres, np.full(9, 60.0))
+
+    def command(s):
+        return np.zeros(3), np.full(3, 12.0)
+    p, v, h, reports = fly(state, command, PLANE, obstacles, seconds=120)
+    clearance = np.linalg.norm(p[:, :, None] - centres, axis=-1) - 60.0
+    assert clearance.min() > 0.0 and closest_pair_m(p) >= PLANE.d_safety_m
+    assert (v >= 8.0 - 1e-9).all()
+    turned = np.abs(np.diff(np.unwrap(h, axis=0), axis=0)).sum(axis=0)
+    assert (turned > np.pi).all()                                   # each turned round, at least
+    assert not any(r.boxed_in.any() for r in reports)
+
+
+def test_obstacle_tangent_is_held_not_crossed():
+    """A course tangent to an obstacle (its line just grazes the surface): the vehicle passes outside it, and a
+    course wide of it by more than the plan's reach is left alone."""
+    obstacles = (np.array([[150.0, 30.0]]), np.array([30.0]))
+    for offset, acts in ((0.0, True), (60.0, False)):
+        state = State(np.array([[0.0, -offset]]), np.zeros(1), np.full(1, 12.0))
+        p, _, _, reports = fly(state, lambda s: (np.zeros(1), np.full(1, 12.0)), TABLE1, obstacles, seconds=30)
+        assert (np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1) - 30.0).min() > 0.0
+        assert any(r.changed.any() for r in reports) == acts
+
+
+def test_fence_holds_a_vehicle_sent_out_of_it():
+    fence = geofence.Fence(np.array([[-100.0, -100.0], [100.0, -100.0], [100.0, 100.0], [-100.0, 100.0]]), 10.0)
+    state = State(np.array([[0.0, 0.0], [30.0, 30.0]]), np.array([0.3, 2.0]), np.full(2, 12.0))
+    p, _, _, _ = fly(state, lambda s: (np.array([0.3, 2.0]), np.full(2, 12.0)), TABLE1, fence=fence, seconds=40)
+    assert geofence.signed_distance_m(p, fence.polygon_m).min() > 0.0
+    assert closest_pair_m(p) >= TABLE1.d_safety_m
+
+
+def scene(seed, n=12):
+    rng = np.random.default_rng(seed)
+    state = State(rng.uniform(-40, 40, (n, 2)), rng.uniform(0, 2 * np.pi, n), rng.uniform(2, 12, n))
+    obstacles = (rng.uniform(-60, 60, (2, 2)), rng.uniform(3, 10, 2))
+    return state, rng.uniform(0, 2 * np.pi, n), rng.uniform(2, 12, n), obstacles
+
+
+def filtered(state, psi_c, v_c, obstacles):
+    near = neighbourhood.find(state.position_m, safety.sensing_radius_m(TABLE1))
+    return safety.apply(state, psi_c, v_c, near, *obstacles, None, TABLE1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_invariant_under_rotation_translation_and_reordering(seed):
+    state, psi_c, v_c, (centre, radius) = scene(seed)
+    psi, v, report = filtered(state, psi_c, v_c, (centre, radius))
+    assert report.changed.any()                                      # the scenes are crowded enough to act
+    phi, shift = 0.7 + seed, np.array([123.0, -45.0])
+    rot = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+    moved = State(state.position_m @ rot.T + shift, state.heading_rad + phi, state.speed_m_s)
+    psi2, v2, _ = filtered(moved, psi_c + phi, v_c, (centre @ rot.T + shift, radius))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (psi2 - psi - phi))), 0.0, atol=1e-6)
+    np.testing.assert_allclose(v2, v, atol=1e-9)
+    order = np.random.default_rng(seed).permutation(len(psi))
+    psi3, v3, _ = filtered(State(*(a[order] for a in state)), psi_c[order], v_c[order], (centre, radius))
+    np.testing.assert_allclose(np.angle(np.exp(1j * (psi3 - psi[order]))), 0.0, atol=1e-9)
+    np.testing.assert_allclose(v3, v[order], atol=1e-9)
+
+
+def test_runs_side_by_side_match_one_run_at_a_time():
+    scenes = [scene(s) for s in range(3)]
+    state = State(*(np.stack(a) for a in zip(*(sc[0] for sc in scenes))))
+    centre, radius = np.stack([sc[3][0] for sc in scenes]), np.stack([sc[3][1] for sc in scenes])
+    psi_c, v_c = np.stack([sc[1] for sc in scenes]), np.stack([sc[2] for sc in scenes])
+    near = neighbourhood.find(state.position_m, safety.sensing_radius_m(TABLE1))
+    psi, v, report = safety.apply(state, psi_c, v_c, near, centre, radius, None, TABLE1)
+    for r, sc in enumerate(scenes):
+        one_psi, one_v, one = filtered(*sc)
+        np.testing.assert_allclose(psi[r], one_psi, atol=1e-12), np.testing.assert_allclose(v[r], one_v, atol=1e-12)
+        np.testing.assert_array_equal(report.changed[r], one.changed)
+
+
+@pytest.mark.parametrize("name", ENVELOPES)
+def test_backup_in_closed_form_is_the_model_flying_its_setpoint(name):
+    """``safety.backup`` equals Eq. 14–15 and Eq. 1 stepped on ``backup_setpoint``, with the closing disc holding
+    the rest of the flight."""
+    rules = ENVELOPES[name]
+    rng = np.random.default_rng(4)
+    env = rules.envelope
+    state = State(rng.uniform(-50, 50, (6, 2)), rng.uniform(0, 2 * np.pi, 6),
+                  rng.uniform(env.speed_min_m_s, env.speed_max_m_s, 6))
+    path = safety.backup(state, rules, rules.steps)
+    s, points = state, [state.position_m]
+    for _ in range(rules.steps + 600):
+        psi, v = safety.backup_setpoint(s.heading_rad, rules)
+        u_psi, u_v = tracking.commands(s.heading_rad, s.speed_m_s, psi, v, k_psi=rules.k_psi_1_s, k_v=rules.k_v_1_s,
+                                       turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        s = model.step(s, u_psi, u_v, rules.dt_s, env)
+        points.append(s.position_m)
+    points = np.array(points)
+    z = points[..., 0] + 1j * points[..., 1]
+    np.testing.assert_allclose(path.points, z[:rules.steps + 1].T, atol=1e-6)
+    assert (np.abs(z[rules.steps:] - path.centre) <= path.radius_m + 1e-6).all()
+
+
+def test_margin_covers_one_step_of_any_command():
+    """The default margin is the divergence δ of Table 1's envelope: a few metres, below d_safety."""
+    assert TABLE1.margin_m == pytest.approx(safety.divergence_m(TABLE1._replace(margin_m=0.0)))
+    assert 1.0 < TABLE1.margin_m < 5.0
