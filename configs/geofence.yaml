@@ -26,6 +26,7 @@ parameters:                 # Table 1, then the constants the paper leaves open
   obstacle_slowdown: true        # Eq. 13: V_min while turning more than 90 deg away from a fixed obstacle
   vehicles_closing_only: true    # Eq. 11: only vehicles whose range is shrinking are threats
   obstacle_pairs: true           # Eq. 12 on touching obstacles (< 2 d_safety apart, e.g. a silent vehicle by one) at once
+  safety_filter: true            # last stage: never within d_safety, into an obstacle or out of the fence (gcs/guidance/safety.py)
 arrival:                    # not defined by the paper: swarm centroid within radius_m of the target
   radius_m: 30.0            # tighter than scenario 1's 50 m: the swarm must press into the fence's corner
   time_limit_s: 600.0

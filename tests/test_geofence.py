@@ -149,20 +149,23 @@ GEOFENCE = CONFIGS / "geofence.yaml"
 
 @pytest.mark.parametrize("scheme", list(Scheme), ids=lambda s: s.value)
 def test_swarm_converging_on_a_target_by_the_fence_stays_inside_it(scheme):
-    """7 vehicles, seed 0: arrives, apart, clear of obstacles, never outside the fence; and the same scenario with
-    its fence removed does cross the fence line, so the fence is what kept them in."""
+    """7 vehicles, seeds 0-5, judged as counts (chaotic runs): all 6 arrive, apart, clear of obstacles, never
+    outside the fence; and with its fence removed some seed does cross the fence line, so the fence is what kept
+    them in."""
     s = scenario.load(GEOFENCE)
     polygon = s.fence.polygon_m
-    flight = simulate.fly(s, scheme, 7, 0)
-    d_min, _ = metrics.pair_extremes(flight.position_m)
-    summary = metrics.summary(flight, s, scheme, 0)
-    assert flight.arrived
-    assert np.nanmin(d_min) > s.parameters.d_safety_m
-    assert metrics.obstacle_clearance(flight.position_m, *s.obstacle_arrays).min() > 0.0
-    assert geofence.inside(flight.position_m, polygon).all()
-    assert summary["min_fence_clearance_m"] == pytest.approx(
-        geofence.signed_distance_m(flight.position_m, polygon).min(), abs=1e-6)
-    assert summary["min_fence_clearance_m"] > 0.0
+    seeds = range(6)
+    flights = simulate.fly_batch(s, scheme, 7, seeds)
+    for seed, flight in zip(seeds, flights):
+        d_min, _ = metrics.pair_extremes(flight.position_m)
+        summary = metrics.summary(flight, s, scheme, seed)
+        assert flight.arrived, seed
+        assert np.nanmin(d_min) > s.parameters.d_safety_m, seed
+        assert metrics.obstacle_clearance(flight.position_m, *s.obstacle_arrays).min() > 0.0, seed
+        assert geofence.inside(flight.position_m, polygon).all(), seed
+        assert summary["min_fence_clearance_m"] == pytest.approx(
+            geofence.signed_distance_m(flight.position_m, polygon).min(), abs=1e-6)
+        assert summary["min_fence_clearance_m"] > 0.0
 
-    unfenced = simulate.fly(dataclasses.replace(s, geofence=None), scheme, 7, 0)
-    assert not geofence.inside(unfenced.position_m, polygon).all()
+    unfenced = simulate.fly_batch(dataclasses.replace(s, geofence=None), scheme, 7, seeds)
+    assert sum(not geofence.inside(f.position_m, polygon).all() for f in unfenced) >= 1
