@@ -48,9 +48,11 @@ from .envelope import Envelope
 from .neighbourhood import NONE, Neighbours
 
 HORIZON_S = 2.0                 # backup rolled out this long before its closing disc
+STRIDE = 2                      # the checks sample every STRIDE-th step of it (segments in between)
 # heading setpoints tried, relative to the vehicle's heading, in units of the heading error that saturates the
-# turn rate (ψ̇_max / k_ψ); ±π/2 (any larger error turns the same way at the full rate) are added
-CANDIDATE_OFFSETS = (-1.0, -2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
+# turn rate (ψ̇_max / k_ψ, at most π/2): a larger error turns the same way at the full rate over the one step
+# that counts
+CANDIDATE_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
 
 class Rules(NamedTuple):
@@ -65,7 +67,8 @@ class Rules(NamedTuple):
 
     @property
     def steps(self) -> int:
-        return max(1, int(np.ceil(HORIZON_S / self.dt_s - 1e-9)))
+        """H: the plan's backup steps, a multiple of STRIDE."""
+        return STRIDE * max(1, int(np.ceil(HORIZON_S / self.dt_s / STRIDE - 1e-9)))
 
 
 class Report(NamedTuple):
@@ -123,12 +126,14 @@ def _unlimited_profile(rules: Rules, steps: int):
     return a, b, q[-1], omega
 
 
-def backup(state: model.State, rules: Rules, steps: int) -> Path:
+def backup(state: model.State, rules: Rules, steps: int, stride: int = 1) -> Path:
     """The backup's path from ``state`` over ``steps`` steps of Δt, in closed form (no loop over time), as
     ``model.step`` flies Eq. 14–15's commands for ``backup_setpoint``: the speed error e to V_min shrinks by
     min(k_V·e, a_lon)·Δt per step, the heading turns at min(ω_c, a_lat/V̄) (``_commanded_turn_rad_s``), the
     position follows each step's exact arc. The closing disc: the loiter's circle of curvature at the end (left),
-    or half the remaining stopping distance ahead. → points (..., steps + 1) from now."""
+    or half the remaining stopping distance ahead. → points at steps ..., steps − stride, steps (from 0 or
+    more), (..., ⌊steps/stride⌋ + 1)."""
+    keep = np.arange(steps, -1, -stride)[::-1]
     env, dt, k_v = rules.envelope, rules.dt_s, rules.k_v_1_s
     v0 = np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
     e0 = v0 - env.speed_min_m_s
@@ -137,7 +142,7 @@ def backup(state: model.State, rules: Rules, steps: int) -> Path:
         shape_a, shape_b, q_end, omega = _unlimited_profile(rules, steps)
         psi = state.heading_rad + omega * dt * steps
         points = p0[..., None] + np.exp(1j * state.heading_rad)[..., None] * (
-            env.speed_min_m_s * shape_a + e0[..., None] * shape_b)
+            env.speed_min_m_s * shape_a[keep] + e0[..., None] * shape_b[keep])
         e_end = e0 * q_end
         rate_end = omega
     else:
@@ -155,7 +160,7 @@ def backup(state: model.State, rules: Rules, steps: int) -> Path:
         turned = dt * np.cumsum(omega, axis=-1)
         course = state.heading_rad[..., None] + turned - 0.5 * omega * dt
         moves = mean * dt * np.sinc(0.5 * omega * dt / np.pi) * np.exp(1j * course)
-        points = np.concatenate((p0[..., None], p0[..., None] + np.cumsum(moves, axis=-1)), axis=-1)
+        points = np.concatenate((p0[..., None], p0[..., None] + np.cumsum(moves, axis=-1)), axis=-1)[..., keep]
         psi, e_end = state.heading_rad + turned[..., -1], e[..., -1]
         rate_end = np.minimum(_commanded_turn_rad_s(rules), env.turn_rate_at(env.speed_min_m_s + e_end))
     ahead = np.exp(1j * psi)
@@ -166,14 +171,23 @@ def backup(state: model.State, rules: Rules, steps: int) -> Path:
     return Path(points, points[..., -1] + 0.5 * rest * ahead, 0.5 * rest)
 
 
-def plan(state: model.State, psi_sp, v_sp, rules: Rules) -> Path:
-    """Π(c): the setpoints (ψ, V) (..., N) for one step of Eq. 14–15 and Eq. 1, then the backup; the same
-    number of samples as ``backup(state, rules, rules.steps + 1)``, time-aligned with it."""
+def _from_now(state: model.State, path: Path) -> Path:
+    return path._replace(points=np.concatenate((_z(state.position_m)[..., None], path.points), axis=-1))
+
+
+def plan(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1) -> Path:
+    """Π(c): the setpoints (ψ, V) (..., N) for one step of Eq. 14–15 and Eq. 1, then the backup over H =
+    ``rules.steps`` steps: samples now and at steps 1, 1 + stride, ..., H + 1, time-aligned with ``backup_now``."""
     env = rules.envelope
     u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
                                    k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-    after = backup(model.step(state, u_psi, u_v, rules.dt_s, env), rules, rules.steps)
-    return after._replace(points=np.concatenate((_z(state.position_m)[..., None], after.points), axis=-1))
+    return _from_now(state, backup(model.step(state, u_psi, u_v, rules.dt_s, env), rules, rules.steps, stride))
+
+
+def backup_now(state: model.State, rules: Rules, stride: int = 1) -> Path:
+    """The backup from now over H + 1 steps, sampled as ``plan``."""
+    path = backup(state, rules, rules.steps + 1, stride)
+    return _from_now(state, path._replace(points=path.points[..., -(rules.steps // stride + 1):]))
 
 
 def reach_m(path: Path, start_m):
@@ -193,7 +207,7 @@ def divergence_m(rules: Rules) -> float:
     shape = (v0.size, turn.size)
     state = model.State(np.zeros(shape + (2,)), np.zeros(shape), np.broadcast_to(v0, shape).copy())
     v_sp = np.where(np.isnan(speed.ravel()), state.speed_m_s, speed.ravel())
-    now, then = backup(state, rules, rules.steps + 1), plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules)
+    now, then = backup_now(state, rules), plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules)
     spread = np.abs(then.points - now.points).max(axis=-1)
     disc = np.abs(then.centre - now.centre) + np.abs(then.radius_m - now.radius_m)
     return float(np.max(np.maximum(spread, disc)))
@@ -217,18 +231,29 @@ def _segments_min(rel):
     return np.abs(a + t * d).min(axis=-1)
 
 
-def _pair_gaps(own: Path, other: Path, need_m: float):
+def _polyline_min(rel, need_m: float, step_m: float):
+    """``_segments_min`` of rel (..., S), computed exactly only where it may be below need_m: elsewhere the
+    samples' smallest distance, which exceeds it by at most half a step (a segment's nearest point lies within
+    half its length, ≤ step_m, of an end)."""
+    near = np.sqrt((rel.real * rel.real + rel.imag * rel.imag).min(axis=-1))
+    check = near - 0.5 * step_m < need_m
+    if check.any():
+        near[check] = _segments_min(rel[check])
+    return near
+
+
+def _pair_gaps(own: Path, other: Path, need_m: float, step_m: float):
     """g of a pair: the smallest of the time-aligned distance over the samples and the closing discs' gap,
-    minus need_m. Paths broadcast; → (...)."""
-    along = _segments_min(own.points - other.points)
+    minus need_m; step_m bounds how far apart two samples of their relative path lie. Paths broadcast → (...)."""
+    along = _polyline_min(own.points - other.points, need_m, step_m)
     ends = np.abs(own.centre - other.centre) - own.radius_m - other.radius_m
     return np.minimum(along, ends) - need_m
 
 
-def _obstacle_gaps(own: Path, centre, radius_m, margin_m: float):
+def _obstacle_gaps(own: Path, centre, radius_m, margin_m: float, step_m: float):
     """g of a vehicle and an obstacle (centre x + iy): the path's and closing disc's clearance of its surface
-    minus the margin."""
-    along = _segments_min(own.points - centre[..., None])
+    minus the margin; step_m bounds the distance between two samples."""
+    along = _polyline_min(own.points - centre[..., None], radius_m + margin_m, step_m)
     ends = np.abs(own.centre - centre) - own.radius_m
     return np.minimum(along, ends) - radius_m - margin_m
 
@@ -306,18 +331,18 @@ def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, ru
     theirs: the backups of the rows theirs_at maps to (R,) → index into theirs."""
     at = np.full(theirs_at.size, -1)
     at[rows] = np.arange(rows.size)
-    out = []
+    out, step = [], STRIDE * rules.envelope.speed_max_m_s * rules.dt_s   # the longest stride of one vehicle
 
     u = at[screen.pair_own]
     keep = u >= 0
     if keep.any():
         other = theirs.take((theirs_at[screen.pair_other[keep]], None))
-        out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m)))
+        out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m, 2 * step)))
     u = at[screen.obstacle_own]
     keep = u >= 0
     if keep.any():
         out.append((u[keep], _obstacle_gaps(paths.take(u[keep]), _z(screen.obstacle_center_m[keep])[:, None],
-                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m)))
+                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m, step)))
     u = at[screen.fence_own]
     keep = u >= 0
     if keep.any():
@@ -327,10 +352,9 @@ def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, ru
 
 def _candidates(state: model.State, psi_paper, v_paper, rules: Rules):
     """Setpoints tried (U, C): index 0 the backup, then the paper's heading and the heading offsets (``CANDIDATE_
-    OFFSETS``, ±π/2) each with the paper's speed, the current speed, V_min and V_max."""
+    OFFSETS``) each with the paper's speed, the current speed, V_min and V_max."""
     env = rules.envelope
-    saturating = env.turn_rate_max_rad_s / rules.k_psi_1_s
-    offsets = np.concatenate((np.asarray(CANDIDATE_OFFSETS) * min(saturating, 0.5 * np.pi), [0.5 * np.pi, -0.5 * np.pi]))
+    offsets = np.asarray(CANDIDATE_OFFSETS) * min(env.turn_rate_max_rad_s / rules.k_psi_1_s, 0.5 * np.pi)
     headings = np.concatenate((psi_paper[:, None], state.heading_rad[:, None] + offsets), axis=-1)    # (U, H)
     speeds = np.stack((v_paper, np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s),
                        np.full_like(v_paper, env.speed_min_m_s), np.full_like(v_paper, env.speed_max_m_s)), axis=-1)
@@ -359,8 +383,9 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
         need = np.unique(screen.pair_other)
         theirs_at = np.full(psi_in.size, -1)
         theirs_at[need] = np.arange(need.size)
-        theirs = backup(model.State(*(a[need] for a in s)), rules, rules.steps + 1)
-        first = plan(model.State(*(a[check] for a in s)), psi_in[check], v_in[check], rules).take((slice(None), None))
+        theirs = backup_now(model.State(*(a[need] for a in s)), rules, STRIDE)
+        first = plan(model.State(*(a[check] for a in s)), psi_in[check], v_in[check], rules, STRIDE)
+        first = first.take((slice(None), None))
         fails = np.zeros(check.size, dtype=bool)
         for owner, gap in _gaps(check, first, screen, theirs, theirs_at, fence, rules):
             fails[owner[gap[:, 0] < 0.0]] = True
@@ -371,7 +396,8 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
             psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules)                   # (U, C)
             wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
             bad = np.zeros(psi_c.shape, dtype=bool)
-            for owner, gap in _gaps(rows, plan(wide, psi_c, v_c, rules), screen, theirs, theirs_at, fence, rules):
+            for owner, gap in _gaps(rows, plan(wide, psi_c, v_c, rules, STRIDE), screen, theirs, theirs_at, fence,
+                                    rules):
                 np.logical_or.at(bad, owner, gap < np.minimum(gap[:, :1], 0.0))   # relaxed to the backup's gap
                 boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True
             env = rules.envelope
