@@ -235,3 +235,16 @@ def test_margin_covers_one_step_of_any_command():
     """The default margin is the divergence δ of Table 1's envelope: a few metres, below d_safety."""
     assert TABLE1.margin_m == pytest.approx(safety.divergence_m(TABLE1._replace(margin_m=0.0)))
     assert 1.0 < TABLE1.margin_m < 5.0
+
+
+def test_metrics_say_how_often_and_how_much_the_filter_changed():
+    from gcs.study import metrics
+    changed = np.array([[True, False], [False, False], [True, True]])
+    report = safety.Report(changed, np.radians([[30.0, 5.0], [0.0, 0.0], [10.0, 20.0]]),
+                           np.array([[-2.0, 0.0], [0.0, 0.0], [1.0, 0.0]]), np.zeros((3, 2), bool))
+    got = metrics.filter_summary(report)
+    assert got["changed_vehicle_steps"] == 3 and got["changed_fraction"] == pytest.approx(0.5)
+    assert got["heading_change_deg_mean"] == pytest.approx(20.0) and got["heading_change_deg_max"] == pytest.approx(30.0)
+    assert got["speed_change_m_s_mean"] == pytest.approx(1.0) and got["speed_change_m_s_max"] == pytest.approx(2.0)
+    assert got["boxed_in_vehicle_steps"] == 0
+    assert metrics.filter_summary(None) is None

@@ -79,6 +79,11 @@ class Report(NamedTuple):
     speed_change_m_s: np.ndarray    # V_out − V_paper
     boxed_in: np.ndarray           # bool: even the backup misses a constraint by more than the margin
 
+    @classmethod
+    def nothing(cls, shape) -> "Report":
+        """A report of no change, arrays of ``shape``."""
+        return cls(np.zeros(shape, bool), np.zeros(shape), np.zeros(shape), np.zeros(shape, bool))
+
 
 class Path(NamedTuple):
     """A rolled-out plan: samples (..., S) as x + iy in m, one per step from now, and the disc (centre (...)

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..guidance import tracking
+from ..guidance import safety, tracking
 from .. import guidance
 from ..guidance.awareness import NONE
 from ..guidance.control import Scheme
@@ -37,6 +37,7 @@ class Tick(NamedTuple):
     neighbors: np.ndarray      # (N, 2) full indices, −1 empty
     leader: np.ndarray         # (N,) bool
     turn_rate_rad_s: np.ndarray  # (N,) u_ψ of Eq. 14 (0 where stale), as the offline record keeps it
+    filtered: safety.Report | None = None   # (N,) each: what the safety filter changed (stale rows: nothing)
 
 
 class FixedGraph(NamedTuple):
@@ -120,8 +121,9 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     obstacles = Obstacles(np.vstack((base.center_m, centre[keep])), np.concatenate((base.radius_m, radius[keep])))
     heading, speed = np.full(n, np.nan), np.full(n, np.nan)
     neighbors, leader, turn = np.full((n, 2), NONE), np.zeros(n, dtype=bool), np.zeros(n)
+    filtered = safety.Report.nothing(n) if p.safety_filter else None
     if len(idx) == 0:
-        return Tick(fresh, heading, speed, neighbors, leader, turn)
+        return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
     sub = State(state.position_m[idx], state.heading_rad[idx], state.speed_m_s[idx])
     topo = None if topology is None else topology.over(idx)
     sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo, fence=s.fence)
@@ -129,7 +131,9 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
                                  k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi
     neighbors[idx] = np.where(sp.neighbors == NONE, NONE, idx[np.maximum(sp.neighbors, 0)])
-    return Tick(fresh, heading, speed, neighbors, leader, turn)
+    for whole, part in zip(filtered or (), sp.filtered or ()):
+        whole[idx] = part
+    return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:

@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from . import formation, liveview
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
+from ..guidance import safety
 from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
@@ -82,11 +83,14 @@ class Record:
     """The formation phase as the guidance saw it, one entry per tick (the simulate contract)."""
 
     rows: dict = field(default_factory=lambda: {k: [] for k in ("t", "p", "psi", "v", "nb", "leader", "turn", "tgt")})
+    filtered: list = field(default_factory=list)     # the safety filter's Report of each tick (filter on)
 
     def add(self, t, state: State, tick: formation.Tick, target) -> None:
         for k, value in zip(self.rows, (t, state.position_m, state.heading_rad, state.speed_m_s, tick.neighbors,
                                         tick.leader, tick.turn_rate_rad_s, target)):
             self.rows[k].append(np.array(value, copy=True))
+        if tick.filtered is not None:
+            self.filtered.append(tick.filtered)
 
     def flight(self, arrived: bool, t_arrival) -> Flight | None:
         r = self.rows
@@ -94,7 +98,8 @@ class Record:
             return None
         return Flight(np.array(r["t"]), np.stack(r["p"]), np.stack(r["psi"]), np.stack(r["v"]),
                       np.stack(r["nb"]).astype(int), np.stack(r["leader"]), np.stack(r["turn"]), np.stack(r["tgt"]),
-                      arrived, t_arrival)
+                      arrived, t_arrival,
+                      safety.Report(*map(np.stack, zip(*self.filtered))) if self.filtered else None)
 
 
 class Mission:

@@ -86,7 +86,7 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
            for k, shape, dtype in (("position", (n, 2), float), ("heading", (n,), float), ("speed", (n,), float),
                                    ("neighbors", (n, 2), np.int16), ("leader", (n,), bool), ("turn", (n,), float))}
     if p.safety_filter:
-        rec.update({k: np.empty((steps, b, n), dtype) for k, dtype in zip(safety.Report._fields, (bool, float, float, bool))})
+        rec.update(safety.Report.nothing((steps, b, n))._asdict())
     end = np.full(b, steps - 1)
     arrived = np.zeros(b, dtype=bool)
     t = np.arange(steps) * dt
