@@ -8,7 +8,8 @@ time over ours, measured in the same run. The baseline is skipped where its N×N
 --cluster also times the same mesh with 40 of its vehicles packed within 20 m of each other (as they
 bunch around an obstacle in flight: 39 others inside each one's threat radius), against the spread mesh.
 --filter times the step with the safety filter on (the scenario files' setting) beside it off: the filter's
-cost per step is the difference; the baseline column is then skipped.
+cost per step is the difference; the baseline column is then skipped. These figures are CPU time of the
+process (time.process_time), not wall clock: on a shared machine the wall clock counts the neighbours.
 """
 import argparse
 import time
@@ -43,13 +44,13 @@ def cluster(state: State, packed: int = 40, radius_m: float = 10.0, seed: int = 
     return State(p, state.heading_rad, state.speed_m_s)
 
 
-def best_of(fn, budget_s: float = 1.0, repeat_max: int = 50) -> float:
+def best_of(fn, budget_s: float = 1.0, repeat_max: int = 50, clock=time.perf_counter) -> float:
     times = []
     start = time.perf_counter()
     while len(times) < repeat_max and (not times or time.perf_counter() - start < budget_s):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return min(times)
 
 
@@ -99,8 +100,8 @@ def compare_filter(sizes, scheme: Scheme, params: Params, with_cluster: bool) ->
         target = spread.position_m.mean(axis=0) + 1e5
         for name, state in [("spread", spread)] + ([("cluster", cluster(spread))] if with_cluster and n > 40 else []):
             topology = guidance.fixed_topology(state.position_m, True) if scheme is Scheme.FIXED_LEADER else None
-            off = best_of(lambda: guidance.step(state, target, obstacles, params, scheme, topology))
-            t_on = best_of(lambda: guidance.step(state, target, obstacles, on, scheme, topology))
+            off = best_of(lambda: guidance.step(state, target, obstacles, params, scheme, topology), clock=time.process_time)
+            t_on = best_of(lambda: guidance.step(state, target, obstacles, on, scheme, topology), clock=time.process_time)
             changed = int(guidance.step(state, target, obstacles, on, scheme, topology).filtered.changed.sum())
             print(f"{n:7d} {name:>8} {off * 1e3:8.2f} {t_on * 1e3:8.2f} {(t_on - off) * 1e3:10.2f} {t_on / off:7.2f}"
                   f" {changed:8d}", flush=True)
