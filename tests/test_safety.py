@@ -248,3 +248,18 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
     assert got["speed_change_m_s_mean"] == pytest.approx(1.0) and got["speed_change_m_s_max"] == pytest.approx(2.0)
     assert got["boxed_in_vehicle_steps"] == 0
     assert metrics.filter_summary(None) is None
+
+
+def test_live_formation_tick_is_filtered_and_says_so():
+    """gcs/live/formation.py goes through the same guidance.step: two fresh vehicles head-on 14 m apart are
+    filtered, and the tick's report covers every vehicle (the stale row: no change)."""
+    from gcs import scenario
+    from gcs.guidance.control import Scheme
+    from gcs.live import formation
+    s = scenario.load("configs/scenario1.yaml")
+    assert s.parameters.safety_filter
+    st = State(np.array([[0.0, 0.0], [14.0, 0.0], [200.0, 200.0]]), np.array([0.0, np.pi, 0.0]), np.full(3, 12.0))
+    tick = formation.step(s, Scheme.NO_LEADER, st, np.array([True, True, False]), np.array([14.0, 0.0]))
+    assert tick.filtered is not None and tick.filtered.changed.shape == (3,)
+    assert tick.filtered.changed[:2].any() and not tick.filtered.changed[2]
+    assert np.isfinite(tick.heading_rad[:2]).all() and np.isnan(tick.heading_rad[2])
