@@ -29,9 +29,11 @@ neighbour's old backup; a neighbour's new backup differs from its old one by at 
 step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
 Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
 envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind,
-a lagging autopilot or a stale state eat the margin); obstacles do not move or grow. A vehicle cannot be boxed
-in: its backup is always admissible, and the plans are held to leave room for it (a fixed wing starts its loiter
-while its loiter circle still fits). docs/results.md measures what is left.
+a lagging autopilot or a stale state eat the margin); obstacles do not move or grow; the swarm starts with room
+for every backup. Then no vehicle is boxed in: its backup stays admissible, and the plans are held to leave room
+for it (a fixed wing starts its loiter while its loiter circle still fits). The closing discs are time-free, so
+two loiters side by side count as touching even when, in step, they never meet: a fixed-wing swarm started
+closer than its loiter circle begins boxed in. docs/results.md measures what is left.
 
 Cost: only vehicles with something within reach of their plan are checked, and only those whose command fails
 search the candidates (``CANDIDATE_OFFSETS`` × speeds); no Python loop over vehicles or pairs.
