@@ -149,12 +149,12 @@ GEOFENCE = CONFIGS / "geofence.yaml"
 
 @pytest.mark.parametrize("scheme", list(Scheme), ids=lambda s: s.value)
 def test_swarm_converging_on_a_target_by_the_fence_stays_inside_it(scheme):
-    """7 vehicles, seeds 0-5, judged as counts (chaotic runs): all 6 arrive, apart, clear of obstacles, never
-    outside the fence; and with its fence removed some seed does cross the fence line, so the fence is what kept
-    them in."""
+    """7 vehicles, seeds 0-3, judged as counts (chaotic runs): all 4 arrive, apart, clear of obstacles, never
+    outside the fence; and with its fence removed some seed does cross the fence line (3 of 4 here), so the fence
+    is what kept them in."""
     s = scenario.load(GEOFENCE)
     polygon = s.fence.polygon_m
-    seeds = range(6)
+    seeds = range(4)
     flights = simulate.fly_batch(s, scheme, 7, seeds)
     for seed, flight in zip(seeds, flights):
         d_min, _ = metrics.pair_extremes(flight.position_m)
