@@ -251,11 +251,11 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
 
 
 def test_live_formation_tick_is_filtered_and_says_so():
-    """gcs/live/formation.py goes through the same guidance.step: two fresh vehicles head-on 14 m apart are
+    """gcs/study/formation.py (the live tick) goes through the same guidance.step: two fresh vehicles head-on 14 m apart are
     filtered, and the tick's report covers every vehicle (the stale row: no change)."""
     from gcs import scenario
     from gcs.guidance.control import Scheme
-    from gcs.live import formation
+    from gcs.study import formation
     s = scenario.load("configs/scenario1.yaml")
     assert s.parameters.safety_filter
     st = State(np.array([[0.0, 0.0], [14.0, 0.0], [200.0, 200.0]]), np.array([0.0, np.pi, 0.0]), np.full(3, 12.0))
