@@ -110,3 +110,15 @@ def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_p
     print(f"\nfree-leader, agent 3 restarted: t_arrival {j['t_arrival']} d_min {j['d_min']:.1f} "
           f"clearance {j['clearance']:.1f}")
     assert j["t_arrival"] is not None and j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
+
+
+@pytest.mark.parametrize("argv", [
+    ["agent", "--connect", "tcp:127.0.0.1:1", "--id", "9", "--vehicles", "7", "--config", str(SHORT)],
+    ["agent", "--connect", "tcp:127.0.0.1:1", "--bus-loss", "1.5", "--config", str(SHORT)],
+    ["agent", "--connect", "tcp:127.0.0.1:1", "--sysids", "1,2", "--config", str(SHORT)],
+    ["watch", "--config", str(SHORT), "--rate", "0"],
+])
+def test_bad_agent_and_watch_options_exit_2_before_any_link_opens(argv, capsys):
+    from gcs import cli
+    assert cli.main(argv) == 2
+    assert "error:" in capsys.readouterr().err
