@@ -286,7 +286,8 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     result = judge(truth, run, s, arrival_ids, unreachable, unguided_from)
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
-                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events, brakes=brakes)
+                  d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events, brakes=brakes,
+                  unreachable=unreachable)
     return result
 
 
@@ -318,8 +319,8 @@ def record_run(row: dict) -> None:
 def assert_safe_and_complete(r, min_setpoints=1000, separation_until_arrival=False):
     """The issue's bar: d_min > d_safety over the whole flight (``separation_until_arrival``: up to arrival, for
     planes, which then circle their own LOITER points at one altitude), no obstacle entered by a vehicle the
-    bridge could command, the mission completed (exit 0 and the reachable vehicles' centroid at the target in
-    the truth), every setpoint finite and within the limits."""
+    bridge could command, the mission completed (exit 0, or 3 when ``excused``, and the reachable vehicles'
+    centroid at the target in the truth), every setpoint finite and within the limits."""
     summary = {k: r[k] for k in ("code", "t_arrival", "d_min", "d_min_whole", "d_min_unguided", "clearance",
                                  "clearance_unreachable", "setpoints", "nan_setpoints", "outside_limits")}
     summary["reason"] = r["bridge"]["bridge"].get("reason", "")
@@ -328,12 +329,24 @@ def assert_safe_and_complete(r, min_setpoints=1000, separation_until_arrival=Fal
     summary["auto_disarmed"] = r["log"].count(": Auto disarmed")     # on the ground before its take-off
     print("\n", summary)
     record_run({"d_safety": r["d_safety"], **summary})
-    assert r["code"] == 0, r["log"][-3000:]
+    assert r["code"] == 0 or (r["code"] == 3 and excused(r)), r["log"][-3000:]
     assert r["t_arrival"] is not None, ("no arrival in the ground truth", summary)
     assert summary["separation"] > r["d_safety"], summary
     assert r["clearance"] > 0.0, ("a vehicle entered an obstacle", summary)
     assert r["setpoints"] >= min_setpoints and r["nan_setpoints"] == 0 and r["outside_limits"] == 0, summary
 
+
+
+def excused(r) -> bool:
+    """Exit 3 with every rule the bridge reports broken an obstacle entered by a vehicle while it could not be
+    commanded (``judge``'s unreachable windows): a copter silenced flying at an obstacle flies on into it until
+    its guided timeout. The bridge must say so; the tests judge that part apart (``clearance_unreachable``)."""
+    broken = r["bridge"]["bridge"].get("rules_broken", [])
+    found = [re.fullmatch(r"vehicle (\d+) [\d.]+ m inside obstacle \d+ at t = ([\d.]+) s", b) for b in broken]
+    windows = r.get("unreachable", {})
+    return bool(broken) and all(
+        m and int(m[1]) in windows
+        and windows[int(m[1])][0] <= r["t0"] + float(m[2]) <= windows[int(m[1])][1] + REJOIN_S for m in found)
 
 
 # --- agents (gcs-swarm agent, one per vehicle; gcs-swarm watch) ---

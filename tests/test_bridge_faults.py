@@ -63,7 +63,7 @@ def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, t
 
 
 @pytest.mark.slow
-def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
+def test_frozen_telemetry_is_detected_and_the_vehicle_told_to_hold(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--freeze", f"4@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 5})
     assert_safe_and_complete(r)
     assert in_formation(r, r["events"][4, "frozen"])
@@ -73,9 +73,13 @@ def test_frozen_telemetry_is_detected_and_gets_no_setpoint(procs, tmp_path):
                  and m.time_boot_ms >= r["events"][4, "frozen"] * 1000]
     # the first sample at or after the freeze is genuine; from the second on the values repeat
     detected = frozen_in[1]
-    late = [ts for ts, m in tlog if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.target_system == 4
+    late = [m for ts, m in tlog if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.target_system == 4
             and ts > detected + 5e4]                             # + half a tick of wall time at 20×
-    assert late == [], f"{len(late)} setpoints to vehicle 4 after its telemetry froze"
+    assert late and all(m.vx == 0.0 and m.vy == 0.0 for m in late), "vehicle 4 not told to hold after it froze"
+    assert 4 not in r["brakes"]                                  # held at once, not left to its GUID_TIMEOUT
+    truth = np.genfromtxt(r["truth"], delimiter=",", skip_header=1, usecols=(0, 1, 5))
+    mine = truth[truth[:, 1] == 4]
+    assert (mine[mine[:, 0] > r["events"][4, "frozen"] + 10.0, 2] < 0.5).all()     # and it holds
 
 
 @pytest.mark.slow
@@ -110,7 +114,9 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
         while "formation phase" not in bridge.log_path.read_text():
             assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
             time.sleep(0.1)
-        time.sleep(1.0)                                          # ≈ 20 s of formation flight
+        # ≈ 10 s of formation flight, the swarm still far from the obstacles: killed later, a copter flying its
+        # last setpoint blind until GUID_TIMEOUT, then braking, may enter one, which no ground station undoes
+        time.sleep(0.5)
         bridge.send_signal(signal.SIGKILL)
         wait_exit(bridge, 10)
         time.sleep(1.0)                                          # ≈ 20 s alone: GUID_TIMEOUT brakes them

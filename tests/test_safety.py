@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from gcs.guidance import Params, geofence, model, neighbourhood, safety, tracking
-from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
 
 TABLE1 = Params(d_safety_m=10.0).safety_rules                       # V 2–12 m/s, 60 °/s, no acceleration limit
@@ -263,3 +262,19 @@ def test_live_formation_tick_is_filtered_and_says_so():
     assert tick.filtered is not None and tick.filtered.changed.shape == (3,)
     assert tick.filtered.changed[:2].any() and not tick.filtered.changed[2]
     assert np.isfinite(tick.heading_rad[:2]).all() and np.isnan(tick.heading_rad[2])
+
+
+@pytest.mark.parametrize("name", ENVELOPES)
+def test_vehicle_found_inside_an_obstacle_never_goes_deeper(name):
+    """A vehicle the filter did not guide (e.g. blind while the ground station restarted) found 1 m inside an
+    obstacle and sent at its centre: no step takes it deeper than it was found; sent outwards, it leaves."""
+    rules = ENVELOPES[name]
+    obstacles = (np.array([[0.0, 40.0]]), np.array([30.0]))
+    state = State(np.array([[0.0, 11.0]]), np.zeros(1), np.full(1, rules.envelope.speed_min_m_s))
+
+    def depth(p):
+        return 30.0 - np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1)
+    p, _, _, _ = fly(state, lambda s: (np.full(1, 0.5 * np.pi), np.full(1, 1e3)), rules, obstacles, seconds=20)
+    assert depth(p).max() <= 1.0 + 1e-6
+    p, _, _, _ = fly(state, lambda s: (np.full(1, 1.5 * np.pi), np.full(1, 1e3)), rules, obstacles, seconds=20)
+    assert depth(p)[-1] < -rules.margin_m

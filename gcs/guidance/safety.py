@@ -20,8 +20,12 @@ or the braking's remaining stopping distance.
   · from each neighbour j's backup B(x_j), time-aligned, at least d_safety + margin (reciprocal: j checks its
     own plan against i's backup; each takes its share, and neither needs the other's command);
   · at least margin from every obstacle's surface, and margin inside the fence.
-A constraint the backup itself already misses (g_backup < 0: a state the filter did not make, e.g. the start or
-a neighbour that broke the rule) is relaxed to "no worse than the backup", so an answer always exists: the backup.
+A constraint the backup already misses (a state the filter did not make: the start, a neighbour that broke the
+rule, a vehicle nobody guided, e.g. while a ground station restarted) is relaxed: for a neighbour to "no worse
+than the backup" (both sides of a pair relax alike, so neither outguesses the other); for an obstacle or the
+fence, which do not move, to the best any candidate does: never deeper than now (every plan starts here), and
+where only the future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate
+that misses its thresholds least.
 
 *Invariance.* If every vehicle flies an admissible setpoint, each one's backup at the next step is the tail of
 the plan it checked, so it stays clear of obstacles and fence exactly (same model) and clear of every
@@ -334,7 +338,8 @@ def _screen(state: model.State, near: Neighbours, obstacle_center_m, obstacle_ra
 
 def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, rules: Rules):
     """The gaps g (``_pair_gaps`` and its twins for obstacles and fence) of the rows (U,) flying the plans
-    ``paths`` (U, C, ...), for their screened constraints: → list of (owner (P,) index into rows, g (P, C)).
+    ``paths`` (U, C, ...), for their screened constraints: → list of (owner (P,) index into rows, g (P, C),
+    static: obstacles and fence, which do not answer).
     theirs: the backups of the rows theirs_at maps to (R,) → index into theirs."""
     at = np.full(theirs_at.size, -1)
     at[rows] = np.arange(rows.size)
@@ -344,16 +349,17 @@ def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, ru
     keep = u >= 0
     if keep.any():
         other = theirs.take((theirs_at[screen.pair_other[keep]], None))
-        out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m, 2 * step)))
+        out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m, 2 * step),
+                    False))
     u = at[screen.obstacle_own]
     keep = u >= 0
     if keep.any():
         out.append((u[keep], _obstacle_gaps(paths.take(u[keep]), _z(screen.obstacle_center_m[keep])[:, None],
-                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m, step)))
+                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m, step), True))
     u = at[screen.fence_own]
     keep = u >= 0
     if keep.any():
-        out.append((u[keep], _fence_gaps(paths.take(u[keep]), fence, rules.margin_m)))
+        out.append((u[keep], _fence_gaps(paths.take(u[keep]), fence, rules.margin_m), True))
     return out
 
 
@@ -394,7 +400,7 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
         first = plan(model.State(*(a[check] for a in s)), psi_in[check], v_in[check], rules, STRIDE)
         first = first.take((slice(None), None))
         fails = np.zeros(check.size, dtype=bool)
-        for owner, gap in _gaps(check, first, screen, theirs, theirs_at, fence, rules):
+        for owner, gap, _ in _gaps(check, first, screen, theirs, theirs_at, fence, rules):
             fails[owner[gap[:, 0] < 0.0]] = True
         rows = check[fails]
         changed[rows] = True
@@ -402,15 +408,17 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
             sub = model.State(*(a[rows] for a in s))
             psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules)                   # (U, C)
             wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
-            bad = np.zeros(psi_c.shape, dtype=bool)
-            for owner, gap in _gaps(rows, plan(wide, psi_c, v_c, rules, STRIDE), screen, theirs, theirs_at, fence,
-                                    rules):
-                np.logical_or.at(bad, owner, gap < np.minimum(gap[:, :1], 0.0))   # relaxed to the backup's gap
+            worst = np.full(psi_c.shape, np.inf)          # per candidate: its least slack over the constraints
+            for owner, gap, static in _gaps(rows, plan(wide, psi_c, v_c, rules, STRIDE), screen, theirs, theirs_at,
+                                            fence, rules):
+                need = np.minimum(gap.max(axis=1, keepdims=True) if static else gap[:, :1], 0.0)  # relaxed if broken
+                np.minimum.at(worst, owner, gap - need)
                 boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True
             env = rules.envelope
             cost = (np.abs(wrap_pi(psi_c - psi_in[rows, None])) / np.pi
                     + np.abs(v_c - v_in[rows, None]) / max(env.speed_max_m_s - env.speed_min_m_s, 1e-9))
-            pick = np.argmin(np.where(bad, np.inf, cost), axis=-1)
+            ok = worst >= 0.0
+            pick = np.where(ok.any(axis=-1), np.argmin(np.where(ok, cost, np.inf), axis=-1), np.argmax(worst, axis=-1))
             psi_out[rows] = psi_c[np.arange(rows.size), pick]
             v_out[rows] = v_c[np.arange(rows.size), pick]
     report = Report(changed.reshape(shape), np.abs(wrap_pi(psi_out - psi_in)).reshape(shape),

@@ -107,7 +107,7 @@ class Agent(Mission):
         return heard
 
     def _publish(self) -> None:
-        own, ap = self.telemetry.vehicles[self.sysid], self.autopilots.get(self.sysid)
+        own = self.telemetry.vehicles[self.sysid]
         if own.position_m is None:
             return
         state = swarmbus.State(self.swarm.vehicle_id, self.phase[self.sysid], self._wall_of(own.position_at),

@@ -289,10 +289,15 @@ class Mission:
             self._start_formation(now)
 
     def _send(self, tick, ids) -> None:
+        """Each fresh vehicle its setpoint. One still heard but whose telemetry froze (no trusted position) and
+        that can hover is told to hold where it is, rather than fly its last setpoint blind until its guided
+        timeout: a copter 40 m from an obstacle then stops 30 m short instead of braking inside it."""
         for k, s in enumerate(ids):
+            ap = self.autopilots[s]
             if tick.fresh[k]:
-                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]),
-                                                 self.s.altitude_m)
+                ap.send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), self.s.altitude_m)
+            elif self.telemetry.vehicles[s].frozen and ap.hovers and ap.guided and s not in self.left_out:
+                ap.send_wait(self.s.altitude_m)
 
     async def _read_envelope(self, s: int, ap) -> None:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)
