@@ -9,7 +9,7 @@ from vehicle_sim_support import Sim, mavlink, speed_m_s
 ACCEPTED, FAILED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 MANUAL, RTL, LOITER, TAKEOFF, GUIDED = 0, 11, 12, 13, 15
-SPEED_MIN_M_S = 2.0          # scenario1 parameters.speed_min_m_s
+SPEED_MIN_M_S = 10.0         # ArduPlane's AIRSPEED_MIN default
 N = 4
 
 
@@ -58,12 +58,12 @@ def test_nav_takeoff_fails_and_takeoff_mode_climbs_to_tkoff_alt_then_loiters(sim
 def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):
     launch(sim, 2)
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 90, 5, is_int=True) == ACCEPTED
-    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 8) == ACCEPTED
-    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 8) < 0.5,
-                    sim_s=30)
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 15) == ACCEPTED
+    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 15) < 0.5,
+                    sim_s=40)
     assert east is not None
     later = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: m.time_boot_ms > east.time_boot_ms + 10000)
-    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(8, abs=0.3)
+    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(15, abs=0.3)
 
 
 def test_guided_commands_reject_like_arduplane(sim):

@@ -1,6 +1,7 @@
 """``vehicle-sim``: N MAVLink vehicles of one autopilot flavour, from a scenario's seeded start."""
 import argparse
 import logging
+import math
 import sys
 
 from gcs.config import ConfigError
@@ -9,15 +10,19 @@ from .faults import Faults, parse_event, parse_window
 from gcs.mavlink.signing import load_key
 
 from .flavours import FLAVOURS
+from .params import load_parm
 from .simulator import Options, Simulator
 
 
 def _param(text):
     name, _, value = text.partition("=")
     try:
-        return name, float(value)
+        number = float(value)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from None
+        number = math.nan
+    if not (name and math.isfinite(number)):
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE (a finite number), got {text!r}")
+    return name, number
 
 
 def _event(text):
@@ -60,8 +65,13 @@ def parser() -> argparse.ArgumentParser:
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
     p.add_argument("--faults-from-arming", action="store_true",
                    help="--silent/--freeze times count from each vehicle's first arming, not from boot")
+    p.add_argument("--params", metavar="FILE.parm",
+                   help="boot values of parameters, ArduPilot .parm format (NAME VALUE lines, # comments)")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
-                   help="boot value of a parameter")
+                   help="boot value of a parameter (repeatable; over --params)")
+    p.add_argument("--dynamics", choices=("firmware", "paper"), default="firmware",
+                   help="firmware: each autopilot's inner loop from its parameters (default); paper: Eq. 14-15 "
+                        "with the scenario's limits, the vehicle the guidance was designed for")
     p.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase): sign all telemetry, drop "
                         "unsigned/badly signed/replayed packets except RADIO_STATUS, as ArduPilot once keyed")
@@ -81,10 +91,11 @@ def main(argv=None) -> int:
         faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
                         silent_until_s=silent_until, from_arming=a.faults_from_arming)
         key = load_key(a.signing_key) if a.signing_key else None
+        params = {**(load_parm(a.params) if a.params else {}), **dict(a.param)}
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),
-                          gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=dict(a.param),
-                          duration_s=a.duration, signing_key=key)
+                          gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=params,
+                          duration_s=a.duration, signing_key=key, dynamics=a.dynamics)
         sim = Simulator(options)
     except (ConfigError, ValueError, OSError) as e:
         print(f"vehicle-sim: {e}", file=sys.stderr)

@@ -1,5 +1,6 @@
-"""A small, honest parameter set per flavour, served by the MAVLink parameter protocol."""
+"""A small, honest parameter set per flavour, served by the MAVLink parameter protocol; .parm files."""
 import math
+import re
 import struct
 from dataclasses import dataclass
 
@@ -27,8 +28,10 @@ class Params:
         self.specs = {s.name: s for s in specs}
         self.names = [s.name for s in specs]
         self.values = {s.name: float(s.default) for s in specs}
-        self.values.update({k: float(v) for k, v in (overrides or {}).items() if k in self.values})
         self.bytewise = bytewise
+        for name, value in (overrides or {}).items():
+            if name in self.values:
+                self._assign(name, float(value))
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
@@ -54,9 +57,10 @@ class Params:
 
     def set(self, name: str, raw: float) -> bool:
         """Apply a PARAM_SET; False (and no change) for an unknown name or a non-finite value."""
-        if name not in self.values:
-            return False
-        value = self.decode(name, raw)
+        return name in self.values and self._assign(name, self.decode(name, raw))
+
+    def _assign(self, name: str, value: float) -> bool:
+        """A finite value, rounded for an int type and clamped to the parameter's range."""
         if not math.isfinite(value):
             return False
         spec = self.specs[name]
@@ -64,3 +68,25 @@ class Params:
             value = float(round(value))
         self.values[name] = min(max(value, spec.minimum), spec.maximum)
         return True
+
+
+def load_parm(path) -> dict:
+    """An ArduPilot .parm file: ``NAME VALUE`` (or ``NAME,VALUE``) a line, ``#`` comments; name → value.
+    A line that is neither raises ValueError naming the file and line."""
+    values = {}
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, 1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            fields = re.split(r"[\s,]+", text)
+            try:
+                if len(fields) != 2 or not re.fullmatch(r"[A-Z0-9_]{1,16}", fields[0]):
+                    raise ValueError
+                value = float(fields[1])
+                if not math.isfinite(value):
+                    raise ValueError
+            except ValueError:
+                raise ValueError(f"{path}:{number}: expected NAME VALUE, got {line.strip()!r}") from None
+            values[fields[0]] = value
+    return values

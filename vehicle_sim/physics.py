@@ -1,10 +1,10 @@
 """The simulated aircraft: every vehicle's flight controller inner loop and Eq. 1, one numpy step for all.
 
 Each vehicle is told *what* to fly (``nav``: hold a course and speed, go to a point and stop, orbit a
-point) and *how high* (a target altitude, or a climb rate). The inner loop turns that into a heading and
-speed setpoint, the tracking law of ``gcs.tracking`` (Eq. 14–15) into u_ψ, u_V, and ``gcs.model.step``
-(Eq. 1) moves the aircraft: turn rate within ±ψ̇_max, speed within [V_min, V_max], where V_min is the
-stall limit of a plane in the air and 0 for a copter (it can hover) or anything on the ground.
+point) and *how high* (a target altitude, or a climb rate). The navigation here turns that into a course
+and speed setpoint; the autopilot's inner loop (``vehicle_sim.inner_loops``: the firmware's, or the paper's
+Eq. 14–15) turns that into u_ψ, u_V, and ``gcs.model.step`` (Eq. 1) moves the aircraft within the loop's
+limits (a plane never below its stall speed in the air; a copter or anything on the ground down to 0).
 
 No clocks, sockets or MAVLink here: the I/O loop calls :meth:`Swarm.step` from outside.
 """
@@ -12,8 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs import model, tracking
+from gcs import model
 from gcs.angles import wrap_2pi
+
+from .inner_loops import HOVER_SPEED_M_S, PaperLoop
 
 VELOCITY, GOTO, ORBIT = 0, 1, 2      # nav kinds
 ORBIT_GAIN = 1.0                     # how hard an orbit converges on its circle (dimensionless)
@@ -23,7 +25,8 @@ ALT_GAIN_1_S = 1.0                   # climb rate = gain · altitude error, with
 
 @dataclass(frozen=True)
 class Airframe:
-    """What the airframe can do, SI units; the speeds are airspeeds."""
+    """The paper's vehicle (``PaperLoop``), SI units; the speeds are airspeeds. speed_min_m_s > 0: a plane,
+    which cannot hover; climb and sink limits hold for every inner loop."""
 
     speed_min_m_s: float        # in the air (0 for a copter)
     speed_max_m_s: float
@@ -38,9 +41,10 @@ class Airframe:
 class Swarm:
     """State and setpoints of N vehicles as arrays; positions ENU in m from the origin, altitude above it."""
 
-    def __init__(self, airframe: Airframe, position_m, heading_rad, wind_m_s=(0.0, 0.0)):
+    def __init__(self, airframe: Airframe, position_m, heading_rad, wind_m_s=(0.0, 0.0), loop=None):
         n = len(heading_rad)
         self.airframe = airframe
+        self.loop = PaperLoop(airframe) if loop is None else loop
         self.t_s = 0.0
         self.position_m = np.array(position_m, dtype=float).reshape(n, 2)
         self.heading_rad = np.array(heading_rad, dtype=float)
@@ -54,6 +58,7 @@ class Swarm:
         self.nav = np.full(n, VELOCITY)
         self.course_cmd_rad = self.heading_rad.copy()
         self.speed_cmd_m_s = np.zeros(n)
+        self.turn_accel_m_s2 = np.full(n, np.nan)   # a course setpoint's lateral acceleration limit; NaN: none
         self.target_m = self.position_m.copy()
         self.radius_m = np.full(n, 50.0)
         self.orbit_direction = np.full(n, -1.0)     # −1 clockwise (ArduPilot's default), +1 anticlockwise
@@ -72,8 +77,9 @@ class Swarm:
         return v
 
     # --- setpoints (vehicle by vehicle, from the MAVLink side) ---
-    def fly_velocity(self, i, course_rad, speed_m_s):
+    def fly_velocity(self, i, course_rad, speed_m_s, turn_accel_m_s2=np.nan):
         self.nav[i], self.course_cmd_rad[i], self.speed_cmd_m_s[i] = VELOCITY, course_rad, speed_m_s
+        self.turn_accel_m_s2[i] = turn_accel_m_s2
 
     def stop(self, i):
         """Brake to a hover (a plane cannot: it orbits where it is)."""
@@ -84,10 +90,12 @@ class Swarm:
 
     def go_to(self, i, target_m, speed_m_s):
         self.nav[i], self.target_m[i], self.speed_cmd_m_s[i] = GOTO, target_m, speed_m_s
+        self.turn_accel_m_s2[i] = np.nan
 
     def orbit(self, i, center_m, radius_m, speed_m_s, direction=-1.0):
         self.nav[i], self.target_m[i], self.radius_m[i] = ORBIT, center_m, max(radius_m, 1.0)
         self.speed_cmd_m_s[i], self.orbit_direction[i] = speed_m_s, direction
+        self.turn_accel_m_s2[i] = np.nan
 
     def hold_altitude(self, i, alt_m):
         self.alt_target_m[i], self.climb_cmd_m_s[i] = alt_m, np.nan
@@ -97,7 +105,6 @@ class Swarm:
 
     # --- the inner loop and Eq. 1 ---
     def _course_and_speed(self):
-        a = self.airframe
         course, speed = self.course_cmd_rad.copy(), self.speed_cmd_m_s.copy()
         d = self.target_m - self.position_m
         dist = np.hypot(d[:, 0], d[:, 1])
@@ -111,21 +118,19 @@ class Swarm:
             r = self.radius_m[orbit]
             course[orbit] = out + self.orbit_direction[orbit] * (
                 0.5 * np.pi + np.arctan(ORBIT_GAIN * (dist[orbit] - r) / r))
-        speed_min = np.where(self.airborne, a.speed_min_m_s, 0.0)
-        return course, np.clip(speed, speed_min, a.speed_max_m_s), speed_min
+        return course, speed
 
     def step(self, dt_s: float) -> None:
         """Advance every vehicle by dt_s of simulated time."""
         a, air = self.airframe, self.airborne
-        course, speed_cmd, speed_min = self._course_and_speed()
-        u_psi, u_v = tracking.commands(self.heading_rad, self.speed_m_s, course, speed_cmd, k_psi=a.k_psi_1_s,
-                                       k_v=a.k_v_1_s, turn_rate_max_rad_s=a.turn_rate_max_rad_s)
-        limits = model.Limits(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
+        u_psi, u_v, limits = self.loop.commands(self, *self._course_and_speed(), dt_s)
         new = model.step(model.State(self.position_m, self.heading_rad, self.speed_m_s), u_psi, u_v, dt_s, limits)
         position = np.where(air[:, None], new.position_m, self.position_m)
         if a.wind_drifts:
             position = position + np.where(air[:, None], self.wind_m_s * dt_s, 0.0)
-        self.turn_rate_rad_s = np.where(air, np.clip(u_psi, -a.turn_rate_max_rad_s, a.turn_rate_max_rad_s), 0.0)
+        moving = air & (new.speed_m_s > HOVER_SPEED_M_S)
+        self.turn_rate_rad_s = np.where(moving, np.clip(u_psi, -limits.turn_rate_max_rad_s,
+                                                        limits.turn_rate_max_rad_s), 0.0)
         self.heading_rad = np.where(air, new.heading_rad, self.heading_rad)
         self.speed_m_s = np.where(air, new.speed_m_s, 0.0)
         self.position_m = position

@@ -15,7 +15,9 @@ from gcs.mavlink import signing
 from .clock import SimClock
 from .faults import Channel, Faults
 from .flavours import FLAVOURS
+from .inner_loops import PaperLoop
 from .links import open_link
+from .params import Params
 from .physics import Airframe, Swarm
 from .sensors import Sensors
 from .truth_log import TruthLog
@@ -43,6 +45,7 @@ class Options:
     faults: Faults = field(default_factory=Faults)
     log_path: str | None = None
     params: dict = field(default_factory=dict)
+    dynamics: str = "firmware"            # "firmware": each autopilot's inner loop; "paper": Eq. 14-15
     duration_s: float = math.inf          # simulated seconds, then exit
     signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
 
@@ -57,12 +60,17 @@ class Simulator:
         up, down = CLIMB[o.flavour]
         airframe = Airframe(p.speed_min_m_s if cls.mav_type == 1 else 0.0, p.speed_max_m_s, p.turn_rate_max_rad_s,
                             up, down, p.k_psi_1_s, p.k_v_1_s, wind_drifts=cls.mav_type == 1)
-        self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s)
+        specs = cls.make_param_specs()
+        loop = (PaperLoop(airframe) if o.dynamics == "paper"
+                else cls.loop_class(o.vehicles, **cls.loop_settings(Params(specs))))
+        self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s, loop)
         rngs = [np.random.default_rng([o.seed, k]) for k in range(2)]
         self.sensors = Sensors(self.swarm, sc.origin, cls.projection, o.gps_noise_m, rngs[0], start.position_m)
-        specs = cls.make_param_specs(sc)
         self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, o.ready_after_s, specs, o.params)
                          for i in range(o.vehicles)]
+        unknown = sorted(set(o.params) - {s.name for s in specs})
+        if unknown:
+            log.warning("%s has no parameter %s: ignored", o.flavour, ", ".join(unknown))
         self.links = self._open_links()
         if o.signing_key is not None:
             for v in self.vehicles:

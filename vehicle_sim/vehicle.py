@@ -72,6 +72,7 @@ class Vehicle:
     auto_disarm_param = None             # seconds on the ground armed without taking off
     arm_failed_result = FAILED
     rtl_mode = land_mode = None
+    loop_class = None                    # the inner loop (``vehicle_sim.inner_loops``) of the firmware
 
     def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
         self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
@@ -93,6 +94,7 @@ class Vehicle:
         self.next_prearm_text_s = 1.0
         self.was_airborne = False
         self.home = self._home_here()
+        self.configure_loop()
 
     # --- identity and state ---
     @property
@@ -134,8 +136,17 @@ class Vehicle:
 
     # --- flavour hooks ---
     @classmethod
-    def make_param_specs(cls, scenario) -> tuple:
+    def make_param_specs(cls) -> tuple:
         return ()
+
+    @staticmethod
+    def loop_settings(params) -> dict:
+        """The inner loop's settings from the firmware's parameters (``loop_class.configure``)."""
+        return {}
+
+    def configure_loop(self):
+        """Boot values and every PARAM_SET reach the inner loop."""
+        self.swarm.loop.configure(self.i, **self.loop_settings(self.params))
 
     def base_mode(self) -> int:
         return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
@@ -295,6 +306,7 @@ class Vehicle:
 
     def on_param_set(self, msg, t_s):
         if self.params.set(msg.param_id, msg.param_value):
+            self.configure_loop()
             self.mav.srcSystem = self.sysid
             if self.link is not None:
                 self.link.sysids_changed()

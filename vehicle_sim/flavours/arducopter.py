@@ -1,9 +1,11 @@
-"""ArduCopter: GUIDED setpoints with GUID_TIMEOUT, NAV_TAKEOFF, RTL/LAND/BRAKE, DISARM_DELAY, FS_GCS_ENABLE."""
+"""ArduCopter: GUIDED setpoints with GUID_TIMEOUT, NAV_TAKEOFF, RTL/LAND/BRAKE, DISARM_DELAY, FS_GCS_ENABLE;
+velocity answered as AC_PosControl does (WPNAV_SPEED, WPNAV_ACCEL, PSC_JERK_XY, PSC_VELXY_P, ANGLE_MAX)."""
 import logging
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from ..inner_loops import GRAVITY_M_S2, VelocitySlew
 from ..params import INT8, INT16, INT32, Spec
 from ..vehicle import ACCEPTED, DENIED, FAILED, CRITICAL
 from .ardupilot import ArduPilot
@@ -31,13 +33,27 @@ class ArduCopter(Multirotor, ArduPilot):
     COMMANDS = {**ArduPilot.COMMANDS, mavlink.MAV_CMD_NAV_TAKEOFF: "cmd_takeoff",
                 mavlink.MAV_CMD_DO_CHANGE_SPEED: "cmd_change_speed"}
 
+    loop_class = VelocitySlew
+
     @classmethod
-    def make_param_specs(cls, scenario):
+    def make_param_specs(cls):
+        """ArduCopter's defaults (WPNAV_*, PSC_* and ANGLE_MAX as the SITL trace read them back)."""
         return (Spec("SYSID_THISMAV", 1, INT16, 1, 255), Spec("SYSID_MYGCS", 255, INT16, 1, 255),
                 Spec("GUID_TIMEOUT", 3.0, minimum=0.1, maximum=5.0), Spec("DISARM_DELAY", 10, INT8, 0, 127),
                 Spec("FS_GCS_ENABLE", 0, INT8, 0, 7), Spec("FS_GCS_TIMEOUT", 5.0, minimum=2, maximum=120),
                 Spec("RTL_ALT", 1500, INT32, 30, 300000), Spec("LAND_SPEED", 50, INT16, 30, 200),
-                Spec("WPNAV_SPEED", round(scenario.parameters.speed_ref_m_s * 100), minimum=20, maximum=2000))
+                Spec("WPNAV_SPEED", 1000, minimum=20, maximum=2000), Spec("WPNAV_ACCEL", 250, minimum=50, maximum=500),
+                Spec("PSC_JERK_XY", 5.0, minimum=1, maximum=20), Spec("PSC_VELXY_P", 2.0, minimum=0.1, maximum=6),
+                Spec("ANGLE_MAX", 3000, INT16, 1000, 8000))
+
+    @staticmethod
+    def loop_settings(params):
+        """Velocity cap WPNAV_SPEED, acceleration WPNAV_ACCEL (within the lean angle ANGLE_MAX allows), jerk
+        PSC_JERK_XY, velocity-loop time constant 1/PSC_VELXY_P; cm → m."""
+        tilt_accel = GRAVITY_M_S2 * math.tan(math.radians(params["ANGLE_MAX"] / 100.0))
+        return dict(speed_max_m_s=params["WPNAV_SPEED"] / 100.0,
+                    accel_max_m_s2=min(params["WPNAV_ACCEL"] / 100.0, tilt_accel),
+                    jerk_max_m_s3=params["PSC_JERK_XY"], velocity_lag_s=1.0 / params["PSC_VELXY_P"])
 
     def rtl_alt_m(self):
         return self.params["RTL_ALT"] / 100.0

@@ -1,17 +1,22 @@
 """ArduPlane: TAKEOFF mode, GUIDED heading/speed/altitude targets that hold, DO_REPOSITION, loiter circles.
 
 A plane never flies below AIRSPEED_MIN once in the air; with no RC the manual modes fly straight and level.
+Course and airspeed are answered as ArduPlane does (``inner_loops.BankAndTecs``): bank-limited turns
+(GUIDED heading PID GUIDED_P, ROLL_LIMIT_DEG, RLL2SRV_TCONST; L1 with NAVL1_PERIOD/NAVL1_DAMPING when
+navigating), TECS's airspeed demand (TECS_CLMB_MAX, TECS_SINK_MIN) within AIRSPEED_MIN..AIRSPEED_MAX.
 """
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import setpoints
+from ..inner_loops import BankAndTecs
 from ..params import INT8, INT16, Spec
 from ..vehicle import ACCEPTED, CRITICAL, DENIED, FAILED
 from .ardupilot import ArduPilot
 
-NEEDS_POSITION = {"GUIDED", "LOITER", "RTL", "TAKEOFF", "CIRCLE"}
+NEEDS_POSITION = {"GUIDED", "LOITER", "RTL", "CIRCLE"}         # TAKEOFF is accepted at once (arming waits)
+MIN_HEADING_ACCEL_M_S2 = 0.05     # GUIDED_CHANGE_HEADING's param3 is floored here, as ArduPlane does
 STRAIGHT_AND_LEVEL = ("MANUAL", "STABILIZE", "FBWA", "FBWB", "CRUISE", "ACRO", "TRAINING")
 AMSL_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
 
@@ -32,19 +37,34 @@ class ArduPlane(ArduPilot):
                 mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "cmd_guided_change_altitude",
                 mavlink.MAV_CMD_GUIDED_CHANGE_HEADING: "cmd_guided_change_heading"}
     guided_course_rad = guided_speed_m_s = None
+    guided_accel_m_s2 = MIN_HEADING_ACCEL_M_S2
     takeoff_climbing = False
 
+    loop_class = BankAndTecs
+
     @classmethod
-    def make_param_specs(cls, scenario):
-        p = scenario.parameters
+    def make_param_specs(cls):
+        """ArduPlane's defaults, as the SITL trace read them back (WP_LOITER_RAD 80 from SITL's defaults)."""
         return (Spec("SYSID_THISMAV", 1, INT16, 1, 255), Spec("SYSID_MYGCS", 255, INT16, 1, 255),
                 Spec("FS_GCS_ENABL", 0, INT8, 0, 2), Spec("FS_LONG_TIMEOUT", 5.0, minimum=1, maximum=300),
-                Spec("FS_LONG_ACTN", 0, INT8, 0, 3),
-                Spec("AIRSPEED_MIN", math.ceil(p.speed_min_m_s), INT16, 0, 100),
-                Spec("AIRSPEED_MAX", math.floor(p.speed_max_m_s), INT16, 0, 100),
-                Spec("AIRSPEED_CRUISE", p.speed_ref_m_s, minimum=0, maximum=100),
-                Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("WP_LOITER_RAD", 60, INT16, -32767, 32767),
+                Spec("FS_LONG_ACTN", 0, INT8, 0, 3), Spec("AIRSPEED_MIN", 10, INT16, 5, 100),
+                Spec("AIRSPEED_MAX", 30, INT16, 5, 100), Spec("AIRSPEED_CRUISE", 22.0, minimum=5, maximum=100),
+                Spec("ROLL_LIMIT_DEG", 65.0, minimum=0, maximum=90), Spec("NAVL1_PERIOD", 15.0, minimum=1, maximum=60),
+                Spec("NAVL1_DAMPING", 0.75, minimum=0.6, maximum=1.0), Spec("GUIDED_P", 5000.0, minimum=0),
+                Spec("RLL2SRV_TCONST", 0.5, minimum=0.4, maximum=1.0),
+                Spec("TECS_CLMB_MAX", 5.0, minimum=0.1, maximum=20), Spec("TECS_SINK_MIN", 2.0, minimum=0.1, maximum=10),
+                Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("WP_LOITER_RAD", 80, INT16, -32767, 32767),
                 Spec("RTL_ALTITUDE", 100.0, minimum=-1, maximum=32000))
+
+    @staticmethod
+    def loop_settings(params):
+        """GUIDED_P is centidegrees of bank per radian of heading error."""
+        return dict(speed_min_m_s=params["AIRSPEED_MIN"], speed_max_m_s=max(params["AIRSPEED_MAX"],
+                                                                            params["AIRSPEED_MIN"]),
+                    roll_limit_rad=math.radians(params["ROLL_LIMIT_DEG"]),
+                    heading_p=math.radians(params["GUIDED_P"] / 100.0), roll_tau_s=params["RLL2SRV_TCONST"],
+                    l1_period_s=params["NAVL1_PERIOD"], l1_damping=params["NAVL1_DAMPING"],
+                    climb_max_m_s=params["TECS_CLMB_MAX"], sink_min_m_s=params["TECS_SINK_MIN"])
 
     def cruise_m_s(self):
         return self.guided_speed_m_s or self.params["AIRSPEED_CRUISE"]
@@ -122,7 +142,7 @@ class ArduPlane(ArduPilot):
     def _apply_guided(self):
         s, i = self.swarm, self.i
         if self.guided_course_rad is not None:
-            s.fly_velocity(i, self.guided_course_rad, self.cruise_m_s())
+            s.fly_velocity(i, self.guided_course_rad, self.cruise_m_s(), self.guided_accel_m_s2)
         else:
             s.speed_cmd_m_s[i] = self.cruise_m_s()
 
@@ -150,6 +170,8 @@ class ArduPlane(ArduPilot):
         if not 0.0 <= c.p[1] < 360.0:
             return DENIED
         self.guided_course_rad = math.radians(90.0 - c.p[1])
+        accel = float(c.p[2])
+        self.guided_accel_m_s2 = max(accel, MIN_HEADING_ACCEL_M_S2) if math.isfinite(accel) else MIN_HEADING_ACCEL_M_S2
         self._apply_guided()
         return ACCEPTED
 

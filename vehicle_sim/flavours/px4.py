@@ -1,10 +1,12 @@
 """PX4 multicopter: main/sub custom modes, offboard with proof of life and its loss failsafe, AUTO.TAKEOFF,
-bytewise int parameters, its own geodesy (azimuthal equidistant) and default stream table."""
+bytewise int parameters, its own geodesy (azimuthal equidistant) and default stream table; velocity
+answered from its documented defaults (MPC_XY_VEL_MAX, MPC_ACC_HOR, MPC_JERK_AUTO, MPC_XY_VEL_P_ACC)."""
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import telemetry as tm
+from ..inner_loops import VelocitySlew
 from ..params import INT32, Spec
 from ..vehicle import ACCEPTED, CRITICAL, TEMP_REJECTED, Vehicle
 from .multirotor import Multirotor
@@ -47,14 +49,27 @@ class PX4(Multirotor, Vehicle):
     setpoint_heard_s = -math.inf
     takeoff_alt_m = None
 
+    loop_class = VelocitySlew
+
     @classmethod
-    def make_param_specs(cls, scenario):
+    def make_param_specs(cls):
+        """PX4's defaults: MPC_XY_VEL_MAX 12 (multicopter_position_control_limits_params), MPC_XY_CRUISE 5,
+        MPC_ACC_HOR 3, MPC_JERK_AUTO 4 (multicopter_autonomous_params.c), MPC_XY_VEL_P_ACC 1.8."""
         return (Spec("MAV_SYS_ID", 1, INT32, 1, 250), Spec("COM_OF_LOSS_T", 1.0, minimum=0, maximum=60),
                 Spec("COM_OBL_RC_ACT", 0, INT32, 0, 7), Spec("COM_DISARM_PRFLT", 10.0, minimum=-1, maximum=20),
                 Spec("MIS_TAKEOFF_ALT", 2.5, minimum=0, maximum=1000), Spec("NAV_DLL_ACT", 0, INT32, 0, 6),
                 Spec("COM_DL_LOSS_T", 10, INT32, 5, 300), Spec("RTL_RETURN_ALT", 60.0, minimum=0, maximum=1000),
-                Spec("MPC_XY_CRUISE", scenario.parameters.speed_ref_m_s, minimum=3, maximum=20),
-                Spec("MPC_LAND_SPEED", 0.7, minimum=0.6, maximum=3))
+                Spec("MPC_XY_CRUISE", 5.0, minimum=3, maximum=20), Spec("MPC_LAND_SPEED", 0.7, minimum=0.6, maximum=3),
+                Spec("MPC_XY_VEL_MAX", 12.0, minimum=0, maximum=20), Spec("MPC_ACC_HOR", 3.0, minimum=2, maximum=15),
+                Spec("MPC_JERK_AUTO", 4.0, minimum=1, maximum=80),
+                Spec("MPC_XY_VEL_P_ACC", 1.8, minimum=1.2, maximum=5))
+
+    @staticmethod
+    def loop_settings(params):
+        """Velocity cap MPC_XY_VEL_MAX, acceleration MPC_ACC_HOR, jerk MPC_JERK_AUTO, velocity-loop time
+        constant 1/MPC_XY_VEL_P_ACC."""
+        return dict(speed_max_m_s=params["MPC_XY_VEL_MAX"], accel_max_m_s2=params["MPC_ACC_HOR"],
+                    jerk_max_m_s3=params["MPC_JERK_AUTO"], velocity_lag_s=1.0 / params["MPC_XY_VEL_P_ACC"])
 
     def rtl_alt_m(self):
         return self.params["RTL_RETURN_ALT"]
