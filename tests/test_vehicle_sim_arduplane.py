@@ -104,3 +104,17 @@ def test_plane_parameters_are_its_own(sim):
     assert sim.param(4, "AIRSPEED_MIN").param_value == SPEED_MIN_M_S
     assert sim.param(4, "FS_GCS_ENABL").param_value == 0
     assert sim.param(4, "TKOFF_ALT").param_value == 50
+    assert (sim.param(4, "AIRSPEED_CRUISE").param_value, sim.param(4, "AIRSPEED_MAX").param_value) == (22, 30)
+
+
+def test_takeoff_mode_is_accepted_before_a_position_estimate_but_arming_waits():
+    s = Sim("arduplane", 1, "--ready-after", "1000")
+    try:
+        s.set_mode(1, TAKEOFF)
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == ACCEPTED
+        assert s.heartbeat(1, lambda m: m.custom_mode == TAKEOFF) is not None
+        assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == FAILED
+        s.set_mode(1, GUIDED)
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == FAILED      # needs position
+    finally:
+        assert s.close() == 0
