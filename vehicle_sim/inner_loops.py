@@ -28,7 +28,8 @@ def _unlimited(n):
 
 
 class PaperLoop:
-    """Eq. 14–15 with the scenario's limits: u_ψ = k_ψ[ψ^TTA − ψ] saturated at ψ̇_max, u_V = k_V(V^TTA − V)."""
+    """Eq. 14–15 within the scenario's limits: u_ψ = k_ψ[ψ^TTA − ψ] saturated at ψ̇_max, u_V = k_V(V^TTA − V);
+    speed within [V_min, V_max] (V_min 0 for a copter or on the ground), turn rate within ±ψ̇_max (Eq. 1)."""
 
     def __init__(self, airframe):
         self.airframe = airframe

@@ -52,7 +52,8 @@ class ArduPlane(ArduPilot):
                 Spec("ROLL_LIMIT_DEG", 65.0, minimum=0, maximum=90), Spec("NAVL1_PERIOD", 15.0, minimum=1, maximum=60),
                 Spec("NAVL1_DAMPING", 0.75, minimum=0.6, maximum=1.0), Spec("GUIDED_P", 5000.0, minimum=0),
                 Spec("RLL2SRV_TCONST", 0.5, minimum=0.4, maximum=1.0),
-                Spec("TECS_CLMB_MAX", 5.0, minimum=0.1, maximum=20), Spec("TECS_SINK_MIN", 2.0, minimum=0.1, maximum=10),
+                Spec("TECS_CLMB_MAX", 5.0, minimum=0.1, maximum=20),
+                Spec("TECS_SINK_MIN", 2.0, minimum=0.1, maximum=10),
                 Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("WP_LOITER_RAD", 80, INT16, -32767, 32767),
                 Spec("RTL_ALTITUDE", 100.0, minimum=-1, maximum=32000))
 
