@@ -48,7 +48,8 @@ def main():
     p.add_argument("--out", default=str(ROOT / "docs" / "vehicle_sim_response.png"))
     a = p.parse_args()
     copter, plane = ft.load(ft.COPTER_TRACE), ft.load(ft.PLANE_TRACE)
-    copter_runs = [("ArduCopter SITL", copter, "k-"), ("vehicle_sim arducopter", ft.replay_copter("arducopter"), "C0--"),
+    copter_runs = [("ArduCopter SITL", copter, "k-"),
+                   ("vehicle_sim arducopter", ft.replay_copter("arducopter"), "C0--"),
                    ("vehicle_sim px4 (defaults)", ft.replay_copter("px4"), "C2:")]
     plane_runs = [("ArduPlane SITL", plane, "k-"), ("vehicle_sim arduplane", ft.replay_plane(), "C1--")]
     fig, axes = plt.subplots(4, 1, figsize=(10, 11))

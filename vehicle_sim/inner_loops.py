@@ -1,9 +1,10 @@
-"""Each autopilot's inner loop: a course-and-speed setpoint → the u_ψ, u_V that ``gcs.model.step`` (Eq. 1) flies.
+"""Each autopilot's inner loop: a course-and-speed setpoint → the u_ψ, u_V that Eq. 1 flies
+(``gcs.guidance.model.step``).
 
 One kinematic core for every vehicle (position, heading ψ, speed V of Eq. 1); what differs is how the
 firmware answers a setpoint, from its own parameters (set per vehicle by the flavour, ``configure``):
 
-- ``PaperLoop``: the paper's vehicle, Eq. 14–15 (``gcs.tracking``) within the scenario's limits.
+- ``PaperLoop``: the paper's vehicle, Eq. 14–15 (``gcs.guidance.tracking``) within the scenario's limits.
 - ``VelocitySlew``: a multicopter's position controller (ArduCopter AC_PosControl ``shape_vel_accel_xy``,
   PX4's jerk-limited setpoints): the velocity target slews toward the command with acceleration ≤ a_max
   and jerk ≤ j_max, and the vehicle follows that target through its velocity loop (time constant τ).
@@ -14,8 +15,8 @@ All arrays (N,), vectorised over the vehicles; SI units, radians, ENU.
 """
 import numpy as np
 
-from gcs import model, tracking
-from gcs.angles import wrap_pi
+from gcs.guidance import model, tracking
+from gcs.guidance.angles import wrap_pi
 
 GRAVITY_M_S2 = 9.80665
 HOVER_SPEED_M_S = 0.5       # below this a copter's velocity has no meaningful course (turn rate shown as 0)
@@ -28,8 +29,9 @@ def _unlimited(n):
 
 
 class PaperLoop:
-    """Eq. 14–15 within the scenario's limits: u_ψ = k_ψ[ψ^TTA − ψ] saturated at ψ̇_max, u_V = k_V(V^TTA − V);
-    speed within [V_min, V_max] (V_min 0 for a copter or on the ground), turn rate within ±ψ̇_max (Eq. 1)."""
+    """Eq. 14–15 within the scenario's limits: u_ψ = k_ψ[ψ^TTA − ψ] saturated at ψ̇_max,
+    u_V = k_V(V^TTA − V); speed within [V_min, V_max] (V_min 0 for a copter or on the ground), turn rate
+    within ±ψ̇_max (Eq. 1)."""
 
     def __init__(self, airframe):
         self.airframe = airframe
@@ -43,7 +45,7 @@ class PaperLoop:
         speed = np.clip(speed_m_s, speed_min, a.speed_max_m_s)
         u_psi, u_v = tracking.commands(swarm.heading_rad, swarm.speed_m_s, course_rad, speed, k_psi=a.k_psi_1_s,
                                        k_v=a.k_v_1_s, turn_rate_max_rad_s=a.turn_rate_max_rad_s)
-        return u_psi, u_v, model.Limits(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
+        return u_psi, u_v, model.Envelope(speed_min, a.speed_max_m_s, a.turn_rate_max_rad_s)
 
 
 def sqrt_controller(error, p, second_order_limit):
@@ -102,7 +104,7 @@ class VelocitySlew:
         u_psi = wrap_pi(new_course - swarm.heading_rad) / dt_s
         u_v = (new_speed - swarm.speed_m_s) / dt_s
         n = swarm.n
-        return u_psi, u_v, model.Limits(np.zeros(n), _unlimited(n), _unlimited(n))
+        return u_psi, u_v, model.Envelope(np.zeros(n), _unlimited(n), _unlimited(n))
 
 
 class BankAndTecs:
@@ -158,4 +160,4 @@ class BankAndTecs:
             command - self.speed_demand_m_s, -slower * dt_s, faster * dt_s), self.speed_demand_m_s)
         u_v = (self.speed_demand_m_s - swarm.speed_m_s) / AIRSPEED_LAG_S
         speed_min = np.where(air, self.speed_min_m_s, 0.0)
-        return u_psi, u_v, model.Limits(speed_min, self.speed_max_m_s, _unlimited(swarm.n))
+        return u_psi, u_v, model.Envelope(speed_min, self.speed_max_m_s, _unlimited(swarm.n))

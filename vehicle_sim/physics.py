@@ -3,8 +3,8 @@
 Each vehicle is told *what* to fly (``nav``: hold a course and speed, go to a point and stop, orbit a
 point) and *how high* (a target altitude, or a climb rate). The navigation here turns that into a course
 and speed setpoint; the autopilot's inner loop (``vehicle_sim.inner_loops``: the firmware's, or the paper's
-Eq. 14–15) turns that into u_ψ, u_V, and ``gcs.model.step`` (Eq. 1) moves the aircraft within the loop's
-limits (a plane never below its stall speed in the air; a copter or anything on the ground down to 0).
+Eq. 14–15) turns that into u_ψ, u_V, and ``gcs.guidance.model.step`` (Eq. 1) moves the aircraft within the
+loop's envelope (a plane never below its stall speed in the air; a copter or anything on the ground down to 0).
 
 No clocks, sockets or MAVLink here: the I/O loop calls :meth:`Swarm.step` from outside.
 """
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs import model
-from gcs.angles import wrap_2pi
+from gcs.guidance import model
+from gcs.guidance.angles import wrap_2pi
 
 from .inner_loops import HOVER_SPEED_M_S, PaperLoop
 

@@ -171,8 +171,7 @@ class ArduPlane(ArduPilot):
         if not 0.0 <= c.p[1] < 360.0:
             return DENIED
         self.guided_course_rad = math.radians(90.0 - c.p[1])
-        accel = float(c.p[2])
-        self.guided_accel_m_s2 = max(accel, MIN_HEADING_ACCEL_M_S2) if math.isfinite(accel) else MIN_HEADING_ACCEL_M_S2
+        self.guided_accel_m_s2 = max(c.value(3, MIN_HEADING_ACCEL_M_S2), MIN_HEADING_ACCEL_M_S2)
         self._apply_guided()
         return ACCEPTED
 
