@@ -2,13 +2,18 @@
 replayed against its physics (turn and stop times within 20 %, speeds within 1 m/s), PX4 against the
 times its documented defaults imply, and over real MAVLink: --params / --param / PARAM_SET change it."""
 import math
-import subprocess
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import firmware_traces as ft
 from vehicle_sim.inner_loops import GRAVITY_M_S2
-from vehicle_sim_support import ROOT, Sim, mavlink, sim_command, speed_m_s
+from vehicle_sim import cli
+from vehicle_sim.inner_loops import PaperLoop
+from vehicle_sim.simulator import Options, Simulator
+from vehicle_sim_support import CONFIG, Sim, mavlink, speed_m_s
 from test_vehicle_sim_arducopter import fly, send_velocity
 
 TIME_BAND, SPEED_BAND_M_S = 0.2, 1.0
@@ -47,12 +52,52 @@ def test_px4_answers_as_its_documented_defaults_imply():
     assert ours["turn_s"] == pytest.approx(within_10_deg / a + a / j, rel=TIME_BAND)
 
 
-def test_parameters_shape_the_response_and_the_paper_loop_is_kept():
+def test_parameters_shape_the_response():
     slow = ft.copter_figures(ft.replay_copter("arducopter", {"WPNAV_ACCEL": 125, "WPNAV_SPEED": 600}))
     assert slow["cap_m_s"] == pytest.approx(6.0, abs=0.05) and slow["stop_s"] > 1.5 * (6.0 / 2.5)
     steep = ft.plane_figures(ft.replay_plane({"ROLL_LIMIT_DEG": 10}))    # 10° of bank: slower than 5 m/s² allows
     turn_rate_deg_s = math.degrees(0.7 * GRAVITY_M_S2 * math.tan(math.radians(10)) / 15.0)
     assert steep["head90_s"] > 80.0 / turn_rate_deg_s
+
+
+def test_dynamics_paper_flies_the_scenarios_agile_vehicle():
+    sim = Simulator(Options(CONFIG, 1, connect="udpout:127.0.0.1:9", dynamics="paper"))
+    try:
+        s = sim.swarm
+        assert isinstance(s.loop, PaperLoop)
+        s.take_off(0, 10.0, 5.0)
+        s.fly_velocity(0, 0.0, 5.0)
+        for _ in range(40):
+            s.step(ft.DT_S)
+        s.fly_velocity(0, math.pi, 5.0)                  # reversal: a 60 °/s turn at 5 m/s, no slew through 0
+        speeds = []
+        for _ in range(80):
+            s.step(ft.DT_S)
+            speeds.append(float(s.speed_m_s[0]))
+        assert min(speeds) > 4.0 and abs(math.remainder(float(s.heading_rad[0]) - math.pi, 2 * math.pi)) < 0.05
+    finally:
+        for link in sim.links:
+            link.close()
+
+
+@settings(max_examples=20, deadline=None)
+@given(accel=st.floats(0.5, 5.0), jerk=st.floats(1.0, 20.0), speed=st.floats(0.2, 20.0), lag=st.floats(0.1, 10.0),
+       commands=st.lists(st.tuples(st.floats(-10.0, 10.0), st.floats(0.0, 25.0)), min_size=1, max_size=4))
+def test_a_copter_never_exceeds_its_acceleration_or_speed_limit(accel, jerk, speed, lag, commands):
+    """Whatever the parameters and setpoints (reversals through a hover included): |Δv| ≤ a_max·dt per step
+    and |v| ≤ the cap, all finite (Eq. 1 with the VelocitySlew inner loop)."""
+    s = ft.swarm_for("arducopter", {"WPNAV_ACCEL": accel * 100, "PSC_JERK_XY": jerk, "WPNAV_SPEED": speed * 100,
+                                    "PSC_VELXY_P": 1.0 / lag})
+    s.take_off(0, 10.0)
+    v = s.ground_velocity_m_s()[0]
+    for course, command in commands:
+        s.fly_velocity(0, course, command)
+        for _ in range(60):
+            s.step(ft.DT_S)
+            new = s.ground_velocity_m_s()[0]
+            assert np.all(np.isfinite(new)) and np.hypot(*new) <= speed + 1e-9
+            assert np.hypot(*(new - v)) <= accel * ft.DT_S * (1 + 1e-9) + 1e-12
+            v = new
 
 
 def stop_time_s(sim, sysid, ve_m_s):
@@ -93,10 +138,11 @@ def test_parm_file_param_and_param_set_change_how_a_copter_answers(tmp_path):
         assert sim.close() == 0
 
 
-def test_a_bad_parm_file_or_param_exits_2_naming_it(tmp_path):
+def test_a_bad_parm_file_or_param_exits_2_naming_it(tmp_path, capsys):
     parm = tmp_path / "bad.parm"
     parm.write_text("WPNAV_SPEED 600\nWPNAV_ACCEL\n")
-    for args, named in ((["--params", parm], f"{parm}:2"), (["--param", "WPNAV_SPEED=nan"], "WPNAV_SPEED=nan")):
-        done = subprocess.run(sim_command("--connect", "udpout:127.0.0.1:9", *args), capture_output=True, text=True,
-                              timeout=60, cwd=ROOT)
-        assert done.returncode == 2 and named in done.stderr
+    base = ["--config", CONFIG, "--connect", "udpout:127.0.0.1:9"]
+    assert cli.main([*base, "--params", str(parm)]) == 2 and f"{parm}:2" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        cli.main([*base, "--param", "WPNAV_SPEED=nan"])
+    assert e.value.code == 2 and "WPNAV_SPEED=nan" in capsys.readouterr().err
