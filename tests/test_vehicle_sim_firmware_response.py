@@ -60,6 +60,18 @@ def test_parameters_shape_the_response():
     assert steep["head90_s"] > 80.0 / turn_rate_deg_s
 
 
+def test_a_copter_going_to_a_point_brakes_into_it():
+    s = ft.swarm_for("arducopter")
+    s.take_off(0, 10.0)
+    s.go_to(0, (200.0, 0.0), 10.0, 0.5 * 2.5)               # as Multirotor.go_to: half of WPNAV_ACCEL
+    east = []
+    for _ in range(800):
+        s.step(ft.DT_S)
+        east.append(float(s.position_m[0, 0]))
+    assert max(east) < 201.0 and abs(east[-1] - 200.0) < 0.5 and s.speed_m_s[0] < 0.3
+    assert max(np.diff(east)) / ft.DT_S == pytest.approx(10.0, abs=0.05)   # at WPNAV_SPEED on the way
+
+
 def test_dynamics_paper_flies_the_scenarios_agile_vehicle():
     sim = Simulator(Options(CONFIG, 1, connect="udpout:127.0.0.1:9", dynamics="paper"))
     try:

@@ -59,6 +59,7 @@ class Swarm:
         self.course_cmd_rad = self.heading_rad.copy()
         self.speed_cmd_m_s = np.zeros(n)
         self.turn_accel_m_s2 = np.full(n, np.nan)   # a course setpoint's lateral acceleration limit; NaN: none
+        self.brake_m_s2 = np.full(n, np.inf)         # a go-to's deceleration on its approach
         self.target_m = self.position_m.copy()
         self.radius_m = np.full(n, 50.0)
         self.orbit_direction = np.full(n, -1.0)     # −1 clockwise (ArduPilot's default), +1 anticlockwise
@@ -88,9 +89,10 @@ class Swarm:
         else:
             self.fly_velocity(i, self.heading_rad[i], 0.0)
 
-    def go_to(self, i, target_m, speed_m_s):
+    def go_to(self, i, target_m, speed_m_s, brake_m_s2=np.inf):
+        """Fly to target_m and stop there, slowing down at most at brake_m_s2 (approach speed √(2·a·d))."""
         self.nav[i], self.target_m[i], self.speed_cmd_m_s[i] = GOTO, target_m, speed_m_s
-        self.turn_accel_m_s2[i] = np.nan
+        self.turn_accel_m_s2[i], self.brake_m_s2[i] = np.nan, brake_m_s2
 
     def orbit(self, i, center_m, radius_m, speed_m_s, direction=-1.0):
         self.nav[i], self.target_m[i], self.radius_m[i] = ORBIT, center_m, max(radius_m, 1.0)
@@ -111,7 +113,8 @@ class Swarm:
         goto = self.nav == GOTO
         far = goto & (dist > 0.5)
         course[far] = np.arctan2(d[far, 1], d[far, 0])
-        speed[goto] = np.minimum(speed[goto], GOTO_GAIN_1_S * dist[goto])
+        speed[goto] = np.minimum(np.minimum(speed[goto], GOTO_GAIN_1_S * dist[goto]),
+                                 np.sqrt(2.0 * self.brake_m_s2[goto] * dist[goto]))
         orbit = self.nav == ORBIT
         if orbit.any():
             out = np.arctan2(-d[orbit, 1], -d[orbit, 0])

@@ -10,7 +10,7 @@ ARRIVED_M = 1.0
 
 class Multirotor:
     """Mixin for a Vehicle flavour whose airframe can hover. Needs ``rtl_alt_m()``, ``land_speed_m_s()``,
-    ``cruise_m_s()``; keeps ``rtl_phase`` (None, "climb", "return", "land") and ``setpoint_kind``."""
+    ``cruise_m_s()`` and ``loop_settings()["accel_max_m_s2"]``; keeps ``rtl_phase`` (None, "climb", "return", "land") and ``setpoint_kind``."""
 
     rtl_phase = None
     setpoint_kind = None       # None (holding), "velocity" or "position"
@@ -37,17 +37,22 @@ class Multirotor:
             s.hold_altitude(i, target)
             if s.alt_m[i] >= target - 0.5:
                 self.rtl_phase = "return"
-                s.go_to(i, self.home.position_m, self.cruise_m_s())
+                self.go_to(self.home.position_m, self.cruise_m_s())
         elif self.rtl_phase == "return":
             if math.dist(s.position_m[i], self.home.position_m) < ARRIVED_M:
                 self.rtl_phase = "land"
                 s.stop(i)
                 s.climb_at(i, -self.land_speed_m_s())
 
+    def go_to(self, target_m, speed_m_s):
+        """Fly to an ENU point and stop, braking at half the inner loop's acceleration limit (so that its jerk
+        ramp and velocity lag fit in the stopping distance: < 1 m overshoot from 10 m/s at the defaults)."""
+        self.swarm.go_to(self.i, target_m, speed_m_s, 0.5 * self.loop_settings(self.params)["accel_max_m_s2"])
+
     def fly_to(self, target_m, alt_m, speed_m_s):
         """Fly to an ENU point and altitude above home, and hold there (position target: never times out)."""
         self.hover()
-        self.swarm.go_to(self.i, target_m, speed_m_s)
+        self.go_to(target_m, speed_m_s)
         self.swarm.hold_altitude(self.i, alt_m)
         self.setpoint_kind = "position"
 
@@ -69,7 +74,7 @@ class Multirotor:
             s.climb_at(i, sp.climb_m_s)
             self.setpoint_kind, self.velocity_sent_s = "velocity", t_s
         else:
-            s.go_to(i, sp.position_m, self.cruise_m_s())
+            self.go_to(sp.position_m, self.cruise_m_s())
             s.hold_altitude(i, sp.alt_m)
             self.setpoint_kind = "position"
         self.rtl_phase = None
