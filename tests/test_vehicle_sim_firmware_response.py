@@ -130,10 +130,11 @@ def stop_time_s(sim, sysid, ve_m_s):
 
 def test_parm_file_param_and_param_set_change_how_a_copter_answers(tmp_path):
     parm = tmp_path / "slow.parm"
-    parm.write_text("# boot values, ArduPilot .parm format\nWPNAV_SPEED 600\nWPNAV_ACCEL,100\n")
+    parm.write_text("# boot values, ArduPilot .parm format\nSYSID_THISMAV 7\nWPNAV_SPEED 600\nWPNAV_ACCEL,100\n")
     sim = Sim("arducopter", 2, "--params", parm, "--param", "PSC_JERK_XY=8")
     try:
         assert sim.param(1, "WPNAV_SPEED").param_value == 600 and sim.param(2, "PSC_JERK_XY").param_value == 8
+        assert sim.param(2, "SYSID_THISMAV").param_value == 2                 # a .parm's sysid: not for all
         sim.mav.param_set_send(2, 1, b"WPNAV_ACCEL", 500, mavlink.MAV_PARAM_TYPE_REAL32)
         assert sim.recv("PARAM_VALUE", 2, lambda m: m.param_id == "WPNAV_ACCEL").param_value == 500
         sim.stream(1, 33, 10)

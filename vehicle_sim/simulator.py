@@ -71,6 +71,8 @@ class Simulator:
         unknown = sorted(set(o.params) - {s.name for s in specs})
         if unknown:
             log.warning("%s has no parameter %s: ignored", o.flavour, ", ".join(unknown))
+        if cls.sysid_param in o.params:
+            log.warning("%s from the boot parameters ignored: vehicle k is sysid k", cls.sysid_param)
         self.links = self._open_links()
         if o.signing_key is not None:
             for v in self.vehicles:

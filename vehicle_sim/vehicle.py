@@ -108,7 +108,7 @@ class Vehicle:
     def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
         self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
         self.params = Params(param_specs, self.bytewise_params,
-                             {self.sysid_param: sysid, **(params_overrides or {})})
+                             {**(params_overrides or {}), self.sysid_param: sysid})
         self.link = None
         self.mav = mavlink.MAVLink(_LinkWriter(self), srcSystem=sysid, srcComponent=1)
         self.ready_after_s = ready_after_s
