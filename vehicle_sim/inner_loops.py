@@ -89,9 +89,8 @@ class VelocitySlew:
         speed = np.clip(speed_m_s, 0.0, self.speed_max_m_s)
         command = speed[:, None] * np.stack((np.cos(course_rad), np.sin(course_rad)), axis=-1)
         v = swarm.speed_m_s[:, None] * np.stack((np.cos(swarm.heading_rad), np.sin(swarm.heading_rad)), axis=-1)
-        a_max, j_max = self.accel_max_m_s2[:, None], self.jerk_max_m_s3
-        wanted = limit_length(sqrt_controller(command - self.target_velocity_m_s, j_max / a_max[:, 0], j_max),
-                              a_max[:, 0])
+        a_max, j_max = self.accel_max_m_s2, self.jerk_max_m_s3
+        wanted = limit_length(sqrt_controller(command - self.target_velocity_m_s, j_max / a_max, j_max), a_max)
         accel = self.target_accel_m_s2 + limit_length(wanted - self.target_accel_m_s2, j_max * dt_s)
         target = self.target_velocity_m_s + accel * dt_s
         grounded = ~swarm.airborne[:, None]
