@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -173,9 +174,14 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
             "d_mean": d_mean, "bridge": bridge}
 
 
-def offline(scenario, scheme, n=7, seed=0):
+def offline(scenario, scheme, n=7, seed=0, envelope=None):
+    """The offline simulator's run of the same flight; ``envelope`` (metrics.json's bridge.envelope): the one
+    the bridge flew, the tighter of the scenario's and the vehicles' own."""
     from gcs.study import metrics, simulate
     from gcs.guidance.control import Scheme
+    from gcs.guidance.envelope import Envelope
+    if envelope is not None:
+        scenario = replace(scenario, parameters=scenario.parameters.within(Envelope.from_dict(envelope)))
     flight = simulate.fly(scenario, Scheme(scheme), n, seed)
     return metrics.summary(flight, scenario, Scheme(scheme), seed)
 
@@ -191,17 +197,18 @@ def send_sigint_when(p, condition, timeout_s):
     return False
 
 
-def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_links=None, extra=(), timeout_s=150):
-    """One whole flight: sim bound on loopback, bridge connected to it, bridge exit code, truth judgement and
-    the modes the simulator reports afterwards."""
+def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_links=None, extra=(), timeout_s=150,
+                  config=SCENARIO1, vehicles=7):
+    """One whole flight of ``config``: sim bound on loopback, bridge connected to it, bridge exit code, truth
+    judgement, the offline run on the envelope the bridge flew, and the modes the simulator reports afterwards."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     if sim_links is None:
         port = free_port()
         sim_links = ["--connect", f"udpin:127.0.0.1:{port}"]
-    sim, links = start_sim(procs, flavour, sim_links, speedup, truth)
+    sim, links = start_sim(procs, flavour, sim_links, speedup, truth, vehicles=vehicles, config=config)
     connects = connects_for(links) if connects_for else [f"udpout:127.0.0.1:{links[0][-1][1]}"]
-    bridge = start_bridge(procs, connects, scheme, speedup, run, extra=extra)
+    bridge = start_bridge(procs, connects, scheme, speedup, run, vehicles=vehicles, extra=extra, config=config)
     code = wait_exit(bridge, timeout_s)
     log = bridge.log_path.read_text()
     modes = {}
@@ -209,8 +216,9 @@ def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_l
         modes.update(vehicle_modes(url, link[:-1]))
     sim.terminate()                              # flushes and closes truth.csv
     wait_exit(sim, 20)
-    s = scenario.load(SCENARIO1)
-    return code, log, judge(truth, run, s), offline(s, scheme), modes, s
+    s = scenario.load(config)
+    live = judge(truth, run, s)
+    return code, log, live, offline(s, scheme, vehicles, envelope=live["bridge"]["bridge"]["envelope"]), modes, s
 
 
 # --- fault runs: the whole flight judged, and the setpoints the bridge sent ---

@@ -50,3 +50,24 @@ class Envelope:
         when the speed bands do not overlap (no speed both allow)."""
         return Envelope(np.maximum(self.speed_min_m_s, other.speed_min_m_s),
                         *(np.minimum(getattr(self, f.name), getattr(other, f.name)) for f in dataclasses.fields(self)[1:]))
+
+    def as_dict(self) -> dict:
+        """A scalar envelope as metrics.json shows it: SI values by name, the turn rate in °/s, None where unlimited."""
+        def value(x):
+            return None if math.isinf(x) else round(float(x), 6)
+        return {"speed_min_m_s": value(self.speed_min_m_s), "speed_max_m_s": value(self.speed_max_m_s),
+                "turn_rate_max_deg_s": value(math.degrees(self.turn_rate_max_rad_s)),
+                "lateral_accel_max_m_s2": value(self.lateral_accel_max_m_s2),
+                "longitudinal_accel_max_m_s2": value(self.longitudinal_accel_max_m_s2)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Envelope":
+        """The inverse of ``as_dict``."""
+        def limit(x):
+            return math.inf if x is None else float(x)
+        return cls(float(d["speed_min_m_s"]), limit(d["speed_max_m_s"]), math.radians(limit(d["turn_rate_max_deg_s"])),
+                   limit(d["lateral_accel_max_m_s2"]), limit(d["longitudinal_accel_max_m_s2"]))
+
+    def __str__(self) -> str:
+        return (f"{self.speed_min_m_s:g}-{self.speed_max_m_s:g} m/s, turn {math.degrees(self.turn_rate_max_rad_s):g} °/s, "
+                f"a_lat {self.lateral_accel_max_m_s2:.3g} m/s², a_lon {self.longitudinal_accel_max_m_s2:.3g} m/s²")

@@ -247,7 +247,7 @@ class Mission:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)
         self.vehicle_envelopes[s] = envelope
         said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
-        self.view.note(f"vehicle {s}: {describe(envelope)} ({said})" if envelope is not None else
+        self.view.note(f"vehicle {s}: envelope {envelope} ({said})" if envelope is not None else
                        f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "
                        "the scenario's envelope stands for it")
 
@@ -267,7 +267,7 @@ class Mission:
         self.s = replace(self.s, parameters=params)
         for ap in self.autopilots.values():
             ap.limits = params
-        self.view.note(f"envelope flown: {describe(envelope)}")
+        self.view.note(f"envelope flown: {envelope}")
         if not params.speed_min_m_s <= params.speed_ref_m_s <= params.speed_max_m_s:
             self.view.note(f"speed_ref_m_s {params.speed_ref_m_s:g} lies outside the envelope's speed band")
 
@@ -431,31 +431,14 @@ class Mission:
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
                   "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz,
-                  "envelope": envelope_json(self.s.parameters.envelope),
-                  "vehicle_envelopes": {s: envelope_json(e) for s, e in self.vehicle_envelopes.items()}}
+                  "envelope": self.s.parameters.envelope.as_dict(),
+                  "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()}}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure)
         summary["bridge"] = bridge
         (log_dir / "metrics.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
         return summary
-
-
-def describe(e: Envelope) -> str:
-    return (f"envelope {e.speed_min_m_s:g}-{e.speed_max_m_s:g} m/s, turn {math.degrees(e.turn_rate_max_rad_s):g} °/s, "
-            f"a_lat {e.lateral_accel_max_m_s2:.3g} m/s², a_lon {e.longitudinal_accel_max_m_s2:.3g} m/s²")
-
-
-def envelope_json(e: Envelope | None) -> dict | None:
-    """The envelope as metrics.json shows it (SI, turn rate in °/s; null where unlimited or not heard)."""
-    if e is None:
-        return None
-    def value(x):
-        return None if math.isinf(x) else round(float(x), 6)
-    return {"speed_min_m_s": value(e.speed_min_m_s), "speed_max_m_s": value(e.speed_max_m_s),
-            "turn_rate_max_deg_s": value(math.degrees(e.turn_rate_max_rad_s)),
-            "lateral_accel_max_m_s2": value(e.lateral_accel_max_m_s2),
-            "longitudinal_accel_max_m_s2": value(e.longitudinal_accel_max_m_s2)}
 
 
 def fly(o: Options, stream=None) -> int:
