@@ -1,4 +1,5 @@
-"""One live formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.simulate``.
+"""One formation tick from telemetry, as plain arrays: the same guidance step as ``gcs.study.simulate``; flown live
+(``gcs.live.mission``) and re-run from a flight log (``gcs.study.replay``).
 
 Vehicles whose telemetry is stale get no setpoint and leave the mesh; the others avoid them as circular
 obstacles covering where they may be (``ghosts``: a chain of circles along their last velocity's path from
@@ -67,6 +68,14 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m) -> FixedGraph | No
 
 
 GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
+GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
+BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
+
+
+def ghost_horizon_s(setpoint_timeout_s: float | None = None) -> float:
+    """How long a silent vehicle may fly its last velocity: its setpoint timeout (ArduCopter's default
+    unless set), then BRAKING_S to a hover."""
+    return (setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S
 
 
 class Ghosts(NamedTuple):
@@ -130,6 +139,30 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi
     neighbors[idx] = np.where(sp.neighbors == NONE, NONE, idx[np.maximum(sp.neighbors, 0)])
     return Tick(fresh, heading, speed, neighbors, leader, turn)
+
+
+def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
+                   topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
+                   fresh=None) -> tuple[State, Tick, bool]:
+    """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
+    (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
+
+    Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
+    commanded). Stale vehicles are avoided as ``ghosts``; with ``predicted`` the fresh ones are guided from
+    where they will be when the setpoint takes effect (``predict``: the sample's age plus the uplink delay, at
+    most stale_s). Arrival is judged on the measured positions."""
+    position, heading, speed = telemetry.arrays(sysids)
+    vs = [telemetry.vehicles[k] for k in sysids]
+    age = np.array([v.age_s(now) for v in vs])
+    if fresh is None:
+        fresh = (age <= stale_s) & ~np.array([v.frozen for v in vs])
+    fresh = np.asarray(fresh, dtype=bool)
+    state = State(position, heading, speed)
+    ghost = ghosts(state, age, s.parameters.vehicle_radius_m, ghost_horizon_s)
+    if predicted:
+        lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
+        state = predict(state, np.where(fresh, lead, 0.0))
+    return state, step(s, scheme, state, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:
