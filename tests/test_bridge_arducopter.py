@@ -35,7 +35,7 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):
     assert live["t_arrival"] is not None, "no arrival in the ground truth"
     assert live["d_min"] > s.parameters.d_safety_m
     assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
-    assert modes == {i: hold_mode for i in range(1, 8)}
+    assert modes == {i: hold_mode for i in range(1, off["vehicles"] + 1)}
     tol = ARRIVAL_REL_TOL[off["scheme"]] if arrival_tol is None else arrival_tol
     assert abs(live["t_arrival"] - off["t_arrival_s"]) <= tol * off["t_arrival_s"], (live["t_arrival"], off)
     assert abs(live["d_mean"] - off["d_mean"]) <= D_MEAN_REL_TOL * off["d_mean"], (live["d_mean"], off["d_mean"])

@@ -1,23 +1,25 @@
 """ArduPlane and PX4 swarms, and one TCP link per vehicle (like SITL instances on 5760, 5770, …).
 
 Same judgement and tolerances as test_bridge_arducopter (per scheme: arrival within 30 % free-leader,
-20 % fixed-leader; d_mean within 35 % of the offline simulator, from the simulator's ground truth), except
-the plane: its swarm starts the formation phase after a TAKEOFF-mode climb on the initial headings at
-cruise speed (not from the seeded start), so its arrival time may differ by 25 % (measured 123–131 s
-against 149.3 s offline; d_mean: 35 % as for the copters).
+20 % fixed-leader; d_mean within 35 % of the offline simulator flying the envelope the bridge flew, from the
+simulator's ground truth), except the planes: five of them fly configs/fixed-wing.yaml (scenario 1 scaled for
+12-20 m/s and ~13 °/s turns), and their formation phase starts after a TAKEOFF-mode climb on the initial
+headings at cruise speed (not from the seeded start), so their arrival time may differ by 25 %.
 """
 import pytest
 
-from bridge_harness import fly_and_judge
+from bridge_harness import ROOT, fly_and_judge
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
+FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 
 
 @pytest.mark.slow
-def test_arduplane_swarm_free_leader(procs, tmp_path):
-    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", "free-leader", speedup=12), hold_mode=PLANE_LOITER,
-                 arrival_tol=0.25)
+@pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
+def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
+    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=20, config=FIXED_WING, vehicles=5,
+                                timeout_s=200), hold_mode=PLANE_LOITER, arrival_tol=0.25)
 
 
 @pytest.mark.slow
