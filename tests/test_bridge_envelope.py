@@ -20,30 +20,33 @@ G = 9.80665
 
 
 def test_arducopter_envelope_is_wpnav_speed_and_accel_within_the_lean_limit():
-    e = ArduCopter.envelope(1000, 250, 3000)          # the firmware's defaults (SITL read them back)
+    e = ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)          # the firmware's defaults (SITL read them back)
     assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2, e.longitudinal_accel_max_m_s2) == \
         (0.0, 10.0, 2.5, 2.5)
+    assert e.response_lag_s == pytest.approx(2.5 / 5.0 + 1 / 2.0)            # slew to full accel + velocity loop
     assert math.degrees(e.turn_rate_at(10.0)) == pytest.approx(14.3, abs=0.1)   # not the paper's 60 °/s
-    assert ArduCopter.envelope(1000, 250, 500).lateral_accel_max_m_s2 == pytest.approx(G * math.tan(math.radians(5)))
+    assert ArduCopter.envelope(1000, 250, 500, 5.0, 2.0).lateral_accel_max_m_s2 == pytest.approx(G * math.tan(math.radians(5)))
 
 
 def test_px4_envelope_is_its_velocity_and_acceleration_limits():
-    e = PX4.envelope(12.0, 3.0)
+    e = PX4.envelope(12.0, 3.0, 4.0, 1.8)
     assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2) == (0.0, 12.0, 3.0)
+    assert e.response_lag_s == pytest.approx(3.0 / 4.0 + 1 / 1.8)
 
 
 def test_arduplane_envelope_never_below_airspeed_min_and_reads_the_old_roll_limit():
-    new, old = ArduPlane.envelope(10, 30, 65.0, 2.0), ArduPlane.envelope(10, 30, 6500, 2.0)   # LIM_ROLL_CD
+    new, old = ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5), ArduPlane.envelope(10, 30, 6500, 2.0, 0.5)   # LIM_ROLL_CD
     assert new == old
     assert (new.speed_min_m_s, new.speed_max_m_s) == (10, 30)
     assert new.lateral_accel_max_m_s2 == pytest.approx(TURN_EFFICIENCY * G * math.tan(math.radians(65)))
     assert new.longitudinal_accel_max_m_s2 == pytest.approx(0.5 * G * 2.0 / 30)
+    assert new.response_lag_s == 0.5                                         # RLL2SRV_TCONST
 
 
 def test_params_within_an_envelope_round_trip_and_tighten():
     p = scenario.load(SCENARIO1).parameters
     assert p.within(p.envelope) == p
-    flown = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000)))
+    flown = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)))
     assert (flown.speed_min_m_s, flown.speed_max_m_s, flown.lateral_accel_max_m_s2) == (p.speed_min_m_s, 10.0, 2.5)
     assert flown.turn_rate_max_deg_s == pytest.approx(p.turn_rate_max_deg_s)
     with pytest.raises(ValueError):
@@ -74,9 +77,9 @@ def _read(cls, values, deadline_s=3.0):
 
 def test_envelope_read_from_the_vehicle_with_old_names_as_fallback():
     (e, heard), _ = _read(ArduPlane, {"ARSPD_FBW_MIN": 12, "ARSPD_FBW_MAX": 25, "LIM_ROLL_CD": 4500,
-                                      "TECS_SINK_MIN": 2.0})
-    assert e == ArduPlane.envelope(12, 25, 4500, 2.0)
-    assert set(heard) == {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD", "TECS_SINK_MIN"}
+                                      "TECS_SINK_MIN": 2.0, "RLL2SRV_TCONST": 0.5})
+    assert e == ArduPlane.envelope(12, 25, 4500, 2.0, 0.5)
+    assert set(heard) == {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD", "TECS_SINK_MIN", "RLL2SRV_TCONST"}
 
 
 def test_a_vehicle_that_does_not_answer_every_parameter_gives_no_envelope_and_is_asked_again():

@@ -3,7 +3,8 @@
     ẋ = V cos ψ,  ẏ = V sin ψ,  V̇ = u_V,  ψ̇ = u_ψ                                   (1)
 
 The same model moves the aircraft of the offline simulator and of ``vehicle_sim``, within the airframe's
-``Envelope`` (speed band, turn rate, lateral and longitudinal acceleration).
+``Envelope`` (speed band, turn rate, lateral and longitudinal acceleration). An autopilot's response lag τ
+(``Envelope.response_lag_s``) is flown offline as a dead time on the setpoints (``Delay``).
 """
 from typing import NamedTuple
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from .angles import wrap_2pi
 from .envelope import Envelope
+from .tracking import commands
 
 
 class State(NamedTuple):
@@ -39,3 +41,49 @@ def step(state: State, u_psi, u_v, dt_s: float, envelope: Envelope) -> State:
     position = state.position_m + chord[..., None] * np.stack((np.cos(course), np.sin(course)), axis=-1)
     heading = wrap_2pi(state.heading_rad + 2.0 * half_turn)
     return State(position, heading, speed)
+
+
+class Delay:
+    """The autopilot's response lag τ as a dead time on the setpoints (ψ, V) (..., N): a setpoint given at t is
+    flown from t + τ until the next one takes over, the far-field equivalent of a first-order lag of time
+    constant τ (both leave the vehicle τ·ΔV behind an instant answer). Before the first, the vehicles hold the
+    heading and speed of ``state``. Times in s on any clock, increasing."""
+
+    def __init__(self, state: State, lag_s: float):
+        self.lag_s = float(lag_s)
+        self.times = [-np.inf]
+        self.setpoints = [(np.asarray(state.heading_rad, float), np.asarray(state.speed_m_s, float))]
+
+    def give(self, t_s: float, heading_rad, speed_m_s) -> None:
+        """The setpoints given at t_s; those that can no longer be in effect are forgotten."""
+        self.times.append(t_s)
+        self.setpoints.append((np.asarray(heading_rad, float), np.asarray(speed_m_s, float)))
+        first = self._index(t_s)
+        del self.times[:first], self.setpoints[:first]
+
+    def _index(self, t_s: float) -> int:
+        """The entry in effect at t_s: the newest given at or before t_s − τ."""
+        return int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1
+
+    def in_effect(self, t_s: float):
+        """The setpoints (ψ, V) the vehicles fly at t_s."""
+        return self.setpoints[self._index(t_s)]
+
+    def ahead(self, state: State, t_s: float, envelope: Envelope, k_psi: float, k_v: float, dt_s: float) -> State:
+        """Where the vehicles will be when a setpoint given at t_s takes effect (t_s + τ): ``state`` (at t_s)
+        flown through Eq. 14–15 and Eq. 1 on the setpoints in effect meanwhile, in steps of at most dt_s."""
+        start = self._index(t_s)
+        ends = [t + self.lag_s for t in self.times[start + 1:]] + [t_s + self.lag_s]
+        now = t_s
+        for (psi, v), end in zip(self.setpoints[start:], ends):
+            steps = int(np.ceil((end - now) / dt_s - 1e-9))
+            for _ in range(steps):
+                u_psi, u_v = commands(state.heading_rad, state.speed_m_s, psi, v, k_psi=k_psi, k_v=k_v,
+                                      turn_rate_max_rad_s=envelope.turn_rate_max_rad_s)
+                state = step(state, u_psi, u_v, (end - now) / steps, envelope)
+            now = end
+        return state
+
+    def keep(self, rows) -> None:
+        """Keep only these rows of the setpoints' first axis (the runs still flying)."""
+        self.setpoints = [(psi[rows], v[rows]) for psi, v in self.setpoints]

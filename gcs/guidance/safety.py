@@ -195,6 +195,14 @@ def backup_now(state: model.State, rules: Rules, stride: int = 1) -> Path:
     return _from_now(state, path._replace(points=path.points[..., -(rules.steps // stride + 1):]))
 
 
+def lag_margin_m(envelope: Envelope) -> float:
+    """The margin for a vehicle that answers late (m): the state the filter is given is the one predicted for
+    when the command takes effect (``model.Delay.ahead``: the pending setpoints flown through Eq. 14–15 and 1 for
+    τ), exact offline; a real autopilot flies those τ only approximately as Eq. 1 does, and at most a_max
+    (``Envelope.max_accel_m_s2``) away from it strays ½·a_max·τ² from the prediction; a pair twice that."""
+    return float(envelope.max_accel_m_s2() * envelope.response_lag_s ** 2)
+
+
 def reach_m(path: Path, start_m):
     """How far from start_m (..., 2) the path and its closing disc go (...)."""
     start = _z(start_m)

@@ -37,6 +37,7 @@ class Params:
     # The airframe's accelerations (not in the paper; None: unlimited, Eq. 1 as written): envelope.Envelope
     lateral_accel_max_m_s2: float | None = field(None, minimum=0)       # a_lat: ψ̇ ≤ a_lat/V
     longitudinal_accel_max_m_s2: float | None = field(None, minimum=0)  # a_lon: |V̇| ≤ a_lon
+    response_lag_s: float = field(0.0, minimum=0, exclusive=False)     # τ: the autopilot answers this late
     # Named departures from the literal paper (false = as written); docs/results.md says why.
     topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle
     avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
@@ -53,14 +54,16 @@ class Params:
 
     @functools.cached_property
     def envelope(self) -> Envelope:
-        """The airframe's envelope: Table 1's speed band and turn rate, and the acceleration limits if given."""
+        """The airframe's envelope: Table 1's speed band and turn rate, the acceleration limits if given and the
+        response lag."""
         inf = float("inf")
         return Envelope(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
                         inf if self.lateral_accel_max_m_s2 is None else self.lateral_accel_max_m_s2,
-                        inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2)
+                        inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2,
+                        self.response_lag_s)
 
     def within(self, envelope: Envelope) -> "Params":
-        """These parameters flying a (scalar) envelope instead: its speed band, turn rate and accelerations."""
+        """These parameters flying a (scalar) envelope instead: its speed band, turn rate, accelerations and lag."""
         def limit(x):
             return None if math.isinf(x) else float(x)
         turn = envelope.turn_rate_max_rad_s
@@ -68,14 +71,16 @@ class Params:
                        turn_rate_max_deg_s=(self.turn_rate_max_deg_s if turn == self.turn_rate_max_rad_s
                                             else float(np.degrees(turn))),
                        lateral_accel_max_m_s2=limit(envelope.lateral_accel_max_m_s2),
-                       longitudinal_accel_max_m_s2=limit(envelope.longitudinal_accel_max_m_s2))
+                       longitudinal_accel_max_m_s2=limit(envelope.longitudinal_accel_max_m_s2),
+                       response_lag_s=float(envelope.response_lag_s))
 
     @functools.cached_property
     def safety_rules(self) -> safety.Rules:
-        """The safety filter's rules: the envelope, d_safety, Δt, Eq. 14–15's gains and the margin."""
+        """The safety filter's rules: the envelope, d_safety, Δt, Eq. 14–15's gains and the margin (default:
+        the backup's one-step divergence plus what the response lag's lead can miss)."""
         rules = safety.Rules(self.envelope, self.d_safety_m, 0.0, self.dt_s, self.k_psi_1_s, self.k_v_1_s)
-        return rules._replace(margin_m=safety.divergence_m(rules) if self.safety_margin_m is None
-                              else self.safety_margin_m)
+        return rules._replace(margin_m=safety.divergence_m(rules) + safety.lag_margin_m(self.envelope)
+                              if self.safety_margin_m is None else self.safety_margin_m)
 
 
 class Obstacles(NamedTuple):

@@ -24,7 +24,7 @@ from . import liveview
 from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
-from ..guidance import safety
+from ..guidance import model, safety
 from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
@@ -223,8 +223,10 @@ class Mission:
         target = self._target(t)
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.sysids, now, target,
                                                         self.topology, self.o.stale_s, self.ghost_horizon_s,
-                                                        self.o.predict)
+                                                        self.o.predict, pending=self.pending)
         fresh = tick.fresh
+        self.pending.give(now, np.where(fresh, tick.heading_rad, state.heading_rad),
+                          np.where(fresh, tick.speed_m_s, state.speed_m_s))
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
@@ -272,6 +274,7 @@ class Mission:
         self._fly_within_envelopes()
         position, _, _ = self.telemetry.arrays(self.sysids)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
+        self.pending = model.Delay(State(*self.telemetry.arrays(self.sysids)), self.s.parameters.response_lag_s)
         self.t0 = now
         self.start_boot_s = {s: self.telemetry.vehicles[s].time_boot_s for s in self.sysids}
         for s in self.sysids:

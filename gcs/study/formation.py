@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..guidance import safety, tracking
+from ..guidance import model, safety, tracking
 from .. import guidance
 from ..guidance.awareness import NONE
 from ..guidance.control import Scheme
@@ -147,14 +147,16 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
 
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
-                   fresh=None) -> tuple[State, Tick, bool]:
+                   fresh=None, pending: model.Delay | None = None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
     (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
 
     Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
     commanded). Stale vehicles are avoided as ``ghosts``; with ``predicted`` the fresh ones are guided from
     where they will be when the setpoint takes effect (``predict``: the sample's age plus the uplink delay, at
-    most stale_s). Arrival is judged on the measured positions."""
+    most stale_s), then, given the setpoints still ``pending`` in the autopilots' response lag, flown on
+    through them for the lag (``model.Delay.ahead``), as the offline simulator does. Arrival is judged on the
+    measured positions."""
     position, heading, speed = telemetry.arrays(sysids)
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])
@@ -166,6 +168,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     if predicted:
         lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
         state = predict(state, np.where(fresh, lead, 0.0))
+        if pending is not None:
+            p = s.parameters
+            state = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
     return state, step(s, scheme, state, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
 

@@ -92,13 +92,17 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
     t = np.arange(steps) * dt
     target = np.stack([sc.target.position_at(t) for sc in scenarios], axis=1)       # (T, B, 2)
     flying = np.arange(b)       # the runs still in the air; an arrived run leaves the arrays (same values)
+    delay = model.Delay(state, p.response_lag_s)
     k = 0
     for k in range(steps):
         rows = slice(None) if len(flying) == b else flying
         tgt = target[k, rows]
         now = np.linalg.norm(state.position_m.mean(axis=-2) - tgt, axis=-1) <= radius
-        sp = guidance.step(state, tgt, obstacles, p, scheme, topology, fence=fence)
-        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, sp.heading_rad, sp.speed_m_s,
+        effect = delay.ahead(state, t[k], p.envelope, p.k_psi_1_s, p.k_v_1_s, dt)   # where a setpoint given now acts
+        sp = guidance.step(effect, tgt, obstacles, p, scheme, topology, fence=fence)
+        delay.give(t[k], sp.heading_rad, sp.speed_m_s)
+        psi_sp, v_sp = delay.in_effect(t[k])
+        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi_sp, v_sp,
                                        k_psi=p.k_psi_1_s, k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
         for key, value in (("position", state.position_m), ("heading", state.heading_rad),
                            ("speed", state.speed_m_s), ("neighbors", sp.neighbors), ("leader", sp.leader),
@@ -114,6 +118,7 @@ def fly_runs(runs, scheme: Scheme, n: int) -> list[Flight]:
             keep = ~now
             flying, radius, state = flying[keep], radius[keep], model.State(*(a[keep] for a in state))
             u_psi, u_v = u_psi[keep], u_v[keep]
+            delay.keep(keep)
             topology = None if topology is None else topology[keep]
             if obstacles.center_m.ndim > 2:
                 obstacles = guidance.Obstacles(obstacles.center_m[keep], obstacles.radius_m[keep])

@@ -15,15 +15,16 @@ class ArduCopter(Autopilot):
              "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
     setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
-    envelope_params = ("WPNAV_SPEED", "WPNAV_ACCEL", "ANGLE_MAX")
+    envelope_params = ("WPNAV_SPEED", "WPNAV_ACCEL", "ANGLE_MAX", "PSC_JERK_XY", "PSC_VELXY_P")
 
     @staticmethod
-    def envelope(wpnav_speed_cm_s, wpnav_accel_cm_s2, angle_max_cdeg):
+    def envelope(wpnav_speed_cm_s, wpnav_accel_cm_s2, angle_max_cdeg, jerk_m_s3, vel_p_1_s):
         """GUIDED velocity targets are capped at WPNAV_SPEED and slewed at WPNAV_ACCEL (AC_PosControl, as set by
         mode_guided.cpp), within the lean ANGLE_MAX allows; it can hover (V_min 0) and has no turn-rate limit
-        of its own: a velocity turn is an acceleration, ψ̇ ≤ a/V."""
+        of its own: a velocity turn is an acceleration, ψ̇ ≤ a/V. Its response lag: the jerk-limited slew
+        reaches full acceleration after a/PSC_JERK_XY, the velocity loop follows with 1/PSC_VELXY_P."""
         accel = min(wpnav_accel_cm_s2 / 100.0, GRAVITY_M_S2 * math.tan(math.radians(angle_max_cdeg / 100.0)))
-        return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, accel, accel)
+        return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, accel, accel, accel / jerk_m_s3 + 1.0 / vel_p_1_s)
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.enter_guided(deadline_s, on_refusal)

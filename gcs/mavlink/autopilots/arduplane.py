@@ -33,18 +33,20 @@ class ArduPlane(Autopilot):
     sent_alt_m = None
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
-                       ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN")
+                       ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
 
     @staticmethod
-    def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s):
+    def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s, roll_tconst_s):
         """Airspeed within AIRSPEED_MIN..AIRSPEED_MAX (a plane never flies slower); the turn the roll limit
         allows, as flown (TURN_EFFICIENCY · g·tanφ); speed changes no faster than TECS slows the plane at
-        AIRSPEED_MAX (0.5·g·TECS_SINK_MIN/V, AP_TECS::_update_speed_demand), the slowest of its rates."""
+        AIRSPEED_MAX (0.5·g·TECS_SINK_MIN/V, AP_TECS::_update_speed_demand), the slowest of its rates. Its
+        response lag: the bank follows its demand with RLL2SRV_TCONST (vehicle_sim's answers to heading and
+        speed steps match Eq. 1 delayed by 0.25–0.5 s best, docs/bridge.md)."""
         roll_deg = roll_limit / 100.0 if roll_limit > 90.0 else roll_limit      # LIM_ROLL_CD is centidegrees
         speed_max = max(airspeed_max_m_s, airspeed_min_m_s)
         return Envelope(airspeed_min_m_s, speed_max, math.inf,
                         TURN_EFFICIENCY * GRAVITY_M_S2 * math.tan(math.radians(roll_deg)),
-                        0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max)
+                        0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max, roll_tconst_s)
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.until_accepted("mode TAKEOFF", lambda: self.command(mavlink.MAV_CMD_DO_SET_MODE,

@@ -23,14 +23,15 @@ class PX4(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
     streams_before_guided = True
     setpoint_timeout_param = "COM_OF_LOSS_T"         # then its offboard-loss failsafe (COM_OBL_RC_ACT)
-    envelope_params = ("MPC_XY_VEL_MAX", "MPC_ACC_HOR")
+    envelope_params = ("MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_VEL_P_ACC")
 
     @staticmethod
-    def envelope(vel_max_m_s, acc_hor_m_s2):
+    def envelope(vel_max_m_s, acc_hor_m_s2, jerk_m_s3, vel_p_1_s):
         """Horizontal velocity within MPC_XY_VEL_MAX (every velocity-controlled mode), planned at the
         acceleration MPC_ACC_HOR (default 3 m/s²; an offboard velocity step may be answered harder, up to the
-        tilt limit, which only leaves more margin); it can hover."""
-        return Envelope(0.0, vel_max_m_s, math.inf, acc_hor_m_s2, acc_hor_m_s2)
+        tilt limit, which only leaves more margin); it can hover. Its response lag: full acceleration after
+        MPC_ACC_HOR/MPC_JERK_AUTO, then the velocity loop's 1/MPC_XY_VEL_P_ACC."""
+        return Envelope(0.0, vel_max_m_s, math.inf, acc_hor_m_s2, acc_hor_m_s2, acc_hor_m_s2 / jerk_m_s3 + 1.0 / vel_p_1_s)
 
     def mode_params(self, name):
         custom = self.modes[name]
