@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gcs.guidance import model
+from gcs.guidance import model, tracking
 from gcs.guidance.model import Envelope, State
 
 LIMITS = Envelope(speed_min_m_s=2.0, speed_max_m_s=12.0, turn_rate_max_rad_s=np.radians(60.0))
@@ -117,3 +117,31 @@ def test_tighter_envelope_is_what_both_allow():
     assert plane.tighter(LIMITS) == both
     with pytest.raises(ValueError):
         Envelope(0.0, 5.0, 1.0).tighter(Envelope(6.0, 9.0, 1.0))
+
+
+def test_delay_flies_each_setpoint_lag_later_and_none_without_a_lag():
+    s = one(0.0, 0.0, 0.0, 5.0)
+    none = model.Delay(s, 0.0)
+    none.give(0.0, np.array([1.0]), np.array([7.0]))
+    assert none.in_effect(0.0) == (1.0, 7.0) and none.ahead(s, 0.0, LIMITS, 2.0, 1.0, 0.1) is s
+    d = model.Delay(s, 0.5)
+    for k in range(10):
+        d.give(0.1 * k, np.array([0.1 * k]), np.array([5.0]))
+        assert d.in_effect(0.1 * k)[0] == pytest.approx(max(0.0, 0.1 * k - 0.5))   # the start's heading before
+    assert len(d.times) <= 7                                                       # the rest forgotten
+
+
+def test_delay_ahead_is_the_model_flying_the_pending_setpoints():
+    d, s, dt = model.Delay(one(0.0, 0.0, 0.0, 5.0), 0.3), one(0.0, 0.0, 0.0, 5.0), 0.1
+    pending = [(0.5, 6.0), (1.0, 7.0), (1.5, 8.0)]
+    for k, (psi, v) in enumerate(pending):
+        d.give(dt * k, np.array([psi]), np.array([v]))
+    expect, t = s, dt * 2
+    for k in range(3):                         # t .. t + 0.3: the setpoints given at t − 0.2, t − 0.1 and t
+        psi, v = d.in_effect(t + dt * k)
+        u_psi, u_v = tracking.commands(expect.heading_rad, expect.speed_m_s, psi, v, k_psi=2.0, k_v=1.0,
+                                       turn_rate_max_rad_s=LIMITS.turn_rate_max_rad_s)
+        expect = model.step(expect, u_psi, u_v, dt, LIMITS)
+    got = d.ahead(s, t, LIMITS, 2.0, 1.0, dt)
+    np.testing.assert_allclose(got.position_m, expect.position_m, atol=1e-9)
+    np.testing.assert_allclose(got.speed_m_s, expect.speed_m_s, atol=1e-12)

@@ -248,3 +248,39 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
     assert got["speed_change_m_s_mean"] == pytest.approx(1.0) and got["speed_change_m_s_max"] == pytest.approx(2.0)
     assert got["boxed_in_vehicle_steps"] == 0
     assert metrics.filter_summary(None) is None
+
+
+def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0):
+    """``fly`` with vehicles that answer τ = lag_s late (``model.Delay``): the filter is given the state at
+    which its command takes effect (``Delay.ahead``) or, with predict False, the state now. → positions."""
+    env = Envelope(*(getattr(rules.envelope, f) for f in ("speed_min_m_s", "speed_max_m_s", "turn_rate_max_rad_s",
+                                                          "lateral_accel_max_m_s2", "longitudinal_accel_max_m_s2")),
+                   lag_s)
+    rules = rules._replace(envelope=env, margin_m=rules.margin_m + safety.lag_margin_m(env))
+    delay, p = model.Delay(state, lag_s), [state.position_m]
+    for k in range(int(seconds / rules.dt_s)):
+        t = k * rules.dt_s
+        seen = delay.ahead(state, t, env, rules.k_psi_1_s, rules.k_v_1_s, rules.dt_s) if predict else state
+        psi_c, v_c = command(seen)
+        near = neighbourhood.find(seen.position_m, safety.sensing_radius_m(rules))
+        psi, speed, _ = safety.apply(seen, psi_c, v_c, near, *NONE_M, None, rules)
+        delay.give(t, psi, speed)
+        psi, speed = delay.in_effect(t)
+        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
+                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        state = model.step(state, u_psi, u_v, rules.dt_s, env)
+        p.append(state.position_m)
+    return np.array(p)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_lagging_vehicle_keeps_d_safety_when_the_filter_plans_from_where_its_command_acts(seed):
+    """Eight copters on a ring cross it toward jittered far points, answering 1 s late: planned from the state
+    their commands act at, they keep d_safety; planned from the state now, the lag eats it (measured 0.9-5.7 m)."""
+    rules, n, rng = COPTER, 8, np.random.default_rng(seed)
+    a = np.arange(n) * 2 * np.pi / n + rng.uniform(-0.1, 0.1, n)
+    b = a + np.pi + rng.uniform(-0.4, 0.4, n)
+    state = State(80.0 * np.column_stack((np.cos(a), np.sin(a))), (a + np.pi) % (2 * np.pi), np.full(n, 10.0))
+    command = clip_speed(rules, toward(80.0 * np.column_stack((np.cos(b), np.sin(b)))))
+    assert closest_pair_m(fly_lagging(state, command, rules, 1.0, seconds=30)) >= rules.d_safety_m
+    assert closest_pair_m(fly_lagging(state, command, rules, 1.0, predict=False, seconds=30)) < rules.d_safety_m

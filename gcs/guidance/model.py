@@ -55,8 +55,9 @@ class Delay:
         self.setpoints = [(np.asarray(state.heading_rad, float), np.asarray(state.speed_m_s, float))]
 
     def give(self, t_s: float, heading_rad, speed_m_s) -> None:
-        """The setpoints given at t_s; those that can no longer be in effect are forgotten."""
-        self.times.append(t_s)
+        """The setpoints given at t_s (not before the last given: a clock held back counts as the same time);
+        those that can no longer be in effect are forgotten."""
+        self.times.append(max(t_s, self.times[-1]))
         self.setpoints.append((np.asarray(heading_rad, float), np.asarray(speed_m_s, float)))
         first = self._index(t_s)
         del self.times[:first], self.setpoints[:first]
@@ -73,7 +74,7 @@ class Delay:
         """Where the vehicles will be when a setpoint given at t_s takes effect (t_s + τ): ``state`` (at t_s)
         flown through Eq. 14–15 and Eq. 1 on the setpoints in effect meanwhile, in steps of at most dt_s."""
         start = self._index(t_s)
-        ends = [t + self.lag_s for t in self.times[start + 1:]] + [t_s + self.lag_s]
+        ends = np.clip([t + self.lag_s for t in self.times[start + 1:]] + [t_s + self.lag_s], t_s, t_s + self.lag_s)
         now = t_s
         for (psi, v), end in zip(self.setpoints[start:], ends):
             steps = int(np.ceil((end - now) / dt_s - 1e-9))

@@ -170,7 +170,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
         state = predict(state, np.where(fresh, lead, 0.0))
         if pending is not None:
             p = s.parameters
+
             state = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
+
     return state, step(s, scheme, state, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
 
