@@ -24,7 +24,8 @@ class ArduCopter(Autopilot):
         of its own: a velocity turn is an acceleration, ψ̇ ≤ a/V. Its response lag: the jerk-limited slew
         reaches full acceleration after a/PSC_JERK_XY, the velocity loop follows with 1/PSC_VELXY_P."""
         accel = min(wpnav_accel_cm_s2 / 100.0, GRAVITY_M_S2 * math.tan(math.radians(angle_max_cdeg / 100.0)))
-        return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, accel, accel, accel / jerk_m_s3 + 1.0 / vel_p_1_s)
+        each = accel / math.sqrt(2.0)          # Eq. 1 turning and braking at once stays within the copter's |a|
+        return Envelope(0.0, wpnav_speed_cm_s / 100.0, math.inf, each, each, accel / jerk_m_s3 + 1.0 / vel_p_1_s)
 
     async def launch(self, alt_m, deadline_s, on_refusal=None):
         await self.enter_guided(deadline_s, on_refusal)

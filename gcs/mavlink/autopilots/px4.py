@@ -31,7 +31,8 @@ class PX4(Autopilot):
         acceleration MPC_ACC_HOR (default 3 m/s²; an offboard velocity step may be answered harder, up to the
         tilt limit, which only leaves more margin); it can hover. Its response lag: full acceleration after
         MPC_ACC_HOR/MPC_JERK_AUTO, then the velocity loop's 1/MPC_XY_VEL_P_ACC."""
-        return Envelope(0.0, vel_max_m_s, math.inf, acc_hor_m_s2, acc_hor_m_s2, acc_hor_m_s2 / jerk_m_s3 + 1.0 / vel_p_1_s)
+        each = acc_hor_m_s2 / math.sqrt(2.0)   # Eq. 1 turning and braking at once stays within the copter's |a|
+        return Envelope(0.0, vel_max_m_s, math.inf, each, each, acc_hor_m_s2 / jerk_m_s3 + 1.0 / vel_p_1_s)
 
     def mode_params(self, name):
         custom = self.modes[name]
