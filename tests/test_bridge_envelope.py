@@ -21,16 +21,18 @@ G = 9.80665
 
 def test_arducopter_envelope_is_wpnav_speed_and_accel_within_the_lean_limit():
     e = ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)          # the firmware's defaults (SITL read them back)
-    assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2, e.longitudinal_accel_max_m_s2) == \
-        (0.0, 10.0, 2.5, 2.5)
+    assert (e.speed_min_m_s, e.speed_max_m_s) == (0.0, 10.0)
+    assert e.lateral_accel_max_m_s2 == e.longitudinal_accel_max_m_s2 == pytest.approx(2.5 / math.sqrt(2))  # |a| ≤ 2.5
     assert e.response_lag_s == pytest.approx(2.5 / 5.0 + 1 / 2.0)            # slew to full accel + velocity loop
-    assert math.degrees(e.turn_rate_at(10.0)) == pytest.approx(14.3, abs=0.1)   # not the paper's 60 °/s
-    assert ArduCopter.envelope(1000, 250, 500, 5.0, 2.0).lateral_accel_max_m_s2 == pytest.approx(G * math.tan(math.radians(5)))
+    assert math.degrees(e.turn_rate_at(10.0)) == pytest.approx(10.1, abs=0.1)   # not the paper's 60 °/s
+    assert ArduCopter.envelope(1000, 250, 500, 5.0, 2.0).lateral_accel_max_m_s2 == pytest.approx(
+        G * math.tan(math.radians(5)) / math.sqrt(2))
 
 
 def test_px4_envelope_is_its_velocity_and_acceleration_limits():
     e = PX4.envelope(12.0, 3.0, 4.0, 1.8)
-    assert (e.speed_min_m_s, e.speed_max_m_s, e.lateral_accel_max_m_s2) == (0.0, 12.0, 3.0)
+    assert (e.speed_min_m_s, e.speed_max_m_s) == (0.0, 12.0)
+    assert e.lateral_accel_max_m_s2 == pytest.approx(3.0 / math.sqrt(2))
     assert e.response_lag_s == pytest.approx(3.0 / 4.0 + 1 / 1.8)
 
 
@@ -47,7 +49,9 @@ def test_params_within_an_envelope_round_trip_and_tighten():
     p = scenario.load(SCENARIO1).parameters
     assert p.within(p.envelope) == p
     flown = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)))
-    assert (flown.speed_min_m_s, flown.speed_max_m_s, flown.lateral_accel_max_m_s2) == (p.speed_min_m_s, 10.0, 2.5)
+    assert (flown.speed_min_m_s, flown.speed_max_m_s) == (p.speed_min_m_s, 10.0)
+    assert flown.lateral_accel_max_m_s2 == pytest.approx(2.5 / math.sqrt(2))
+    assert flown.response_lag_s == pytest.approx(1.0)
     assert flown.turn_rate_max_deg_s == pytest.approx(p.turn_rate_max_deg_s)
     with pytest.raises(ValueError):
         Envelope(0, 8, 1).tighter(Envelope(10, 30, 1))          # no speed both allow

@@ -145,3 +145,12 @@ def test_delay_ahead_is_the_model_flying_the_pending_setpoints():
     got = d.ahead(s, t, LIMITS, 2.0, 1.0, dt)
     np.testing.assert_allclose(got.position_m, expect.position_m, atol=1e-9)
     np.testing.assert_allclose(got.speed_m_s, expect.speed_m_s, atol=1e-12)
+
+
+def test_the_tighter_envelope_answers_as_late_as_the_slower_and_round_trips_its_lag():
+    a, b = Envelope(0.0, 10.0, 1.0, 2.5, 2.5, 1.0), Envelope(2.0, 12.0, 1.0, response_lag_s=0.3)
+    assert a.tighter(b).response_lag_s == b.tighter(a).response_lag_s == 1.0
+    assert Envelope.from_dict(a.as_dict()) == a
+    assert Envelope.from_dict({**b.as_dict(), "response_lag_s": None}).response_lag_s == 0.0   # older metrics.json
+    with pytest.raises(ValueError):
+        Envelope(0.0, 10.0, 1.0, response_lag_s=-0.1)
