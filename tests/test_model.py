@@ -148,7 +148,7 @@ def test_delay_ahead_is_the_model_flying_the_pending_setpoints():
 
 
 def test_the_tighter_envelope_answers_as_late_as_the_slower_and_round_trips_its_lag():
-    a, b = Envelope(0.0, 10.0, 1.0, 2.5, 2.5, 1.0), Envelope(2.0, 12.0, 1.0, response_lag_s=0.3)
+    a, b = Envelope(0.0, 10.0, np.radians(60.0), 2.5, 2.5, 1.0), Envelope(2.0, 12.0, 1.0, response_lag_s=0.3)
     assert a.tighter(b).response_lag_s == b.tighter(a).response_lag_s == 1.0
     assert Envelope.from_dict(a.as_dict()) == a
     assert Envelope.from_dict({**b.as_dict(), "response_lag_s": None}).response_lag_s == 0.0   # older metrics.json
