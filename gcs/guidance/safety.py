@@ -28,8 +28,17 @@ the plan it checked, so it stays clear of obstacles and fence exactly (same mode
 neighbour's old backup; a neighbour's new backup differs from its old one by at most δ (the divergence of one
 step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
 Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
-envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind,
-a lagging autopilot or a stale state eat the margin); obstacles do not move or grow. A vehicle cannot be boxed
+envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind
+or a stale state eat the margin); obstacles do not move or grow.
+
+*A vehicle that answers late* (``Envelope.response_lag_s`` τ: a setpoint acts τ after it was given, as a dead
+time, ``model.Delay``): the state given to the filter must be the one at which its command takes effect — now,
+flown on through the setpoints still pending for τ (``model.Delay.ahead``; the offline simulator and the bridge
+both do so, the bridge after leading each sample by its age and the uplink delay). The argument above then holds
+unchanged, shifted by τ: the pending setpoints were admissible when given, and the state they lead to is the
+one the previous step planned from. Offline it is exact (tests/test_safety.py: a lagging ring keeps d_safety
+only so). A real autopilot answers like Eq. 1 delayed by τ only approximately; the default margin adds
+``lag_margin_m`` = a_max·τ² for that (1.8 m for ArduCopter's defaults; docs/bridge.md measures what is left). A vehicle cannot be boxed
 in: its backup is always admissible, and the plans are held to leave room for it (a fixed wing starts its loiter
 while its loiter circle still fits). docs/results.md measures what is left.
 
