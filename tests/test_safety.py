@@ -284,3 +284,18 @@ def test_a_lagging_vehicle_keeps_d_safety_when_the_filter_plans_from_where_its_c
     command = clip_speed(rules, toward(80.0 * np.column_stack((np.cos(b), np.sin(b)))))
     assert closest_pair_m(fly_lagging(state, command, rules, 1.0, seconds=30)) >= rules.d_safety_m
     assert closest_pair_m(fly_lagging(state, command, rules, 1.0, predict=False, seconds=30)) < rules.d_safety_m
+
+
+def test_live_formation_tick_is_filtered_and_says_so():
+    """gcs/study/formation.py (the live tick) goes through the same guidance.step: two fresh vehicles head-on 14 m apart are
+    filtered, and the tick's report covers every vehicle (the stale row: no change)."""
+    from gcs import scenario
+    from gcs.guidance.control import Scheme
+    from gcs.study import formation
+    s = scenario.load("configs/scenario1.yaml")
+    assert s.parameters.safety_filter
+    st = State(np.array([[0.0, 0.0], [14.0, 0.0], [200.0, 200.0]]), np.array([0.0, np.pi, 0.0]), np.full(3, 12.0))
+    tick = formation.step(s, Scheme.NO_LEADER, st, np.array([True, True, False]), np.array([14.0, 0.0]))
+    assert tick.filtered is not None and tick.filtered.changed.shape == (3,)
+    assert tick.filtered.changed[:2].any() and not tick.filtered.changed[2]
+    assert np.isfinite(tick.heading_rad[:2]).all() and np.isnan(tick.heading_rad[2])

@@ -5,7 +5,14 @@ heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a co
 
 The formation tick follows the telemetry (``gcs.ticks``).
 
-Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. Only the
+A vehicle that cannot launch (no heartbeat within ``wait_s``, not airborne after ``arm_timeout_s``, not at
+altitude after ``climb_timeout_s``, its guided mode refused) is left out: held if airborne, disarmed on the
+ground, avoided where it is reported; the formation starts without it while at least ``min_vehicles`` can
+fly, and the mission stops when fewer can.
+
+Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. A flight
+whose record (the telemetry the guidance flew on) broke a rule — two vehicles closer than d_safety, one inside
+an obstacle or outside the fence — ends with EXIT_RULE_BROKEN, the worst figures on the last line. Only the
 expected sysids are ever commanded.
 """
 import asyncio
@@ -20,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import liveview
+from . import liveview, rules
 from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
@@ -30,6 +37,7 @@ from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
+from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
 from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..guidance.model import State
@@ -38,9 +46,11 @@ from ..study.simulate import Flight
 from .ticks import TickSchedule
 
 log = logging.getLogger(__name__)
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
 ACTIONS = ("hold", "rtl", "land")
+STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
 PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
+MIN_VEHICLES = 3                  # the smallest triangular mesh
 
 
 class MissionError(RuntimeError):
@@ -60,8 +70,9 @@ class Options:
     on_arrival: str = "hold"
     on_exit: str = "hold"
     wait_s: float = 60.0              # for every expected heartbeat
-    arm_timeout_s: float = 120.0      # keep retrying mode/arm while pre-arm checks fail
+    arm_timeout_s: float = 120.0      # each vehicle's launch (mode, arm, take-off) until it climbs
     climb_timeout_s: float = 120.0
+    min_vehicles: int | None = None   # fewer can fly: the mission stops (None: MIN_VEHICLES, or all if fewer)
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
@@ -110,6 +121,11 @@ class Mission:
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
         self.phase = {s: "wait" for s in self.sysids}
+        self.left_out = {}                        # sysid → why it cannot fly this mission
+        self.members = self.sysids                # the formation's columns: every vehicle with a position
+        self.stood_down = set()                   # left out and held or disarmed (no exit action then)
+        self.unguided = set()                     # in the formation but out of their guided mode
+        self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
         self.t0 = None                            # vehicle clock at the start of the formation phase
@@ -201,29 +217,25 @@ class Mission:
             self.flight_task.cancel()
 
     def _tick(self, now: float) -> None:
-        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold")]
+        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold", "left out")]
         if flying:
             newest = min(self.telemetry.vehicles[s].age_s(now) for s in self.sysids)
             if newest > self.o.link_timeout_s:
                 raise MissionError(f"link lost: nothing heard from any vehicle for {newest:.1f} s")
         if any(p == "hold" for p in self.phase.values()):
             return                                # exit actions under way: no more setpoints
-        alt = self.s.altitude_m
         if self.t0 is None:
-            for s in self.sysids:
-                if self.phase[s] == "ready":
-                    ap = self.autopilots[s]
-                    ap.send_wait(self._bearing(self.telemetry.vehicles[s].position_m, self._target(0.0)), alt)
-            if all(self.phase[s] == "ready" and self.autopilots[s].guided for s in self.sysids):
-                self._start_formation(now)
+            self._wait_tick(now)
             return
         if self.arrival.done():
             return
         t = now - self.t0
         target = self._target(t)
-        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.sysids, now, target,
-                                                        self.topology, self.o.stale_s, self.ghost_horizon_s,
-                                                        self.o.predict, pending=self.pending)
+        commandable = self._commandable()
+        state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
+                                                        target, self.topology, self.o.stale_s, self.ghost_horizon_s,
+                                                        self.o.predict, guided=[s in commandable for s in self.members],
+                                                        pending=self.pending)
         fresh = tick.fresh
         self.pending.give(now, np.where(fresh, tick.heading_rad, state.heading_rad),
                           np.where(fresh, tick.speed_m_s, state.speed_m_s))
@@ -235,12 +247,56 @@ class Mission:
             return
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
-        for k, s in enumerate(self.sysids):
-            if tick.fresh[k]:
-                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), alt)
+        self._send(tick, self.members)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
-            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.sysids) if fresh[k]])
+            self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
+                                                if tick.fresh[k]])
+
+    def _commandable(self) -> set:
+        """The formation's vehicles that take setpoints now: not left out, and in their guided mode by their last
+        heartbeat. One that leaves it (a failsafe, PX4's offboard loss; a pilot) is not fought for: it gets no
+        setpoint, is avoided where it is and counts for no arrival until it is back, noted both ways."""
+        ours = set()
+        for s in self.members:
+            if s in self.left_out:
+                continue
+            guided = self.autopilots[s].guided
+            if guided != (s not in self.unguided):
+                self.view.note(f"vehicle {s}: back in {self.autopilots[s].mode}: guided again" if guided else
+                               f"vehicle {s}: in {self.autopilots[s].mode}, not {self.autopilots[s].guided_mode}: "
+                               "no setpoints, avoided where it is")
+                (self.unguided.discard if guided else self.unguided.add)(s)
+            if guided:
+                ours.add(s)
+        return ours
+
+    def _wait_tick(self, now: float) -> None:
+        """Before the formation: a ready vehicle that can hover hovers; one that cannot (a plane) flies the
+        guidance toward the target with the others that are ready, avoiding the rest where they are and every
+        obstacle (uncoordinated, two planes converged to 3.6 m in one lossy-link test run); then the formation
+        starts once every vehicle not left out is ready in its guided mode, if enough are."""
+        ready = [s for s in self.sysids if self.phase[s] == "ready"]
+        for s in ready:
+            if self.autopilots[s].hovers:
+                self.autopilots[s].send_wait(self.s.altitude_m)
+        movers = {s for s in ready if not self.autopilots[s].hovers}
+        if movers:
+            seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
+            _, tick, _ = formation.from_telemetry(self.s, Scheme.FREE_LEADER, self.telemetry, seen, now,
+                                                  self._target(0.0), None, self.o.stale_s, self.ghost_horizon_s,
+                                                  self.o.predict, guided=[s in movers for s in seen])
+            self._send(tick, seen)
+        flying = [s for s in self.sysids if s not in self.left_out]
+        if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
+                                                    for s in flying):
+            self._start_formation(now)
+
+    def _send(self, tick, ids) -> None:
+        for k, s in enumerate(ids):
+            if tick.fresh[k]:
+                self.autopilots[s].send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]),
+                                                 self.s.altitude_m)
 
     async def _read_envelope(self, s: int, ap) -> None:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)
@@ -253,7 +309,7 @@ class Mission:
     def _fly_within_envelopes(self) -> None:
         """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
         vehicle's: the narrowest speed band and the smallest of each limit in the swarm."""
-        known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None}
+        known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
         envelope = self.s.parameters.envelope
         for s, e in known.items():
             try:
@@ -272,21 +328,21 @@ class Mission:
 
     def _start_formation(self, now: float) -> None:
         self._fly_within_envelopes()
-        position, _, _ = self.telemetry.arrays(self.sysids)
+        vs = self.telemetry.vehicles
+        self.members = [s for s in self.sysids if vs[s].position_m is not None]   # the rest never reported one
+        position, _, _ = self.telemetry.arrays(self.members)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
-        self.pending = model.Delay(State(*self.telemetry.arrays(self.sysids)), self.s.parameters.response_lag_s)
+        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), self.s.parameters.response_lag_s)
         self.t0 = now
-        self.start_boot_s = {s: self.telemetry.vehicles[s].time_boot_s for s in self.sysids}
-        for s in self.sysids:
+        self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
+        flying = [s for s in self.sysids if s not in self.left_out]
+        for s in flying:
             self.phase[s] = "formation"
-        self.view.note(f"formation phase: {self.o.scheme.value}, {len(self.sysids)} vehicles")
+        self.view.note(f"formation phase: {self.o.scheme.value}, {len(flying)} vehicles"
+                       + (f" (left out: {', '.join(map(str, self.left_out))})" if self.left_out else ""))
 
     def _target(self, t):
         return np.asarray(self.s.target.position_at(t), dtype=float)
-
-    @staticmethod
-    def _bearing(p, target) -> float:
-        return float(np.arctan2(target[1] - p[1], target[0] - p[0])) if p is not None else 0.0
 
     def _title(self, now) -> str:
         t = "-" if self.t0 is None else f"{now - self.t0:.1f}"
@@ -295,12 +351,13 @@ class Mission:
     def _rows(self, now):
         rows, tick = [], self.last_tick
         target = self._target(0.0 if self.t0 is None else now - self.t0)
-        for k, s in enumerate(self.sysids):
+        for s in self.sysids:
             v, ap = self.telemetry.vehicles[s], self.autopilots.get(s)
             role = nbrs = ""
             if tick is not None and self.phase[s] == "formation":
+                k = self.members.index(s)
                 role = "stale" if not tick.fresh[k] else ("leader" if tick.leader[k] else "follower")
-                nbrs = ";".join(str(self.sysids[j]) for j in tick.neighbors[k] if j >= 0)
+                nbrs = ";".join(str(self.members[j]) for j in tick.neighbors[k] if j >= 0)
             dist = float(np.linalg.norm(v.position_m - target)) if v.position_m is not None else math.nan
             rows.append(liveview.Row(s, ap.name if ap else "?", ap.mode if ap else "?", v.armed, self.phase[s], role,
                                      nbrs, v.speed_m_s, dist, v.age_s(now)))
@@ -314,9 +371,11 @@ class Mission:
                             "heartbeats")
         except MissionError:
             missing = [s for s in self.sysids if vs[s].heartbeat_at is None]
-            raise MissionError(f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
-                               f"{', '.join(map(str, missing))}") from None
+            self._leave_out(missing, f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
+                                     f"{', '.join(map(str, missing))}")
         for s in self.sysids:
+            if s in self.left_out:
+                continue
             cls = autopilots.from_heartbeat(vs[s].mav_type, vs[s].autopilot)
             if cls is None:
                 raise MissionError(f"vehicle {s}: cannot guide MAV_TYPE {vs[s].mav_type} / "
@@ -324,11 +383,21 @@ class Mission:
             self.autopilots[s] = cls(s, vs[s], self.links, self.commands, self.clock, self.s.parameters)
         self.view.note("vehicles: " + ", ".join(f"{s} {ap.name}" for s, ap in self.autopilots.items()))
 
+    def _leave_out(self, sysids, reason: str) -> None:
+        """These vehicles cannot fly this mission: MissionError(reason) if too few are left, else noted."""
+        self.left_out.update({s: reason for s in sysids})
+        for s in sysids:
+            self.phase[s] = "left out"
+        can_fly = len(self.sysids) - len(self.left_out)
+        if can_fly < self.min_vehicles:
+            raise MissionError(f"{reason}; {can_fly} of {len(self.sysids)} vehicles can fly, "
+                               f"--min-vehicles {self.min_vehicles}")
+        self.view.note(f"left out: {reason}; the formation flies without it ({can_fly} vehicles)")
+
     async def _launch(self, s: int) -> None:
         ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
         self.phase[s] = "streams"
-        await ap.request_streams(self.o.rate_hz)
-        await self.when(lambda: v.position_m is not None, self.o.wait_s, f"vehicle {s} position")
+        await self._request_streams(s)
         await self._read_envelope(s, ap)
         if self.o.setpoint_timeout_s is not None:
             name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
@@ -349,9 +418,36 @@ class Mission:
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
 
+    async def _launch_or_leave_out(self, s: int) -> None:
+        try:
+            await self._launch(s)
+        except (MissionError, autopilots.RefusedError) as e:
+            self._leave_out([s], str(e))
+            self.stood_down.add(s)
+            await self.autopilots[s].stand_down()
+
+    async def _request_streams(self, s: int) -> None:
+        """Streams requested until positions arrive at half the rate asked or more (a lossy link loses requests
+        and ACKs alike; a vehicle's default stream may already be slower), for at most wait_s; then on with a
+        slower stream (noted), or MissionError if no position came at all."""
+        ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.o.rate_hz
+        end = self.clock.now() + self.o.wait_s
+        while True:
+            await ap.request_streams(rate)
+            before = v.counts.get("GLOBAL_POSITION_INT", 0)
+            await self.clock.sleep(STREAMS_CHECK_S)
+            hz = (v.counts.get("GLOBAL_POSITION_INT", 0) - before) / STREAMS_CHECK_S
+            if hz >= 0.5 * rate:
+                return
+            if self.clock.now() >= end:
+                if v.position_m is None:
+                    raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
+                self.view.note(f"vehicle {s}: positions at {hz:.1f} Hz, not {rate:g}: flying on")
+                return
+
     async def _fly(self) -> None:
         await self._preflight()
-        tasks = [asyncio.get_running_loop().create_task(self._launch(s)) for s in self.sysids]
+        tasks = [asyncio.get_running_loop().create_task(self._launch_or_leave_out(s)) for s in self.autopilots]
         try:
             await asyncio.gather(*tasks)
         finally:
@@ -361,9 +457,9 @@ class Mission:
 
     async def _act_all(self, action: str) -> dict:
         """The action for every vehicle we know, at once; wait (bounded) until their heartbeats confirm."""
-        for s in self.sysids:
-            self.phase[s] = "hold"
-        aps = list(self.autopilots.values())
+        aps = [ap for s, ap in self.autopilots.items() if s not in self.stood_down]
+        for ap in aps:
+            self.phase[ap.sysid] = "hold"
         results = await asyncio.gather(*(ap.exit_action(action) for ap in aps), return_exceptions=True)
         names = {ap.sysid: {"hold": ap.hold_mode, "rtl": ap.rtl_mode, "land": ap.land_mode}[action] for ap in aps}
         try:
@@ -386,9 +482,11 @@ class Mission:
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
         self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None,
-                           signing_key=o.signing_key, require_signed=o.require_signed)
+                           signing_key=o.signing_key, require_signed=o.require_signed, pin_sysids=self.sysids,
+                           quiet_s=o.stale_s, clock=self.clock.now)
         origin = self.s.origin
-        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
+        self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
+                                   Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -415,24 +513,47 @@ class Mission:
             loop.remove_signal_handler(sig)
         pump.cancel()
         self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
-        summary = self._write_logs(log_dir, code, exit_modes)
+        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+        verdict = rules.judge(flight, self.s, self.members) if flight is not None else None
+        if verdict is not None and verdict.broken and code != EXIT_INTERRUPTED:
+            code = EXIT_RULE_BROKEN
+        summary = self._write_logs(log_dir, flight, code, exit_modes, verdict)
         if self.stats is not None:
             self.stats.write(o.stats_path)
         self.links.close()
         if summary is not None:
             print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
+        print(self._last_line(code, verdict), file=self.view.stream, flush=True)
         return code
 
-    def _write_logs(self, log_dir, code, exit_modes):
-        flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
+    def _last_line(self, code, verdict) -> str:
+        """What happened, the exit code, and the rules as the record saw them (the worst figures)."""
+        outcome = f"stopped: {self.reason}" if self.reason else f"arrived at t = {self.t_arrival:.1f} s"
+        if self.left_out:
+            outcome += f"; left out: {', '.join(map(str, self.left_out))}"
+        if verdict is None:
+            rule = "no formation flown"
+        elif verdict.broken:
+            rule = "RULES BROKEN: " + "; ".join(verdict.broken)
+        else:
+            rule = f"rules kept ({verdict.figures})"
+        return f"gcs-swarm: exit {code}: {outcome}; {rule}"
+
+    def _per_vehicle(self, refusals) -> dict:
+        return {s: refusals.counts.get(s, 0) for s in self.sysids}
+
+    def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:
             return None
-        bridge = {"sysids": self.sysids, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
+        bridge = {"sysids": self.members, "flavours": {s: ap.name for s, ap in self.autopilots.items()},
                   "formation_start_boot_s": self.start_boot_s, "exit_code": code, "reason": self.reason,
+                  "rules_broken": list(verdict.broken), "left_out": self.left_out,
                   "exit": exit_modes, "commands_sent": self.commands.sent, "commands_resent": self.commands.resent,
                   "bad_frames": self.links.bad_frames, "time_scale": self.o.time_scale, "rate_hz": self.o.rate_hz,
                   "envelope": self.s.parameters.envelope.as_dict(),
-                  "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()}}
+                  "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()},
+                  "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
+                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
