@@ -9,7 +9,7 @@ from vehicle_sim_support import Sim, mavlink, speed_m_s
 ACCEPTED, FAILED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 MANUAL, RTL, LOITER, TAKEOFF, GUIDED = 0, 11, 12, 13, 15
-SPEED_MIN_M_S = 2.0          # scenario1 parameters.speed_min_m_s
+SPEED_MIN_M_S = 10.0         # ArduPlane's AIRSPEED_MIN default
 N = 4
 
 
@@ -58,12 +58,12 @@ def test_nav_takeoff_fails_and_takeoff_mode_climbs_to_tkoff_alt_then_loiters(sim
 def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):
     launch(sim, 2)
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 90, 5, is_int=True) == ACCEPTED
-    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 8) == ACCEPTED
-    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 8) < 0.5,
-                    sim_s=30)
+    assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 15) == ACCEPTED
+    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 15) < 0.5,
+                    sim_s=40)
     assert east is not None
     later = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: m.time_boot_ms > east.time_boot_ms + 10000)
-    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(8, abs=0.3)
+    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(15, abs=0.3)
 
 
 def test_guided_commands_reject_like_arduplane(sim):
@@ -104,3 +104,17 @@ def test_plane_parameters_are_its_own(sim):
     assert sim.param(4, "AIRSPEED_MIN").param_value == SPEED_MIN_M_S
     assert sim.param(4, "FS_GCS_ENABL").param_value == 0
     assert sim.param(4, "TKOFF_ALT").param_value == 50
+    assert (sim.param(4, "AIRSPEED_CRUISE").param_value, sim.param(4, "AIRSPEED_MAX").param_value) == (22, 30)
+
+
+def test_takeoff_mode_is_accepted_before_a_position_estimate_but_arming_waits():
+    s = Sim("arduplane", 1, "--ready-after", "1000")
+    try:
+        s.set_mode(1, TAKEOFF)
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == ACCEPTED
+        assert s.heartbeat(1, lambda m: m.custom_mode == TAKEOFF) is not None
+        assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == FAILED
+        s.set_mode(1, GUIDED)
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == FAILED      # needs position
+    finally:
+        assert s.close() == 0

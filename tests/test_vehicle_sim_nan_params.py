@@ -95,13 +95,16 @@ def test_arduplane_reads_nan_as_ardupilot_does():
         heading = mavlink.MAV_CMD_GUIDED_CHANGE_HEADING
         assert sim.command(1, heading, *xy(mavlink.HEADING_TYPE_COURSE_OVER_GROUND, 90.0), is_int=True) == ACCEPTED
         assert sim.command(1, heading, *xy(NAN, 90.0), is_int=True) == DENIED    # which kind: needed
-        assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, *xy(0, 8.0), is_int=True) == ACCEPTED
+        # NaN lateral acceleration is ArduPlane's floor 0.05 m/s² (a 0.3° bank): turn with one given
+        assert sim.command(1, heading, *xy(mavlink.HEADING_TYPE_COURSE_OVER_GROUND, 90.0, 10.0), is_int=True) \
+            == ACCEPTED
+        assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, *xy(0, 15.0), is_int=True) == ACCEPTED
         altitude = mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE
         assert sim.command(1, altitude, *xy(z=60.0), is_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) \
             == ACCEPTED
         assert sim.command(1, altitude, *xy(), is_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == DENIED
         east = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.vy > 700 and abs(m.vx) < 100, sim_s=30)
-        assert east is not None                                              # course 090 at 8 m/s
+        assert east is not None                                              # course 090
         here = sim.position(1)
         assert sim.command(1, REPOSITION, *xy(x=here.lat + 9000, y=here.lon, z=70.0), is_int=True,
                            frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) == ACCEPTED   # NaN radius: WP_LOITER_RAD

@@ -103,11 +103,12 @@ class Vehicle:
     arm_failed_result = FAILED
     unused_interval_us = None            # SET_MESSAGE_INTERVAL with param2 NaN: None = DENIED
     rtl_mode = land_mode = None
+    loop_class = None                    # the inner loop (``vehicle_sim.inner_loops``) of the firmware
 
     def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
         self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
         self.params = Params(param_specs, self.bytewise_params,
-                             {self.sysid_param: sysid, **(params_overrides or {})})
+                             {**(params_overrides or {}), self.sysid_param: sysid})
         self.link = None
         self.mav = mavlink.MAVLink(_LinkWriter(self), srcSystem=sysid, srcComponent=1)
         self.ready_after_s = ready_after_s
@@ -124,6 +125,7 @@ class Vehicle:
         self.next_prearm_text_s = 1.0
         self.was_airborne = False
         self.home = self._home_here()
+        self.configure_loop()
 
     # --- identity and state ---
     @property
@@ -165,8 +167,17 @@ class Vehicle:
 
     # --- flavour hooks ---
     @classmethod
-    def make_param_specs(cls, scenario) -> tuple:
+    def make_param_specs(cls) -> tuple:
         return ()
+
+    @staticmethod
+    def loop_settings(params) -> dict:
+        """The inner loop's settings from the firmware's parameters (``loop_class.configure``)."""
+        return {}
+
+    def configure_loop(self):
+        """Boot values and every PARAM_SET reach the inner loop."""
+        self.swarm.loop.configure(self.i, **self.loop_settings(self.params))
 
     def base_mode(self) -> int:
         return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
@@ -326,6 +337,7 @@ class Vehicle:
 
     def on_param_set(self, msg, t_s):
         if self.params.set(msg.param_id, msg.param_value):
+            self.configure_loop()
             self.mav.srcSystem = self.sysid
             if self.link is not None:
                 self.link.sysids_changed()
