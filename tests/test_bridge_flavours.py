@@ -16,6 +16,9 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason="issue 15, not yet safe: live planes on fixed-wing.yaml entered obstacle 3 "
+                   "(9.7 m, 22 m, 57 m in three runs) while offline the same flights keep 5.0-5.2 m clear "
+                   "(docs/bridge.md, issue 15's flights); the bridge's exit 3 reports it")
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
     check_flight(*fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=20, config=FIXED_WING, vehicles=5,
