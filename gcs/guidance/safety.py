@@ -32,12 +32,21 @@ the plan it checked, so it stays clear of obstacles and fence exactly (same mode
 neighbour's old backup; a neighbour's new backup differs from its old one by at most δ (the divergence of one
 step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
 Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
-envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind,
-a lagging autopilot or a stale state eat the margin); obstacles do not move or grow; the swarm starts with room
+envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind
+or a stale state eat the margin); obstacles do not move or grow; the swarm starts with room
 for every backup. Then no vehicle is boxed in: its backup stays admissible, and the plans are held to leave room
 for it (a fixed wing starts its loiter while its loiter circle still fits). The closing discs are time-free, so
 two loiters side by side count as touching even when, in step, they never meet: a fixed-wing swarm started
 closer than its loiter circle begins boxed in. docs/results.md measures what is left.
+
+*A vehicle that answers late* (``Envelope.response_lag_s`` τ: a setpoint acts τ after it was given, as a dead
+time, ``model.Delay``): the state given to the filter must be the one at which its command takes effect — now,
+flown on through the setpoints still pending for τ (``model.Delay.ahead``; the offline simulator and the bridge
+both do so, the bridge after leading each sample by its age and the uplink delay). The argument above then holds
+unchanged, shifted by τ: the pending setpoints were admissible when given, and the state they lead to is the
+one the previous step planned from. Offline it is exact (tests/test_safety.py: a lagging ring keeps d_safety
+only so). A real autopilot answers like Eq. 1 delayed by τ only approximately; the default margin adds
+``lag_margin_m`` = a_max·τ² for that (1.8 m for ArduCopter's defaults; docs/bridge.md measures what is left).
 
 Cost: only vehicles with something within reach of their plan are checked, and only those whose command fails
 search the candidates (``CANDIDATE_OFFSETS`` × speeds); no Python loop over vehicles or pairs.
@@ -199,6 +208,14 @@ def backup_now(state: model.State, rules: Rules, stride: int = 1) -> Path:
     """The backup from now over H + 1 steps, sampled as ``plan``."""
     path = backup(state, rules, rules.steps + 1, stride)
     return _from_now(state, path._replace(points=path.points[..., -(rules.steps // stride + 1):]))
+
+
+def lag_margin_m(envelope: Envelope) -> float:
+    """The margin for a vehicle that answers late (m): the state the filter is given is the one predicted for
+    when the command takes effect (``model.Delay.ahead``: the pending setpoints flown through Eq. 14–15 and 1 for
+    τ), exact offline; a real autopilot flies those τ only approximately as Eq. 1 does, and at most a_max
+    (``Envelope.max_accel_m_s2``) away from it strays ½·a_max·τ² from the prediction; a pair twice that."""
+    return float(envelope.max_accel_m_s2() * envelope.response_lag_s ** 2)
 
 
 def reach_m(path: Path, start_m):

@@ -31,7 +31,7 @@ from . import liveview, rules
 from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
-from ..guidance import safety
+from ..guidance import model, safety
 from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
@@ -234,7 +234,11 @@ class Mission:
         commandable = self._commandable()
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
-                                                        self.o.predict, guided=[s in commandable for s in self.members])
+                                                        self.o.predict, guided=[s in commandable for s in self.members],
+                                                        pending=self.pending)
+        fresh = tick.fresh
+        self.pending.give(now, np.where(fresh, tick.heading_rad, state.heading_rad),
+                          np.where(fresh, tick.speed_m_s, state.speed_m_s))
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
@@ -303,7 +307,7 @@ class Mission:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)
         self.vehicle_envelopes[s] = envelope
         said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
-        self.view.note(f"vehicle {s}: {envelope} ({said})" if envelope is not None else
+        self.view.note(f"vehicle {s}: envelope {envelope} ({said})" if envelope is not None else
                        f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "
                        "the scenario's envelope stands for it")
 
@@ -333,6 +337,7 @@ class Mission:
         self.members = [s for s in self.sysids if vs[s].position_m is not None]   # the rest never reported one
         position, _, _ = self.telemetry.arrays(self.members)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
+        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), self.s.parameters.response_lag_s)
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         flying = [s for s in self.sysids if s not in self.left_out]
