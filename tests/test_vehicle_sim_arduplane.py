@@ -15,7 +15,7 @@ N = 4
 
 @pytest.fixture(scope="module")
 def sim():
-    s = Sim("arduplane", N)
+    s = Sim("arduplane", N, "--dynamics", "firmware")
     yield s
     assert s.close() == 0
 

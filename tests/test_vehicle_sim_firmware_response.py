@@ -131,7 +131,7 @@ def stop_time_s(sim, sysid, ve_m_s):
 def test_parm_file_param_and_param_set_change_how_a_copter_answers(tmp_path):
     parm = tmp_path / "slow.parm"
     parm.write_text("# boot values, ArduPilot .parm format\nSYSID_THISMAV 7\nWPNAV_SPEED 600\nWPNAV_ACCEL,100\n")
-    sim = Sim("arducopter", 2, "--params", parm, "--param", "PSC_JERK_XY=8")
+    sim = Sim("arducopter", 2, "--dynamics", "firmware", "--params", parm, "--param", "PSC_JERK_XY=8")
     try:
         assert sim.param(1, "WPNAV_SPEED").param_value == 600 and sim.param(2, "PSC_JERK_XY").param_value == 8
         assert sim.param(2, "SYSID_THISMAV").param_value == 2                 # a .parm's sysid: not for all
