@@ -3,11 +3,14 @@ scenario's: the per-flavour conversions, the parameter read (answered, partly an
 ArduPlane heading command asking for the turn the guidance plans."""
 import asyncio
 import math
+from dataclasses import replace
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs import scenario
+from gcs.guidance import safety
 from gcs.guidance.envelope import Envelope
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4
 from gcs.mavlink.autopilots.arduplane import TURN_EFFICIENCY
@@ -110,3 +113,17 @@ def test_arduplane_heading_command_asks_for_the_turn_the_guidance_plans():
     ap = asyncio.run(send())
     heading = next(c for c in ap.commands.commands if c.command == mavlink.MAV_CMD_GUIDED_CHANGE_HEADING)
     assert heading.params[2] == pytest.approx(3.0 / TURN_EFFICIENCY)    # flown: 3 m/s² = 11.5 °/s at 15 m/s
+
+
+def test_a_swarm_that_hovers_brakes_to_a_stop_and_its_commands_keep_v_min():
+    """Every vehicle a multirotor: the envelope flown goes down to 0 m/s, so the safety filter's backup is a stop
+    (not a loiter at V_min, which a copter's velocity slew does not fly as Eq. 1 does); the paper's commands keep
+    the scenario's V_min. One plane in the swarm and the band is its own."""
+    p = scenario.load(SCENARIO1).parameters
+    hovering = replace(p, hovers=True).envelope
+    assert hovering.speed_min_m_s == 0.0 and p.envelope.speed_min_m_s == p.speed_min_m_s > 0
+    copters = p.within(hovering.tighter(ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)))
+    assert copters.hovers and copters.speed_min_m_s == p.speed_min_m_s
+    assert copters.envelope.speed_min_m_s == 0.0 and safety.backup_setpoint(np.zeros(1), copters.safety_rules)[1] == 0
+    with_plane = p.within(hovering.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)))
+    assert not with_plane.hovers and with_plane.speed_min_m_s == 10.0

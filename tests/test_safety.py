@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gcs.guidance import Params, geofence, model, neighbourhood, safety, tracking
+from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
 
 TABLE1 = Params(d_safety_m=10.0).safety_rules                       # V 2–12 m/s, 60 °/s, no acceleration limit

@@ -38,6 +38,9 @@ class Params:
     lateral_accel_max_m_s2: float | None = field(None, minimum=0)       # a_lat: ψ̇ ≤ a_lat/V
     longitudinal_accel_max_m_s2: float | None = field(None, minimum=0)  # a_lon: |V̇| ≤ a_lon
     response_lag_s: float = field(0.0, minimum=0, exclusive=False)     # τ: the autopilot answers this late
+    # The airframe can hover (a multirotor): it may slow to 0 and the safety filter's backup brakes to a stop;
+    # the guidance's own commands keep V_min (not in the paper, whose vehicle never flies below V_min)
+    hovers: bool = False
     # Named departures from the literal paper (false = as written); docs/results.md says why.
     topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle
     avoid_distance_m: float | None = None  # Eq. 10–12 use this instead of d_safety (None: d_safety)
@@ -54,20 +57,22 @@ class Params:
 
     @functools.cached_property
     def envelope(self) -> Envelope:
-        """The airframe's envelope: Table 1's speed band and turn rate, the acceleration limits if given and the
-        response lag."""
+        """The airframe's envelope: Table 1's speed band (down to 0 for one that ``hovers``) and turn rate, the
+        acceleration limits if given and the response lag."""
         inf = float("inf")
-        return Envelope(self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
+        return Envelope(0.0 if self.hovers else self.speed_min_m_s, self.speed_max_m_s, self.turn_rate_max_rad_s,
                         inf if self.lateral_accel_max_m_s2 is None else self.lateral_accel_max_m_s2,
                         inf if self.longitudinal_accel_max_m_s2 is None else self.longitudinal_accel_max_m_s2,
                         self.response_lag_s)
 
     def within(self, envelope: Envelope) -> "Params":
-        """These parameters flying a (scalar) envelope instead: its speed band, turn rate, accelerations and lag."""
+        """These parameters flying a (scalar) envelope instead: its speed band, turn rate, accelerations and lag.
+        An envelope down to 0 is an airframe that ``hovers``; the guidance's commands keep V_min then."""
         def limit(x):
             return None if math.isinf(x) else float(x)
-        turn = envelope.turn_rate_max_rad_s
-        return replace(self, speed_min_m_s=float(envelope.speed_min_m_s), speed_max_m_s=float(envelope.speed_max_m_s),
+        turn, hovers = envelope.turn_rate_max_rad_s, float(envelope.speed_min_m_s) == 0.0
+        return replace(self, speed_min_m_s=self.speed_min_m_s if hovers else float(envelope.speed_min_m_s),
+                       hovers=hovers, speed_max_m_s=float(envelope.speed_max_m_s),
                        turn_rate_max_deg_s=(self.turn_rate_max_deg_s if turn == self.turn_rate_max_rad_s
                                             else float(np.degrees(turn))),
                        lateral_accel_max_m_s2=limit(envelope.lateral_accel_max_m_s2),

@@ -313,9 +313,11 @@ class Mission:
 
     def _fly_within_envelopes(self) -> None:
         """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
-        vehicle's: the narrowest speed band and the smallest of each limit in the swarm."""
+        vehicle's: the narrowest speed band and the smallest of each limit in the swarm; down to 0 m/s (the safety
+        filter's backup a stop) when every vehicle can hover."""
         known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
-        envelope = self.s.parameters.envelope
+        hovers = all(ap.hovers for s, ap in self.autopilots.items() if s not in self.left_out)
+        envelope = replace(self.s.parameters, hovers=hovers).envelope
         for s, e in known.items():
             try:
                 envelope = envelope.tighter(e)

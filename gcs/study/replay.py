@@ -223,10 +223,11 @@ def bursts(logged: Logged) -> list[Burst]:
 def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
     """s with the envelope the bridge flies from its formation start (``gcs.live.mission``): the tighter of the
     scenario's and each vehicle's, as the parameters it reported in the log say (its flavour from its HEARTBEAT)."""
-    envelope = s.parameters.envelope
+    kinds = {sysid: autopilots.from_heartbeat(v.mav_type, v.autopilot) if v.mav_type is not None else None
+             for sysid, v in ((k, telemetry.vehicles[k]) for k in sysids)}
+    envelope = replace(s.parameters, hovers=all(k is not None and k.hovers for k in kinds.values())).envelope
     for sysid in sysids:
-        v = telemetry.vehicles[sysid]
-        kind = autopilots.from_heartbeat(v.mav_type, v.autopilot) if v.mav_type is not None else None
+        v, kind = telemetry.vehicles[sysid], kinds[sysid]
         own = kind.envelope_from(v.params) if kind is not None else None
         if own is not None:
             try:

@@ -275,7 +275,7 @@ class Autopilot:
     # --- shared setpoint helpers ---
     def safe(self, heading_rad: float, speed_m_s: float, speed_min_m_s: float | None = None):
         """A finite heading in [0, 2π) and a speed inside the band, whatever came in."""
-        lo = self.limits.speed_min_m_s if speed_min_m_s is None else speed_min_m_s
+        lo = self.limits.envelope.speed_min_m_s if speed_min_m_s is None else speed_min_m_s
         if not math.isfinite(heading_rad):
             heading_rad = self.state.heading_rad if math.isfinite(self.state.heading_rad) else 0.0
             log.warning("vehicle %d: non-finite heading replaced by the current one", self.sysid)
