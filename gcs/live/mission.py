@@ -132,6 +132,7 @@ class Mission:
         self.start_boot_s = {}
         self.topology = None
         self.vehicle_envelopes: dict[int, Envelope | None] = {}   # what each vehicle's parameters say it can do
+        self.envelopes_flown = None       # (the vehicles whose envelope is flown, hovers) once one is
         self.last_tick = None
         self.arrival = None                       # future: formation time of arrival
         self.t_arrival = None
@@ -282,6 +283,7 @@ class Mission:
                 self.autopilots[s].send_wait(self.s.altitude_m)
         movers = {s for s in ready if not self.autopilots[s].hovers}
         if movers:
+            self._fly_within_envelopes()          # a plane flies its own envelope from the first setpoint
             seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
             _, tick, _ = formation.from_telemetry(self.s, Scheme.FREE_LEADER, self.telemetry, seen, now,
                                                   self._target(0.0), None, self.o.stale_s, self.ghost_horizon_s,
@@ -313,10 +315,14 @@ class Mission:
 
     def _fly_within_envelopes(self) -> None:
         """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
-        vehicle's: the narrowest speed band and the smallest of each limit in the swarm; down to 0 m/s (the safety
-        filter's backup a stop) when every vehicle can hover."""
+        vehicle's known so far: the narrowest speed band and the smallest of each limit in the swarm; down to 0 m/s
+        (the safety filter's backup a stop) when every vehicle can hover. At the formation start, and before it
+        as soon as a plane flies the guidance."""
         known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
         hovers = all(ap.hovers for s, ap in self.autopilots.items() if s not in self.left_out)
+        if (frozenset(known), hovers) == self.envelopes_flown:
+            return
+        self.envelopes_flown = (frozenset(known), hovers)
         envelope = replace(self.s.parameters, hovers=hovers).envelope
         for s, e in known.items():
             try:

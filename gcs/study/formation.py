@@ -149,7 +149,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
                    fresh=None, guided=None, pending: model.Delay | None = None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
-    (vehicle clock): (the state guided from, the tick, whether the swarm has arrived).
+    (vehicle clock): (the state seen, the tick, whether the swarm has arrived). The state seen is what the
+    record and its rules judge: the telemetry, predicted (below) over its age and the uplink delay, never
+    through the response lag, which only the guidance looks through.
 
     Fresh: heard within stale_s and not frozen, unless ``fresh`` (N,) is given (a replay: whom the log shows
     commanded); and, if ``guided`` (N,) is given, among those the bridge may command (the live mission: not
@@ -174,12 +176,11 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     if predicted:
         lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
         state = predict(state, np.where(fresh, lead, 0.0))
-        if pending is not None:
-            p = s.parameters
-
-            state = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
-
-    return state, step(s, scheme, state, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
+    guided_from = state
+    if predicted and pending is not None:
+        p = s.parameters
+        guided_from = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
+    return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:
