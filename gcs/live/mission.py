@@ -308,6 +308,8 @@ class Mission:
     async def _read_envelope(self, s: int, ap) -> None:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)
         self.vehicle_envelopes[s] = envelope
+        if envelope is not None:
+            self.telemetry.vehicles[s].speed_max_m_s = float(envelope.speed_max_m_s)
         said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
         self.view.note(f"vehicle {s}: envelope {envelope} ({said})" if envelope is not None else
                        f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "

@@ -89,6 +89,7 @@ class VehicleState:
     sample: tuple | None = None                 # last raw (lat, lon, alt, vx, vy) for freeze detection
     counts: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)  # PARAM_VALUE: name → the last value heard
+    speed_max_m_s: float | None = None          # what its own parameters say it may fly (the gate's V_max)
     # TIMESYNC: (round trip s, vehicle clock − ours s) of the last replies
     timesync: deque = field(default_factory=lambda: deque(maxlen=TIMESYNC_WINDOW))
 
@@ -179,7 +180,10 @@ class Telemetry:
         position = self.frame.enu(lat, lon)
         heard = self.clock() if self.clock else now
         fix = plausibility.Fix(t, heard, float(position[0]), float(position[1]), alt_rel, math.hypot(vn, ve))
-        why = plausibility.refusal(v.fix, fix, self.limits)
+        limits = self.limits
+        if v.speed_max_m_s is not None and v.speed_max_m_s > limits.speed_max_m_s:
+            limits = limits._replace(speed_max_m_s=v.speed_max_m_s)      # a plane cruising above the scenario's
+        why = plausibility.refusal(v.fix, fix, limits)
         if why is not None:
             self.implausible.add(v.sysid, now, why)
             return

@@ -214,21 +214,31 @@ def bursts(logged: Logged) -> list[Burst]:
                                                        for x in logged.messages[last + 1:k]))):
             burst = Burst(k, {})
             out.append(burst)
-        burst.setpoints[m.target_system] = (math.atan2(m.vx, m.vy) % (2 * math.pi), math.hypot(m.vx, m.vy))
+        speed = math.hypot(m.vx, m.vy)                   # at a stop the heading is the yaw sent with it
+        burst.setpoints[m.target_system] = ((math.atan2(m.vx, m.vy) if speed > 0 else 0.5 * math.pi - m.yaw)
+                                            % (2 * math.pi), speed)
         last = k
     moving = [b for b in out if max(v for _, v in b.setpoints.values()) > MOVING_SETPOINT_M_S]
     return out[out.index(moving[0]):] if moving else []
 
 
+def _kind(v):
+    return autopilots.from_heartbeat(v.mav_type, v.autopilot) if v.mav_type is not None else None
+
+
+def vehicle_envelope(v):
+    """What a vehicle's parameters heard so far say it can do (its flavour from its HEARTBEAT), or None."""
+    kind = _kind(v)
+    return kind.envelope_from(v.params) if kind is not None else None
+
+
 def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
     """s with the envelope the bridge flies from its formation start (``gcs.live.mission``): the tighter of the
     scenario's and each vehicle's, as the parameters it reported in the log say (its flavour from its HEARTBEAT)."""
-    kinds = {sysid: autopilots.from_heartbeat(v.mav_type, v.autopilot) if v.mav_type is not None else None
-             for sysid, v in ((k, telemetry.vehicles[k]) for k in sysids)}
+    kinds = {sysid: _kind(telemetry.vehicles[sysid]) for sysid in sysids}
     envelope = replace(s.parameters, hovers=all(k is not None and k.hovers for k in kinds.values())).envelope
     for sysid in sysids:
-        v, kind = telemetry.vehicles[sysid], kinds[sysid]
-        own = kind.envelope_from(v.params) if kind is not None else None
+        own = vehicle_envelope(telemetry.vehicles[sysid])
         if own is not None:
             try:
                 envelope = envelope.tighter(own)
@@ -321,7 +331,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
                 for v, (psi, speed_rec) in burst.setpoints.items():
                     i = index[v]
                     compared.append((t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
-                                     np.clip(tick.speed_m_s[i], p.speed_min_m_s, p.speed_max_m_s), len(rows)))
+                                     np.clip(tick.speed_m_s[i], p.envelope.speed_min_m_s, p.speed_max_m_s), len(rows)))
         src, kind = msg.get_srcSystem(), msg.get_type()
         if kind == "TIMESYNC" and src not in index:
             if msg.tc1 == 0:                                   # our request: the replay clock's stamp instead
@@ -333,6 +343,10 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             msg.ts1 = sent[msg.ts1]
         if src in index:
             telemetry.handle(msg, now[k])
+            if kind == "PARAM_VALUE":                          # the gate's V_max, as the bridge learnt it
+                v = telemetry.vehicles[src]
+                own = vehicle_envelope(v)
+                v.speed_max_m_s = float(own.speed_max_m_s) if own is not None else v.speed_max_m_s
     if not rows:
         raise LogError(f"{path}: no time at which every vehicle ({_ids(vehicles)}) has a position")
     flight = _flight(s, rows)
