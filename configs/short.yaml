@@ -23,6 +23,7 @@ parameters:                 # as configs/scenario1.yaml
   obstacle_slowdown: true
   vehicles_closing_only: true
   obstacle_pairs: true
+  safety_filter: true       # last stage: never within d_safety, into an obstacle or out of the fence
 arrival:
   radius_m: 50.0
   time_limit_s: 300.0

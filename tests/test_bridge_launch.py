@@ -43,7 +43,11 @@ def last_line(log: str) -> str:
 def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path, flavour, fault):
     k = CASES.index((flavour, fault))
     seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
-    loiter = ["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}"] if flavour == "arduplane" else []
+    # the planes fly vehicle_sim's paper dynamics: this course is scenario 1's (d_safety 10 m, one 20 m obstacle),
+    # far too small for ArduPlane's real 22 m/s cruise and 13 °/s turns (on it: 2.6 m apart, 18.8 m into the
+    # obstacle); the firmware-like plane flies configs/fixed-wing.yaml (benchmarks/live_matrix.py)
+    loiter = (["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}", "--dynamics", "paper"] if flavour == "arduplane"
+              else [])
     r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False,
                     bridge_extra=LINK_TIMEOUT + SETPOINT_TIMEOUT.get(flavour, []),
                     flavour=flavour, config=SHORT, scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed,
