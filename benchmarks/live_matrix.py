@@ -3,8 +3,9 @@ benchmarks/live_vs_offline.py --matrix): ArduCopter through scenarios 1–4 × t
 through configs/fixed-wing.yaml (N = 5, free and fixed leader), PX4 through scenario 1 (N = 7, the three
 schemes), on the firmware-like vehicle (``vehicle_sim --dynamics firmware``). Each flight is recorded (``bridge_harness.record_run``) and judged from vehicle_sim's truth.csv:
 0 separation violations and 0 obstacle entries; the arrival and d_mean beside the offline run are recorded,
-not asserted.
+not asserted. HOVERS=1: the copters and PX4 fly their scenario with `hovers: true` (the stop backup).
 """
+import os
 import sys
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from bridge_harness import fly_and_judge, free_port, record_run  # noqa: E402
 from conftest import procs  # noqa: E402,F401
 
 SCHEMES = ["free-leader", "fixed-leader", "no-leader"]
+HOVERS = os.environ.get("HOVERS", "0") == "1"    # copters and PX4 with hovers: true
 FLIGHTS = ([("arducopter", f"scenario{k}", scheme, 7) for k in range(1, 5) for scheme in SCHEMES]
            + [("arduplane", "fixed-wing", scheme, 5) for scheme in SCHEMES[:2]]
            + [("px4", "scenario1", scheme, 7) for scheme in SCHEMES])
@@ -25,9 +27,12 @@ FLIGHTS = ([("arducopter", f"scenario{k}", scheme, 7) for k in range(1, 5) for s
 def test_live_flight_is_safe(procs, tmp_path, flavour, config, scheme, n):  # noqa: F811
     plane = flavour == "arduplane"
     firmware_sim = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
+    path = ROOT / "configs" / f"{config}.yaml"
+    if HOVERS and not plane:                     # the stop backup (docs/bridge.md, "a swarm that can hover")
+        path = tmp_path / path.name
+        path.write_text((ROOT / "configs" / f"{config}.yaml").read_text().replace("\nparameters:", "\nparameters:\n  hovers: true", 1))
     code, log, live, off, _, s = fly_and_judge(procs, tmp_path, flavour, scheme, speedup=20 if plane else 12,
-                                               sim_links=firmware_sim,
-                                               config=ROOT / "configs" / f"{config}.yaml", vehicles=n,
+                                               sim_links=firmware_sim, config=path, vehicles=n,
                                                timeout_s=300 if plane else 200)
     record_run({"code": code, "t_arrival": live["t_arrival"], "d_mean": live["d_mean"], "d_min": live["d_min"],
                 "clearance": live["clearance"], "offline_t_arrival": off["t_arrival_s"], "offline_d_mean": off["d_mean"],

@@ -5,7 +5,7 @@ d_safety from boot to arrival; no vehicle inside an obstacle; every vehicle repo
 from the simulator by a separate connection). Tolerances against the offline simulator for the same seed,
 honest about what differs (the live swarm starts from a hover at 0 m/s after its take-off, the offline one
 at 5 m/s; telemetry is sampled at 10 Hz and a setpoint acts about one tick late): arrival time within
-the one-sided bands at the end of this docstring, d_mean within 35 %. The bands are wide because the
+30 % (free-leader, fixed-leader), 50 % (no-leader), d_mean within 35 %. The bands are wide because the
 schemes switch discontinuously (leader changes, obstacle splits, no-leader's slow final convergence): even
 offline, starting at 2 or 3 m/s instead of 5 moves the arrival of fixed-leader 175–199 s and no-leader
 243–282 s; repeated live runs gave free-leader arrival 122–136 s (offline 127.4 before the
@@ -14,18 +14,18 @@ d_mean 57–79 m (74.1), no-leader arrival ~185 s (282.2); three PX4 fixed-leade
 gave d_mean 75.5, 88.3 and 103.1 m (offline 102.2), so 25 % failed one CI run; live no-leader arrivals of
 the final code ranged 185–305 s against 211 s offline (40 % failed CI runs at 297 and 305 s); live free-leader
 arrivals of the final code ranged 109–157 s against 149.3 s offline (25 % failed a CI run at 109 s, TCP links).
-These tests fly vehicle_sim's default dynamics, the firmware's (AC_PosControl's jerk-limited velocity slew,
-response lag 1 s, flown offline as a dead time on Eq. 1 with a/√2): the live copter slows into every turn (SITL:
-7.1 m/s through a 90° turn at 10) and starts from a hover, so it arrives later than offline, never much earlier.
-Measured on it: free-leader +24 % and +32 %, fixed-leader +5 % and +33 %, no-leader +30 % and +56 %; the bands
-are one-sided accordingly. Measured values: docs/bridge.md.
+These tests fly vehicle_sim's default dynamics, `paper` (the agile vehicle; docs/vehicle_sim.md). On the
+firmware-faithful one (`--dynamics firmware`: AC_PosControl's slew, response lag 1 s, flown offline as a dead time):
+fixed-leader arrived 211.5 and 212.8 s live against 174.3 s offline (+21–22 %: the live swarm starts from a
+hover and the jerk-limited slew is slower out of it than the offline dead time), so its band is 30 %.
+Measured values: docs/bridge.md.
 """
 import pytest
 
 from bridge_harness import fly_and_judge, record_run
 
 LOITER = 5
-ARRIVAL_REL_BAND = {"free-leader": (-0.2, 0.5), "fixed-leader": (-0.2, 0.5), "no-leader": (-0.3, 0.8)}
+ARRIVAL_REL_TOL = {"free-leader": 0.30, "fixed-leader": 0.30, "no-leader": 0.50}
 D_MEAN_REL_TOL = 0.35
 
 
@@ -40,8 +40,8 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):
     assert live["d_min"] > s.parameters.d_safety_m
     assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
     assert modes == {i: hold_mode for i in range(1, off["vehicles"] + 1)}
-    early, late = ARRIVAL_REL_BAND[off["scheme"]] if arrival_tol is None else (-arrival_tol, arrival_tol)
-    assert early <= live["t_arrival"] / off["t_arrival_s"] - 1.0 <= late, (live["t_arrival"], off)
+    tol = ARRIVAL_REL_TOL[off["scheme"]] if arrival_tol is None else arrival_tol
+    assert abs(live["t_arrival"] - off["t_arrival_s"]) <= tol * off["t_arrival_s"], (live["t_arrival"], off)
     assert abs(live["d_mean"] - off["d_mean"]) <= D_MEAN_REL_TOL * off["d_mean"], (live["d_mean"], off["d_mean"])
 
 

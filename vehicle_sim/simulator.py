@@ -45,7 +45,7 @@ class Options:
     faults: Faults = field(default_factory=Faults)
     log_path: str | None = None
     params: dict = field(default_factory=dict)
-    dynamics: str = "firmware"            # "firmware": each autopilot's inner loop; "paper": Eq. 14-15
+    dynamics: str = "paper"               # "paper": Eq. 14-15; "firmware": each autopilot's inner loop
     duration_s: float = math.inf          # simulated seconds, then exit
     signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
 

@@ -39,7 +39,8 @@ class Params:
     longitudinal_accel_max_m_s2: float | None = field(None, minimum=0)  # a_lon: |V̇| ≤ a_lon
     response_lag_s: float = field(0.0, minimum=0, exclusive=False)     # τ: the autopilot answers this late
     # The airframe can hover (a multirotor): it may slow to 0 and the safety filter's backup brakes to a stop;
-    # the guidance's own commands keep V_min (not in the paper, whose vehicle never flies below V_min)
+    # the guidance's own commands keep V_min (not in the paper, whose vehicle never flies below V_min).
+    # docs/bridge.md: safer on the firmware's velocity slew, but a stop can deadlock (a copter facing a keep-out)
     hovers: bool = False
     # Named departures from the literal paper (false = as written); docs/results.md says why.
     topology_two_neighbours: bool = False  # Sec. 5.1: vehicle 2 also follows a second vehicle

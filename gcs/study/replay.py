@@ -236,7 +236,8 @@ def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
     """s with the envelope the bridge flies from its formation start (``gcs.live.mission``): the tighter of the
     scenario's and each vehicle's, as the parameters it reported in the log say (its flavour from its HEARTBEAT)."""
     kinds = {sysid: _kind(telemetry.vehicles[sysid]) for sysid in sysids}
-    envelope = replace(s.parameters, hovers=all(k is not None and k.hovers for k in kinds.values())).envelope
+    envelope = replace(s.parameters, hovers=s.parameters.hovers and all(k is not None and k.hovers
+                                                                        for k in kinds.values())).envelope
     for sysid in sysids:
         own = vehicle_envelope(telemetry.vehicles[sysid])
         if own is not None:
