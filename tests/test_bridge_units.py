@@ -199,7 +199,6 @@ def test_telemetry_converts_units_once_and_drops_reordered_positions():
     frame = LocalFrame(-35.363261, 149.165230)
     tel = Telemetry([1], frame)
     lat, lon = frame.latlon(100.0, 200.0)
-    mav = mavlink.MAVLink(None, 1, 1)
 
     def gpi(t_ms, vn_cm=0, ve_cm=300, hdg=9000):
         m = mavlink.MAVLink_global_position_int_message(t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), 614000,

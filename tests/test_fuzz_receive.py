@@ -16,7 +16,6 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fuzz_frames import encoder, frames, odd_float, odd_int  # noqa: E402

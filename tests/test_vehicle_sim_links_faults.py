@@ -1,6 +1,5 @@
 """Links (one per vehicle over UDP and TCP), the ground-truth log on SIGTERM/SIGINT, and seeded faults."""
 import csv
-import math
 import signal
 
 import numpy as np
