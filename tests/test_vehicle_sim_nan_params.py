@@ -84,7 +84,7 @@ def test_arducopter_reads_nan_as_ardupilot_does():
 
 def test_arduplane_reads_nan_as_ardupilot_does():
     takeoff_mode, guided, rtl = 13, 15, 11
-    sim = Sim("arduplane", 1, "--ready-after", 1)
+    sim = Sim("arduplane", 1, "--ready-after", 1, "--dynamics", "firmware")   # AIRSPEED_MIN 10 - MAX 30
     try:
         streams_and_requests(sim, DENIED)
         assert sim.command(1, ARM, *p(NAN)) == UNSUPPORTED

@@ -33,11 +33,10 @@ class PaperLoop:
     u_V = k_V(V^TTA − V); speed within [V_min, V_max] (V_min 0 for a copter or on the ground), turn rate
     within ±ψ̇_max (Eq. 1)."""
 
+    reads_params = False                  # the paper's vehicle has no firmware parameters
+
     def __init__(self, airframe):
         self.airframe = airframe
-
-    def configure(self, i, **settings):
-        """The paper's vehicle has no firmware parameters."""
 
     def commands(self, swarm, course_rad, speed_m_s, dt_s):
         a = self.airframe
@@ -72,6 +71,8 @@ class VelocitySlew:
     (V, ψ ← length and direction of v + a·dt), which stays defined at V = 0: the heading jumps to the new
     velocity's direction, as a copter reverses through a hover.
     """
+
+    reads_params = True
 
     def __init__(self, n, speed_max_m_s, accel_max_m_s2, jerk_max_m_s3, velocity_lag_s):
         self.speed_max_m_s = np.full(n, float(speed_max_m_s))
@@ -117,6 +118,8 @@ class BankAndTecs:
     0.5·g·TECS_SINK_MIN/V slower per second (AP_TECS::_update_speed_demand), within
     [AIRSPEED_MIN, AIRSPEED_MAX]; the airspeed follows it with AIRSPEED_LAG_S.
     """
+
+    reads_params = True
 
     def __init__(self, n, speed_min_m_s, speed_max_m_s, roll_limit_rad, heading_p, roll_tau_s, l1_period_s,
                  l1_damping, climb_max_m_s, sink_min_m_s):

@@ -113,8 +113,9 @@ class Swarm:
         goto = self.nav == GOTO
         far = goto & (dist > 0.5)
         course[far] = np.arctan2(d[far, 1], d[far, 0])
-        speed[goto] = np.minimum(np.minimum(speed[goto], GOTO_GAIN_1_S * dist[goto]),
-                                 np.sqrt(2.0 * self.brake_m_s2[goto] * dist[goto]))
+        with np.errstate(invalid="ignore"):                  # inf · 0: unlimited braking at the point itself
+            approach = np.where(dist[goto] > 0.0, np.sqrt(2.0 * self.brake_m_s2[goto] * dist[goto]), 0.0)
+        speed[goto] = np.minimum(np.minimum(speed[goto], GOTO_GAIN_1_S * dist[goto]), approach)
         orbit = self.nav == ORBIT
         if orbit.any():
             out = np.arctan2(-d[orbit, 1], -d[orbit, 0])

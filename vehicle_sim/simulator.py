@@ -61,6 +61,8 @@ class Simulator:
         airframe = Airframe(p.speed_min_m_s if cls.mav_type == 1 else 0.0, p.speed_max_m_s, p.turn_rate_max_rad_s,
                             up, down, p.k_psi_1_s, p.k_v_1_s, wind_drifts=cls.mav_type == 1)
         specs = cls.make_param_specs()
+        if o.dynamics == "paper":
+            specs = cls.paper_param_specs(specs, p)
         loop = (PaperLoop(airframe) if o.dynamics == "paper"
                 else cls.loop_class(o.vehicles, **cls.loop_settings(Params(specs))))
         self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s, loop)

@@ -104,6 +104,7 @@ class Vehicle:
     unused_interval_us = None            # SET_MESSAGE_INTERVAL with param2 NaN: None = DENIED
     rtl_mode = land_mode = None
     loop_class = None                    # the inner loop (``vehicle_sim.inner_loops``) of the firmware
+    loop_params: tuple = ()              # the parameters only that inner loop reads (``loop_settings``)
 
     def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
         self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
@@ -170,14 +171,22 @@ class Vehicle:
     def make_param_specs(cls) -> tuple:
         return ()
 
+    @classmethod
+    def paper_param_specs(cls, specs, scenario_params) -> tuple:
+        """``--dynamics paper``: the paper's vehicle has no inner loop for parameters to describe, so those of
+        the firmware's are left out; a ground station that asks for them learns nothing and flies the
+        scenario's envelope (which the vehicle flies)."""
+        return tuple(s for s in specs if s.name not in cls.loop_params)
+
     @staticmethod
     def loop_settings(params) -> dict:
         """The inner loop's settings from the firmware's parameters (``loop_class.configure``)."""
         return {}
 
     def configure_loop(self):
-        """Boot values and every PARAM_SET reach the inner loop."""
-        self.swarm.loop.configure(self.i, **self.loop_settings(self.params))
+        """Boot values and every PARAM_SET reach the inner loop (the paper's vehicle has none to reach)."""
+        if self.swarm.loop.reads_params:
+            self.swarm.loop.configure(self.i, **self.loop_settings(self.params))
 
     def base_mode(self) -> int:
         return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)

@@ -34,6 +34,13 @@ class ArduCopter(Multirotor, ArduPilot):
                 mavlink.MAV_CMD_DO_CHANGE_SPEED: "cmd_change_speed"}
 
     loop_class = VelocitySlew
+    loop_params = ("WPNAV_ACCEL", "ANGLE_MAX", "PSC_JERK_XY", "PSC_VELXY_P")
+
+    @classmethod
+    def paper_param_specs(cls, specs, scenario_params):
+        """The paper's copter flies at most the scenario's V_max, its go-to speed too: WPNAV_SPEED says so."""
+        speed = Spec("WPNAV_SPEED", 100.0 * scenario_params.speed_max_m_s, minimum=20, maximum=2000)
+        return tuple(speed if s.name == "WPNAV_SPEED" else s for s in super().paper_param_specs(specs, scenario_params))
 
     @classmethod
     def make_param_specs(cls):

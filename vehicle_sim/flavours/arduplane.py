@@ -41,6 +41,17 @@ class ArduPlane(ArduPilot):
     takeoff_climbing = False
 
     loop_class = BankAndTecs
+    loop_params = ("ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING", "GUIDED_P", "RLL2SRV_TCONST", "TECS_CLMB_MAX",
+                   "TECS_SINK_MIN")
+
+    @classmethod
+    def paper_param_specs(cls, specs, scenario_params):
+        """The paper's plane also flies the scenario's speed band and reference speed: its AIRSPEED_* say so."""
+        p = scenario_params
+        airspeeds = {"AIRSPEED_MIN": Spec("AIRSPEED_MIN", math.ceil(p.speed_min_m_s), INT16, 0, 100),
+                     "AIRSPEED_MAX": Spec("AIRSPEED_MAX", math.floor(p.speed_max_m_s), INT16, 0, 100),
+                     "AIRSPEED_CRUISE": Spec("AIRSPEED_CRUISE", p.speed_ref_m_s, minimum=0, maximum=100)}
+        return tuple(airspeeds.get(s.name, s) for s in super().paper_param_specs(specs, scenario_params))
 
     @classmethod
     def make_param_specs(cls):

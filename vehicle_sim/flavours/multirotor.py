@@ -46,8 +46,11 @@ class Multirotor:
 
     def go_to(self, target_m, speed_m_s):
         """Fly to an ENU point and stop, braking at half the inner loop's acceleration limit (so that its jerk
-        ramp and velocity lag fit in the stopping distance: < 1 m overshoot from 10 m/s at the defaults)."""
-        self.swarm.go_to(self.i, target_m, speed_m_s, 0.5 * self.loop_settings(self.params)["accel_max_m_s2"])
+        ramp and velocity lag fit in the stopping distance: < 1 m overshoot from 10 m/s at the defaults); the
+        paper's vehicle, without one, as Eq. 1 brakes."""
+        brake = (0.5 * self.loop_settings(self.params)["accel_max_m_s2"] if self.swarm.loop.reads_params
+                 else float("inf"))
+        self.swarm.go_to(self.i, target_m, speed_m_s, brake)
 
     def fly_to(self, target_m, alt_m, speed_m_s):
         """Fly to an ENU point and altitude above home, and hold there (position target: never times out)."""

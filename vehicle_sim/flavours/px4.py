@@ -52,6 +52,7 @@ class PX4(Multirotor, Vehicle):
     takeoff_alt_m = None
 
     loop_class = VelocitySlew
+    loop_params = ("MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_VEL_P_ACC")
 
     @classmethod
     def make_param_specs(cls):
