@@ -81,6 +81,14 @@ def wait_exit(p, timeout_s) -> int:
         raise AssertionError(f"process did not end within {timeout_s} s; log:\n{p.log_path.read_text()[-3000:]}")
 
 
+def wait_for_formation(bridge, timeout_s: float = 90.0) -> None:
+    """Until the bridge's log says the formation phase started (it must not exit meanwhile)."""
+    end = time.monotonic() + timeout_s
+    while "formation phase" not in bridge.log_path.read_text():
+        assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
+        time.sleep(0.1)
+
+
 def vehicle_modes(url, sysids, timeout_s=20.0) -> dict:
     """custom_mode of each sysid as the simulator now reports it: our own connection, fresh heartbeats."""
     from pymavlink import mavutil

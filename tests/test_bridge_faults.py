@@ -13,7 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes, wait_exit
+from bridge_harness import (assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
+                            wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
 FAULT_AT_S = 60.0                 # after arming
@@ -108,14 +109,35 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_bridge_that_falls_behind_its_rate_says_so(procs, tmp_path):
+    """A machine too slow for its --time-scale: the bridge stopped (SIGSTOP) for 0.05 s wall, 1 s of vehicle
+    time at 20x, ≈ 20 s into the formation; its setpoints were held longer than the safety filter checked them
+    (by its clock, which the backlog of telemetry paces, at least two periods). What the copters did meanwhile
+    is the stall's doing (judged by no rule here); the flight goes on, the log says it once and the summary
+    and metrics.json count it."""
+    def pause(sim, bridge, url, start):
+        wait_for_formation(bridge)
+        time.sleep(1.0)
+        bridge.send_signal(signal.SIGSTOP)
+        time.sleep(0.05)
+        bridge.send_signal(signal.SIGCONT)
+        return bridge
+
+    r = fly_faulted(procs, tmp_path, during=pause)
+    assert r["code"] in (0, 3) and r["t_arrival"] is not None, r["log"][-3000:]
+    assert r["setpoints"] >= 1000 and r["nan_setpoints"] == 0 and r["outside_limits"] == 0
+    assert r["log"].count("between two formation ticks") == 1, r["log"][-3000:]
+    bridge = r["bridge"]["bridge"]
+    assert bridge["late_ticks"] >= 1 and bridge["setpoint_held_max_s"] >= 0.2, bridge
+    assert "late formation ticks: " in r["log"].splitlines()[-1], r["log"][-500:]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="GUID_TIMEOUT-3s"),
                                                 pytest.param(1.0, id="setpoint-timeout-1s")])
 def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path, setpoint_timeout_s):
     def kill_and_restart(sim, bridge, url, start):
-        end = time.monotonic() + 90
-        while "formation phase" not in bridge.log_path.read_text():
-            assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
-            time.sleep(0.1)
+        wait_for_formation(bridge)
         # ≈ 10 s of formation flight, the swarm still far from the obstacles: killed later, a copter flying its
         # last setpoint blind until GUID_TIMEOUT, then braking, may enter one, which no ground station undoes
         time.sleep(0.5)

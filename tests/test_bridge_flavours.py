@@ -7,7 +7,9 @@ simulator's ground truth), except the planes: five of them fly configs/fixed-win
 headings at cruise speed (not from the seeded start), so their arrival time may differ by 35 % (measured on
 vehicle_sim's default paper dynamics: free-leader −26 % and −13 %, fixed-leader −3 % and +17 %, every flight
 d_min ≥ 53 m against d_safety 50 and 2.3–4.6 m clear of the obstacles; on the firmware-like plane these
-flights still enter obstacle 3: docs/bridge.md, issue 15's flights).
+flights still enter obstacle 3: docs/bridge.md, issue 15's flights). The planes fly at 10x: at 20x on a
+loaded 2-core machine the bridge's ticks came up to 3.8 periods apart (its log says so) and two planes came
+to 44.8 m.
 """
 import pytest
 
@@ -21,7 +23,7 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
-    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=20, config=FIXED_WING, vehicles=5,
+    check_flight(*fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10, config=FIXED_WING, vehicles=5,
                                 timeout_s=200), hold_mode=PLANE_LOITER, arrival_tol=0.35)
 
 

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from bridge_harness import free_port, start_bridge, start_sim, wait_exit
+from bridge_harness import free_port, start_bridge, start_sim, wait_exit, wait_for_formation
 
 SPEEDUP, N = 5, 5
 
@@ -22,10 +22,7 @@ def test_formation_tick_follows_the_telemetry_burst(procs, tmp_path):
     stats = tmp_path / "stats.json"
     bridge = start_bridge(procs, [f"udpout:127.0.0.1:{port}"], "free-leader", SPEEDUP, tmp_path / "run", vehicles=N,
                           extra=("--no-figure", "--stats", stats))
-    end = time.monotonic() + 60
-    while "formation phase" not in bridge.log_path.read_text():
-        assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
-        time.sleep(0.1)
+    wait_for_formation(bridge, 60)
     time.sleep(3.0)                                            # 15 s of formation flight: ~150 ticks
     bridge.send_signal(signal.SIGTERM)
     wait_exit(bridge, 60)

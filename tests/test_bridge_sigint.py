@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import free_port, read_truth, start_bridge, start_sim, vehicle_modes, wait_exit
+from bridge_harness import (free_port, read_truth, start_bridge, start_sim,
+                            vehicle_modes, wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
 
@@ -18,10 +19,7 @@ def test_sigint_mid_flight_holds_every_vehicle_then_exits_nonzero(procs, tmp_pat
     sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], 10, tmp_path / "truth.csv")
     url = f"udpout:127.0.0.1:{port}"
     bridge = start_bridge(procs, [url], "free-leader", 10, tmp_path / "run")
-    end = time.monotonic() + 90
-    while "formation phase" not in bridge.log_path.read_text():
-        assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
-        time.sleep(0.1)
+    wait_for_formation(bridge)
     assert vehicle_modes(url, list(range(1, 8))) == {i: GUIDED for i in range(1, 8)}   # flying the formation
     time.sleep(1.0)                                            # ≈ 10 s of flight at 10×
     bridge.send_signal(2)

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from bridge_harness import assert_safe_and_complete, fly_faulted
+from bridge_harness import assert_safe_and_complete, fly_faulted, wait_for_formation
 from gcs.mavlink import signing
 
 LOITER = 5
@@ -53,10 +53,7 @@ def test_keyed_vehicles_ignore_unsigned_forged_and_replayed_commands(procs, tmp_
     stop, counts, threads = threading.Event(), {"sent": 0, "acks": 0, "heartbeats": 0}, []
 
     def attack(sim, bridge, url, start):
-        end = time.monotonic() + 90
-        while "formation phase" not in bridge.log_path.read_text():
-            assert bridge.poll() is None and time.monotonic() < end, bridge.log_path.read_text()[-3000:]
-            time.sleep(0.1)
+        wait_for_formation(bridge)
         t = threading.Thread(target=attacker, args=(url, key, stop, counts), daemon=True)
         t.start()
         threads.append(t)

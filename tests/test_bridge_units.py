@@ -19,6 +19,7 @@ from gcs import guidance, scenario
 from gcs.guidance.control import Scheme
 from gcs.live.flyargs import sysid_list
 from gcs.live.liveview import Row, format_row
+from gcs.live.ticks import HeldSetpoints
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4, from_heartbeat
 from gcs.mavlink.autopilots.arduplane import compass_deg
 from gcs.mavlink.autopilots.base import compass_rad
@@ -379,3 +380,10 @@ def test_formation_tick_follows_the_telemetry_and_falls_back_to_the_timer():
     assert len(silent) >= 3 and np.median(silent) < 0.2 * dt, silent
     assert np.diff(ticks).min() >= 0.45 * dt, np.diff(ticks)              # the floor: no double tick
     assert np.count_nonzero((ticks > 0.8) & (ticks < 1.2)) >= 2, ticks    # the silence stalled nothing
+
+
+def test_held_setpoints_counts_ticks_two_periods_apart_and_says_the_first():
+    held = HeldSetpoints(rate_hz=10.0)
+    said = [held.tick(t) for t in (0.0, 0.1, 0.225, 0.5, 0.6, 1.0, 1.1)]
+    assert said == [None, None, None, pytest.approx(0.275), None, None, None]   # 0.4 s late too, not said again
+    assert held.late == 2 and held.longest_s == pytest.approx(0.4)

@@ -10,12 +10,13 @@ from gcs.guidance import Params, geofence, model, neighbourhood, safety, trackin
 from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
 
-TABLE1 = Params(d_safety_m=10.0).safety_rules                       # V 2–12 m/s, 60 °/s, no acceleration limit
-COPTER = Params(d_safety_m=10.0, speed_min_m_s=0.0, lateral_accel_max_m_s2=2.5,
-                longitudinal_accel_max_m_s2=2.5).safety_rules
-PLANE = Params(d_safety_m=10.0, speed_min_m_s=8.0, speed_ref_m_s=12.0, speed_max_m_s=18.0, turn_rate_max_deg_s=25.0,
-               lateral_accel_max_m_s2=4.0, longitudinal_accel_max_m_s2=2.0).safety_rules
-ENVELOPES = {"table1": TABLE1, "copter": COPTER, "plane": PLANE}
+PARAMS = {"table1": dict(d_safety_m=10.0),                            # V 2–12 m/s, 60 °/s, no acceleration limit
+          "copter": dict(d_safety_m=10.0, speed_min_m_s=0.0, lateral_accel_max_m_s2=2.5,
+                         longitudinal_accel_max_m_s2=2.5),
+          "plane": dict(d_safety_m=10.0, speed_min_m_s=8.0, speed_ref_m_s=12.0, speed_max_m_s=18.0,
+                        turn_rate_max_deg_s=25.0, lateral_accel_max_m_s2=4.0, longitudinal_accel_max_m_s2=2.0)}
+ENVELOPES = {name: Params(**kw).safety_rules for name, kw in PARAMS.items()}
+TABLE1, COPTER, PLANE = ENVELOPES["table1"], ENVELOPES["copter"], ENVELOPES["plane"]
 NONE_M = (np.zeros((0, 2)), np.zeros(0))
 
 
@@ -315,3 +316,42 @@ def test_vehicle_found_inside_an_obstacle_never_goes_deeper(name):
     assert depth(p).max() <= 1.0 + 1e-6
     p, _, _, _ = fly(state, lambda s: (np.full(1, 1.5 * np.pi), np.full(1, 1e3)), rules, obstacles, seconds=20)
     assert depth(p)[-1] < -rules.margin_m
+
+
+def fly_late(state, command, rules, rng, seconds=30.0):
+    """``fly`` from a loop that falls behind: each setpoint is held one or two steps (at random), as by a
+    ground station whose ticks come up to two periods apart. → positions (T, N, 2)."""
+    p, psi, speed, due = [state.position_m], None, None, 0
+    for k in range(int(seconds / rules.dt_s)):
+        if k >= due:
+            psi_c, v_c = command(state)
+            near = neighbourhood.find(state.position_m, safety.sensing_radius_m(rules))
+            psi, speed, _ = safety.apply(state, psi_c, v_c, near, *NONE_M, None, rules)
+            due = k + rng.integers(1, 3)
+        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
+                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=rules.envelope.turn_rate_max_rad_s)
+        state = model.step(state, u_psi, u_v, rules.dt_s, rules.envelope)
+        p.append(state.position_m)
+    return np.array(p)
+
+
+def test_setpoints_held_up_to_hold_steps_keep_d_safety():
+    """Twelve vehicles (Table 1) on a ring cross it toward jittered far points, their setpoints each held one or
+    two steps at random: checked for holds up to 2 steps (``safety_hold_steps``, the live bridge's), every seed
+    keeps d_safety (measured ≥ 12.5 m); checked for one step, the held setpoints eat the margin (4 of 12 seeds
+    below d_safety, down to 9.1 m)."""
+    one, two = TABLE1, Params(**PARAMS["table1"], safety_hold_steps=2).safety_rules
+    assert two.hold_steps == 2 and two.margin_m > one.margin_m
+    closest, n = {}, 12
+    for rules in (one, two):
+        closest[rules.hold_steps] = []
+        for seed in range(12):
+            rng = np.random.default_rng(seed)
+            a = np.arange(n) * 2 * np.pi / n + rng.uniform(-0.1, 0.1, n)
+            b = a + np.pi + rng.uniform(-0.4, 0.4, n)
+            v0 = rules.envelope.speed_max_m_s
+            state = State(80.0 * np.column_stack((np.cos(a), np.sin(a))), (a + np.pi) % (2 * np.pi), np.full(n, v0))
+            command = clip_speed(rules, toward(80.0 * np.column_stack((np.cos(b), np.sin(b)))))
+            closest[rules.hold_steps].append(closest_pair_m(fly_late(state, command, rules, rng)))
+    assert min(closest[2]) >= two.d_safety_m, closest
+    assert sum(d < one.d_safety_m for d in closest[1]) >= 1, closest

@@ -39,6 +39,11 @@ for it (a fixed wing starts its loiter while its loiter circle still fits). The 
 two loiters side by side count as touching even when, in step, they never meet: a fixed-wing swarm started
 closer than its loiter circle begins boxed in. docs/results.md measures what is left.
 
+*A loop that falls behind* (``Rules.hold_steps`` k > 1, the live bridge: its next setpoint may come up to k
+periods later): a setpoint is admissible only if each of its plans held for 1, …, k steps is, and δ is the
+divergence of up to k steps. The argument above then holds for any hold up to k (each hold's backup is the
+tail of a plan checked); a setpoint held longer flies a path nobody checked (``gcs.live.ticks``).
+
 *A vehicle that answers late* (``Envelope.response_lag_s`` τ: a setpoint acts τ after it was given, as a dead
 time, ``model.Delay``): the state given to the filter must be the one at which its command takes effect — now,
 flown on through the setpoints still pending for τ (``model.Delay.ahead``; the offline simulator and the bridge
@@ -63,6 +68,7 @@ from .envelope import Envelope
 from .neighbourhood import NONE, Neighbours
 
 HORIZON_S = 2.0                 # backup rolled out this long before its closing disc
+LIVE_HOLD_STEPS = 2             # a live loop checks each setpoint held up to this many periods (gcs.live.ticks)
 STRIDE = 2                      # the checks sample every STRIDE-th step of it (segments in between)
 # heading setpoints tried, relative to the vehicle's heading, in units of the heading error that saturates the
 # turn rate (ψ̇_max / k_ψ, at most π/2): a larger error turns the same way at the full rate over the one step
@@ -71,7 +77,8 @@ CANDIDATE_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 
 
 class Rules(NamedTuple):
-    """What the filter needs of the scenario: the envelope, d_safety, the margin (m), the tracking gains and Δt."""
+    """What the filter needs of the scenario: the envelope, d_safety, the margin (m), the tracking gains and Δt,
+    and how many steps a setpoint may be held before the next one comes (1 offline)."""
 
     envelope: Envelope
     d_safety_m: float
@@ -79,6 +86,7 @@ class Rules(NamedTuple):
     dt_s: float
     k_psi_1_s: float
     k_v_1_s: float
+    hold_steps: int = 1
 
     @property
     def steps(self) -> int:
@@ -195,18 +203,21 @@ def _from_now(state: model.State, path: Path) -> Path:
     return path._replace(points=np.concatenate((_z(state.position_m)[..., None], path.points), axis=-1))
 
 
-def plan(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1) -> Path:
-    """Π(c): the setpoints (ψ, V) (..., N) for one step of Eq. 14–15 and Eq. 1, then the backup over H =
-    ``rules.steps`` steps: samples now and at steps 1, 1 + stride, ..., H + 1, time-aligned with ``backup_now``."""
-    env = rules.envelope
-    u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
-                                   k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-    return _from_now(state, backup(model.step(state, u_psi, u_v, rules.dt_s, env), rules, rules.steps, stride))
+def plan(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1, hold: int = 1) -> Path:
+    """Π(c): the setpoints (ψ, V) (..., N) held for ``hold`` steps of Eq. 14–15 and Eq. 1, then the backup over
+    H = ``rules.steps`` steps: samples now and at steps hold, hold + stride, ..., hold + H, time-aligned with
+    ``backup_now`` of the same lead."""
+    env, held = rules.envelope, state
+    for _ in range(hold):
+        u_psi, u_v = tracking.commands(held.heading_rad, held.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
+                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        held = model.step(held, u_psi, u_v, rules.dt_s, env)
+    return _from_now(state, backup(held, rules, rules.steps, stride))
 
 
-def backup_now(state: model.State, rules: Rules, stride: int = 1) -> Path:
-    """The backup from now over H + 1 steps, sampled as ``plan``."""
-    path = backup(state, rules, rules.steps + 1, stride)
+def backup_now(state: model.State, rules: Rules, stride: int = 1, lead: int = 1) -> Path:
+    """The backup from now over H + lead steps, sampled as ``plan`` held for lead steps."""
+    path = backup(state, rules, rules.steps + lead, stride)
     return _from_now(state, path._replace(points=path.points[..., -(rules.steps // stride + 1):]))
 
 
@@ -226,29 +237,34 @@ def reach_m(path: Path, start_m):
 
 @functools.lru_cache(maxsize=32)
 def divergence_m(rules: Rules) -> float:
-    """δ: how far a backup path moves when one step of any setpoint comes first (a full turn either way or none;
-    V_min, the current speed or V_max), at the worst of a few speeds across the band (m): the margin that keeps
-    the pairs' invariance (module docstring). The closing discs count by centre shift plus radius change."""
+    """δ: how far a backup path moves when up to ``hold_steps`` steps of any setpoint come first (a full turn
+    either way or none; V_min, the current speed or V_max), at the worst of a few speeds across the band (m): the
+    margin that keeps the pairs' invariance (module docstring). The closing discs count by centre shift plus
+    radius change."""
     env = rules.envelope
     turn, speed = np.meshgrid([-0.999 * np.pi, 0.0, 0.999 * np.pi], [env.speed_min_m_s, np.nan, env.speed_max_m_s])
     v0 = np.linspace(env.speed_min_m_s, env.speed_max_m_s, 5)[:, None]
     shape = (v0.size, turn.size)
     state = model.State(np.zeros(shape + (2,)), np.zeros(shape), np.broadcast_to(v0, shape).copy())
     v_sp = np.where(np.isnan(speed.ravel()), state.speed_m_s, speed.ravel())
-    now, then = backup_now(state, rules), plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules)
-    spread = np.abs(then.points - now.points).max(axis=-1)
-    disc = np.abs(then.centre - now.centre) + np.abs(then.radius_m - now.radius_m)
-    return float(np.max(np.maximum(spread, disc)))
+    worst = 0.0
+    for hold in range(1, rules.hold_steps + 1):
+        now = backup_now(state, rules, lead=hold)
+        then = plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules, hold=hold)
+        spread = np.abs(then.points - now.points).max(axis=-1)
+        disc = np.abs(then.centre - now.centre) + np.abs(then.radius_m - now.radius_m)
+        worst = max(worst, float(np.max(np.maximum(spread, disc))))
+    return worst
 
 
 @functools.lru_cache(maxsize=32)
 def sensing_radius_m(rules: Rules) -> float:
-    """How far a vehicle must see its neighbours for the filter (m): a plan (one step at V_max, then a backup
+    """How far a vehicle must see its neighbours for the filter (m): a plan (held steps at V_max, then a backup
     from V_max, the longest) and a neighbour's backup from V_max, d_safety + margin apart."""
     env = rules.envelope
     state = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, env.speed_max_m_s))
-    longest = float(reach_m(backup(state, rules, rules.steps + 1), state.position_m)[0])
-    return env.speed_max_m_s * rules.dt_s + 2.0 * longest + rules.d_safety_m + rules.margin_m
+    longest = float(reach_m(backup(state, rules, rules.steps + rules.hold_steps), state.position_m)[0])
+    return env.speed_max_m_s * rules.dt_s * rules.hold_steps + 2.0 * longest + rules.d_safety_m + rules.margin_m
 
 
 def _segments_min(rel):
@@ -300,18 +316,20 @@ def _backup_reach_table(rules: Rules):
     env = rules.envelope
     speeds = np.linspace(env.speed_min_m_s, env.speed_max_m_s, 65)
     state = model.State(np.zeros((speeds.size, 2)), np.zeros(speeds.size), speeds)
-    return speeds, np.maximum.accumulate(reach_m(backup(state, rules, rules.steps + 1), state.position_m)) + 1e-6
+    reach = reach_m(backup(state, rules, rules.steps + rules.hold_steps), state.position_m)
+    return speeds, np.maximum.accumulate(reach) + 1e-6
 
 
 def reach_bounds_m(speed_m_s, rules: Rules):
-    """Upper bounds (m) of how far from now a vehicle at speed V (...) gets on any plan (one step of any
-    setpoint, then the backup) and on its backup, from ``_backup_reach_table`` at the next speed up."""
-    env = rules.envelope
+    """Upper bounds (m) of how far from now a vehicle at speed V (...) gets on any plan (the held steps of any
+    setpoint, then the backup) and on its backup, from ``_backup_reach_table`` at the speed it may reach."""
+    env, k = rules.envelope, rules.hold_steps
     speeds, reach = _backup_reach_table(rules)
     v = np.clip(speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
     dv = min(env.longitudinal_accel_max_m_s2, rules.k_v_1_s * (env.speed_max_m_s - env.speed_min_m_s)) * rules.dt_s
     at = lambda x: reach[np.minimum(np.searchsorted(speeds, x), speeds.size - 1)]   # noqa: E731
-    return np.minimum(v + dv, env.speed_max_m_s) * rules.dt_s + at(np.minimum(v + dv, env.speed_max_m_s)), at(v)
+    fast = np.minimum(v + k * dv, env.speed_max_m_s)
+    return k * fast * rules.dt_s + at(fast), at(v)
 
 
 class _Screen(NamedTuple):
@@ -380,6 +398,16 @@ def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, ru
     return out
 
 
+def _held_gaps(rows, wide: model.State, psi, v, screen: _Screen, theirs, theirs_at, fence, rules: Rules):
+    """``_gaps`` of the rows (U,) flying the setpoints (U, C) from ``wide`` (their states, (U, C)), the least over
+    the holds 1, …, k: each hold's plans against theirs[hold − 1] (the backups time-aligned with it)."""
+    out = None
+    for hold, backups in enumerate(theirs, start=1):
+        gaps = _gaps(rows, plan(wide, psi, v, rules, STRIDE, hold), screen, backups, theirs_at, fence, rules)
+        out = gaps if out is None else [(o, np.minimum(g, h), st) for (o, g, st), (_, h, _) in zip(out, gaps)]
+    return out
+
+
 def _candidates(state: model.State, psi_paper, v_paper, rules: Rules):
     """Setpoints tried (U, C): index 0 the backup, then the paper's heading and the heading offsets (``CANDIDATE_
     OFFSETS``) each with the paper's speed, the current speed, V_min and V_max."""
@@ -413,11 +441,12 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
         need = np.unique(screen.pair_other)
         theirs_at = np.full(psi_in.size, -1)
         theirs_at[need] = np.arange(need.size)
-        theirs = backup_now(model.State(*(a[need] for a in s)), rules, STRIDE)
-        first = plan(model.State(*(a[check] for a in s)), psi_in[check], v_in[check], rules, STRIDE)
-        first = first.take((slice(None), None))
+        them = model.State(*(a[need] for a in s))
+        theirs = [backup_now(them, rules, STRIDE, hold) for hold in range(1, rules.hold_steps + 1)]
+        first = model.State(*(a[check][:, None] for a in s))
         fails = np.zeros(check.size, dtype=bool)
-        for owner, gap, _ in _gaps(check, first, screen, theirs, theirs_at, fence, rules):
+        for owner, gap, _ in _held_gaps(check, first, psi_in[check, None], v_in[check, None], screen, theirs,
+                                        theirs_at, fence, rules):
             fails[owner[gap[:, 0] < 0.0]] = True
         rows = check[fails]
         changed[rows] = True
@@ -426,8 +455,7 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
             psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules)                   # (U, C)
             wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
             worst = np.full(psi_c.shape, np.inf)          # per candidate: its least slack over the constraints
-            for owner, gap, static in _gaps(rows, plan(wide, psi_c, v_c, rules, STRIDE), screen, theirs, theirs_at,
-                                            fence, rules):
+            for owner, gap, static in _held_gaps(rows, wide, psi_c, v_c, screen, theirs, theirs_at, fence, rules):
                 need = np.minimum(gap.max(axis=1, keepdims=True) if static else gap[:, :1], 0.0)  # relaxed if broken
                 np.minimum.at(worst, owner, gap - need)
                 boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True

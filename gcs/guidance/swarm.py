@@ -51,6 +51,7 @@ class Params:
     obstacle_pairs: bool = False           # Eq. 12 on touching fixed obstacles (< 2 d_safety apart) at once
     safety_filter: bool = False            # the last stage: gcs/guidance/safety.py keeps d_safety, obstacles, fence
     safety_margin_m: float | None = field(None, minimum=0, exclusive=False)  # its margin (None: safety.divergence_m)
+    safety_hold_steps: int = field(1, minimum=1, exclusive=False)  # a setpoint may be held this many Δt (live: 2)
 
     @property
     def turn_rate_max_rad_s(self) -> float:
@@ -83,8 +84,9 @@ class Params:
     @functools.cached_property
     def safety_rules(self) -> safety.Rules:
         """The safety filter's rules: the envelope, d_safety, Δt, Eq. 14–15's gains and the margin (default:
-        the backup's one-step divergence plus what the response lag's lead can miss)."""
-        rules = safety.Rules(self.envelope, self.d_safety_m, 0.0, self.dt_s, self.k_psi_1_s, self.k_v_1_s)
+        the backup's divergence over the held steps plus what the response lag's lead can miss)."""
+        rules = safety.Rules(self.envelope, self.d_safety_m, 0.0, self.dt_s, self.k_psi_1_s, self.k_v_1_s,
+                             self.safety_hold_steps)
         return rules._replace(margin_m=safety.divergence_m(rules) + safety.lag_margin_m(self.envelope)
                               if self.safety_margin_m is None else self.safety_margin_m)
 

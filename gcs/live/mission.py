@@ -43,7 +43,7 @@ from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..guidance.model import State
 from ..scenario import Scenario
 from ..study.simulate import Flight
-from .ticks import TickSchedule
+from .ticks import HeldSetpoints, TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
@@ -116,7 +116,7 @@ class Mission:
     def __init__(self, o: Options, stream=None):
         if o.on_arrival not in ACTIONS or o.on_exit not in ACTIONS:
             raise ValueError(f"actions are {ACTIONS}")
-        self.o, self.s = o, o.scenario
+        self.o, self.s = o, formation.live(o.scenario)
         self.sysids = sorted(set(o.sysids))
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
@@ -141,6 +141,7 @@ class Mission:
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
+        self.held = HeldSetpoints(o.rate_hz)      # how long the formation's setpoints were held
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
                                 formation.ghost_horizon_s(o.setpoint_timeout_s))
 
@@ -248,6 +249,11 @@ class Mission:
             return
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
+        late = self.held.tick(now)
+        if late is not None:
+            log.warning("vehicle time ran %.2f s between two formation ticks (period %.2f s): setpoints held longer "
+                        "than the safety filter checked them; this machine does not keep --time-scale %g", late,
+                        self.held.dt, self.o.time_scale)
         self._send(tick, self.members)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
@@ -553,6 +559,8 @@ class Mission:
             rule = "RULES BROKEN: " + "; ".join(verdict.broken)
         else:
             rule = f"rules kept ({verdict.figures})"
+        if self.held.late:
+            rule += f"; late formation ticks: {self.held.late} (a setpoint held up to {self.held.longest_s:.2f} s)"
         return f"gcs-swarm: exit {code}: {outcome}; {rule}"
 
     def _per_vehicle(self, refusals) -> dict:
@@ -569,7 +577,8 @@ class Mission:
                   "envelope": self.s.parameters.envelope.as_dict(),
                   "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()},
                   "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
-                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}
+                  "foreign_source_frames": self._per_vehicle(self.links.sources.foreign),
+                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3)}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,

@@ -7,11 +7,15 @@ Two bounds: ticks are at least ``FLOOR`` of a period apart (a burst split by the
 and at most ``FALLBACK`` periods (a silent vehicle never stalls the loop; exactly one period would race the
 burst it waits for, whose arrival jitters; with no vehicle in rhythm the timer alone runs, at one period).
 A vehicle that falls silent is waited for at one or two ticks, then no more until it is heard again.
+A machine too slow for its ``--time-scale`` falls behind: ``HeldSetpoints`` says so.
 """
 import asyncio
 
+from ..guidance.safety import LIVE_HOLD_STEPS
+
 FLOOR, FALLBACK = 0.5, 1.25       # the tick spacing's bounds, in periods
 RHYTHM_PERIODS = 2.0              # a vehicle heard within this many periods is waited for at the next tick
+LATE_PERIODS = LIVE_HOLD_STEPS    # a formation tick more periods after the previous one is late
 
 
 class TickSchedule:
@@ -64,3 +68,22 @@ class TickSchedule:
                 timer.cancel()
                 self._positions_in = None
         return max(floor, min(self._positions_at, fallback))
+
+
+class HeldSetpoints:
+    """How long each formation tick's setpoints were held until the next one (vehicle time). The live safety
+    filter checks a setpoint held for up to LATE_PERIODS periods (``formation.live``); one held longer (an
+    overloaded machine at a high ``--time-scale``: up to 3.8 periods at 20x beside two busy processes) flies a
+    path nobody checked. Late ticks are counted; the first is returned to be said."""
+
+    def __init__(self, rate_hz: float):
+        self.dt, self.last, self.longest_s, self.late = 1.0 / rate_hz, None, 0.0, 0
+
+    def tick(self, now: float) -> float | None:
+        """A formation tick at now: the gap since the previous one when it is the first late one, else None."""
+        gap, self.last = (None if self.last is None else now - self.last), now
+        if gap is None or gap <= LATE_PERIODS * self.dt:
+            self.longest_s = max(self.longest_s, gap or 0.0)
+            return None
+        self.longest_s, self.late = max(self.longest_s, gap), self.late + 1
+        return gap if self.late == 1 else None

@@ -16,6 +16,7 @@ point as the paper-notes reading of vehicle 2 does. A graph the scenario file gi
 as written, a stale neighbour leaving its slot empty and the first fresh vehicle leading. Every follower
 follows vehicles before it only (vehicle 2 also its nearest other), so no cycle is left without a leader.
 """
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -143,6 +144,14 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     for whole, part in zip(filtered or (), sp.filtered or ()):
         whole[idx] = part
     return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
+
+
+def live(s: Scenario) -> Scenario:
+    """s as a live loop flies it: the safety filter checks each setpoint held for up to
+    ``safety.LIVE_HOLD_STEPS`` periods, as long as the loop's next tick may take before it counts as late
+    (``gcs.live.ticks``; offline every setpoint is held exactly one)."""
+    p = s.parameters
+    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, safety.LIVE_HOLD_STEPS)))
 
 
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,

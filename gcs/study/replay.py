@@ -233,8 +233,9 @@ def vehicle_envelope(v):
 
 
 def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
-    """s with the envelope the bridge flies from its formation start (``gcs.live.mission``): the tighter of the
-    scenario's and each vehicle's, as the parameters it reported in the log say (its flavour from its HEARTBEAT)."""
+    """s as the bridge flies it from its formation start (``gcs.live.mission``): live (``formation.live``), and
+    within the tighter of the scenario's envelope and each vehicle's, as the parameters it reported in the log
+    say (its flavour from its HEARTBEAT)."""
     kinds = {sysid: _kind(telemetry.vehicles[sysid]) for sysid in sysids}
     envelope = replace(s.parameters, hovers=s.parameters.hovers and all(k is not None and k.hovers
                                                                         for k in kinds.values())).envelope
@@ -246,7 +247,7 @@ def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
             except ValueError:
                 raise LogError(f"vehicle {sysid}'s speed band {own.speed_min_m_s:g}-{own.speed_max_m_s:g} m/s leaves "
                                "no speed in the scenario's: the bridge would not have flown it") from None
-    return replace(s, parameters=s.parameters.within(envelope))
+    return formation.live(replace(s, parameters=s.parameters.within(envelope)))
 
 
 @dataclass
