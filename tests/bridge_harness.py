@@ -187,11 +187,13 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
 
 
 def offline(scenario, scheme, n=7, seed=0, envelope=None):
-    """The offline simulator's run of the same flight; ``envelope`` (metrics.json's bridge.envelope): the one
-    the bridge flew, the tighter of the scenario's and the vehicles' own."""
-    from gcs.study import metrics, simulate
+    """The offline simulator's run of the same flight, on the rules a live loop flies (``formation.live``);
+    ``envelope`` (metrics.json's bridge.envelope): the one the bridge flew, the tighter of the scenario's and the
+    vehicles' own."""
+    from gcs.study import formation, metrics, simulate
     from gcs.guidance.control import Scheme
     from gcs.guidance.envelope import Envelope
+    scenario = formation.live(scenario)
     if envelope is not None:
         scenario = replace(scenario, parameters=scenario.parameters.within(Envelope.from_dict(envelope)))
     flight = simulate.fly(scenario, Scheme(scheme), n, seed)
