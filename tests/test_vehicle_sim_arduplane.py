@@ -66,6 +66,20 @@ def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):
     assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(15, abs=0.3)
 
 
+def test_guided_speed_slews_at_the_acceleration_asked(sim):
+    """GUIDED_CHANGE_SPEED's param3: the target airspeed moves at that many m/s² (TECS alone speeds the plane up
+    at 0.5·g·TECS_CLMB_MAX/V, 1.6 m/s² at 15 m/s)."""
+    if sim.heartbeat(1).custom_mode != GUIDED:
+        launch(sim, 1)
+    assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 15) == ACCEPTED
+    start = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(speed_m_s(m) - 15) < 0.3, sim_s=60)
+    assert start is not None
+    assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 25, 0.5) == ACCEPTED
+    later = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.time_boot_ms > start.time_boot_ms + 8000)
+    assert 16.0 < speed_m_s(later) < 19.5, speed_m_s(later)          # 0.5 m/s² for 8 s, the airspeed lagging
+    assert sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(speed_m_s(m) - 25) < 0.5, sim_s=60) is not None
+
+
 def test_guided_commands_reject_like_arduplane(sim):
     launch(sim, 3)
     assert sim.command(3, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 1, 8) == DENIED           # groundspeed

@@ -37,6 +37,7 @@ class ArduPlane(ArduPilot):
                 mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE: "cmd_guided_change_altitude",
                 mavlink.MAV_CMD_GUIDED_CHANGE_HEADING: "cmd_guided_change_heading"}
     guided_course_rad = guided_speed_m_s = None
+    speed_goal_m_s, speed_slew_m_s2, speed_slewed_at_s = None, math.inf, 0.0    # GUIDED_CHANGE_SPEED's slew
     guided_accel_m_s2 = MIN_HEADING_ACCEL_M_S2
     takeoff_climbing = False
 
@@ -93,7 +94,7 @@ class ArduPlane(ArduPilot):
             self.statustext("Mode change failed: requires position", CRITICAL)
             return FAILED
         if name != "GUIDED":
-            self.guided_course_rad = self.guided_speed_m_s = None
+            self.guided_course_rad = self.guided_speed_m_s = self.speed_goal_m_s = None
         return super().set_mode(custom_mode, t_s)
 
     def _enter_straight(self, t_s):
@@ -125,6 +126,8 @@ class ArduPlane(ArduPilot):
 
     def update_flavour(self, t_s):
         s, i = self.swarm, self.i
+        if self.speed_goal_m_s is not None and self.guided_speed_m_s != self.speed_goal_m_s:
+            self._slew_speed(t_s)
         if self.mode_name != "TAKEOFF":
             self.takeoff_climbing = False
             return
@@ -165,9 +168,21 @@ class ArduPlane(ArduPilot):
             return DENIED
         if not self.params["AIRSPEED_MIN"] <= c.p[1] <= self.params["AIRSPEED_MAX"]:
             return FAILED
-        self.guided_speed_m_s = float(c.p[1])
-        self._apply_guided()
+        self.speed_goal_m_s, self.guided_speed_m_s = float(c.p[1]), self.cruise_m_s()
+        accel = abs(c.p[2]) if math.isfinite(c.p[2]) else 0.0
+        self.speed_slew_m_s2, self.speed_slewed_at_s = (accel if accel > 0.0 else math.inf), t_s
+        self._slew_speed(t_s)
         return ACCEPTED
+
+    def _slew_speed(self, t_s):
+        """GUIDED's target airspeed moves toward the commanded one at param3 m/s² (0: at once), as ArduPlane's
+        guided_state.target_airspeed_accel."""
+        rate, since = self.speed_slew_m_s2, self.speed_slewed_at_s
+        step, self.speed_slewed_at_s = (math.inf if math.isinf(rate) else rate * (t_s - since)), t_s
+        error = self.speed_goal_m_s - self.guided_speed_m_s
+        self.guided_speed_m_s = (self.speed_goal_m_s if abs(error) <= step
+                                 else self.guided_speed_m_s + math.copysign(step, error))
+        self._apply_guided()
 
     def cmd_guided_change_heading(self, c, t_s):
         if self.mode_name != "GUIDED":

@@ -68,7 +68,9 @@ class ArduPlane(Autopilot):
             self.sent_heading_deg, self.heading_sent_at = heading, now
         if (self.sent_speed_m_s is None or now - self.speed_sent_at >= RESEND_S
                 or abs(speed_m_s - self.sent_speed_m_s) > SPEED_DEADBAND_M_S):
-            self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, speed_m_s, 0, as_int=True))
+            accel = self.limits.envelope.longitudinal_accel_max_m_s2      # the guidance's a_lon, both ways
+            self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, speed_m_s,
+                                            accel if math.isfinite(accel) else 0.0, as_int=True))
             self.sent_speed_m_s, self.speed_sent_at = speed_m_s, now
         if self.sent_alt_m != alt_m:
             self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0, 0, 0, 0, 0, 0, alt_m,
