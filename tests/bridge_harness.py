@@ -186,18 +186,20 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
             "d_mean": d_mean, "bridge": bridge}
 
 
-def offline(scenario, scheme, n=7, seed=0, envelope=None):
+def offline(scenario, scheme, n=7, seed=0, envelope=None, seeds=None):
     """The offline simulator's run of the same flight, on the rules a live loop flies (``formation.live``);
     ``envelope`` (metrics.json's bridge.envelope): the one the bridge flew, the tighter of the scenario's and the
-    vehicles' own."""
+    vehicles' own. With ``seeds``: a list, one summary per seed (flown as one batch)."""
     from gcs.study import formation, metrics, simulate
     from gcs.guidance.control import Scheme
     from gcs.guidance.envelope import Envelope
     scenario = formation.live(scenario)
     if envelope is not None:
         scenario = replace(scenario, parameters=scenario.parameters.within(Envelope.from_dict(envelope)))
-    flight = simulate.fly(scenario, Scheme(scheme), n, seed)
-    return metrics.summary(flight, scenario, Scheme(scheme), seed)
+    runs = [seed] if seeds is None else list(seeds)
+    flights = simulate.fly_batch(scenario, Scheme(scheme), n, runs)
+    summaries = [metrics.summary(f, scenario, Scheme(scheme), k) for f, k in zip(flights, runs)]
+    return summaries[0] if seeds is None else summaries
 
 
 def send_sigint_when(p, condition, timeout_s):

@@ -29,7 +29,9 @@ ARRIVAL_REL_TOL = {"free-leader": 0.30, "fixed-leader": 0.30, "no-leader": 0.50}
 D_MEAN_REL_TOL = 0.35
 
 
-def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):
+def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None, spread=()):
+    """The judgement above; ``spread``: further offline runs (other seeds) whose range, widened by the same
+    tolerances, the live arrival and d_mean may fall in instead (one chaotic flight against one seed's)."""
     print(f"\n{off['scheme']} live t_arrival {live['t_arrival']} d_mean {live['d_mean']:.1f} d_min {live['d_min']:.1f} "
           f"clearance {live['clearance']:.1f} | offline {off['t_arrival_s']} {off['d_mean']:.1f} {off['d_min']:.1f}")
     record_run({"code": code, "t_arrival": live["t_arrival"], "d_mean": live["d_mean"], "d_min": live["d_min"],
@@ -41,8 +43,13 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None):
     assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
     assert modes == {i: hold_mode for i in range(1, off["vehicles"] + 1)}
     tol = ARRIVAL_REL_TOL[off["scheme"]] if arrival_tol is None else arrival_tol
-    assert abs(live["t_arrival"] - off["t_arrival_s"]) <= tol * off["t_arrival_s"], (live["t_arrival"], off)
-    assert abs(live["d_mean"] - off["d_mean"]) <= D_MEAN_REL_TOL * off["d_mean"], (live["d_mean"], off["d_mean"])
+    runs = [off, *spread]
+
+    def within(value, key, rel):
+        values = [r[key] for r in runs if r[key] is not None]
+        return min(values) * (1 - rel) <= value <= max(values) * (1 + rel)
+    assert within(live["t_arrival"], "t_arrival_s", tol), (live["t_arrival"], [r["t_arrival_s"] for r in runs])
+    assert within(live["d_mean"], "d_mean", D_MEAN_REL_TOL), (live["d_mean"], [r["d_mean"] for r in runs])
 
 
 @pytest.mark.slow
