@@ -203,20 +203,20 @@ def _from_now(state: model.State, path: Path) -> Path:
     return path._replace(points=np.concatenate((_z(state.position_m)[..., None], path.points), axis=-1))
 
 
-def plan(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1, hold: int = 1) -> Path:
-    """Π(c): the setpoints (ψ, V) (..., N) held for ``hold`` steps of Eq. 14–15 and Eq. 1, then the backup over
-    H = ``rules.steps`` steps: samples now and at steps hold, hold + stride, ..., hold + H, time-aligned with
-    ``backup_now`` of the same lead."""
+def plans(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1):
+    """Π(c) for each hold 1, …, ``rules.hold_steps``: the setpoints (ψ, V) (..., N) held for that many steps of
+    Eq. 14–15 and Eq. 1, then the backup over H = ``rules.steps`` steps; samples now and at steps hold,
+    hold + stride, ..., hold + H, time-aligned with ``backup_now`` of the same lead. → (hold, Path) in turn."""
     env, held = rules.envelope, state
-    for _ in range(hold):
+    for hold in range(1, rules.hold_steps + 1):
         u_psi, u_v = tracking.commands(held.heading_rad, held.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
                                        k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
         held = model.step(held, u_psi, u_v, rules.dt_s, env)
-    return _from_now(state, backup(held, rules, rules.steps, stride))
+        yield hold, _from_now(state, backup(held, rules, rules.steps, stride))
 
 
 def backup_now(state: model.State, rules: Rules, stride: int = 1, lead: int = 1) -> Path:
-    """The backup from now over H + lead steps, sampled as ``plan`` held for lead steps."""
+    """The backup from now over H + lead steps, sampled as ``plans`` held for lead steps."""
     path = backup(state, rules, rules.steps + lead, stride)
     return _from_now(state, path._replace(points=path.points[..., -(rules.steps // stride + 1):]))
 
@@ -248,9 +248,8 @@ def divergence_m(rules: Rules) -> float:
     state = model.State(np.zeros(shape + (2,)), np.zeros(shape), np.broadcast_to(v0, shape).copy())
     v_sp = np.where(np.isnan(speed.ravel()), state.speed_m_s, speed.ravel())
     worst = 0.0
-    for hold in range(1, rules.hold_steps + 1):
+    for hold, then in plans(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules):
         now = backup_now(state, rules, lead=hold)
-        then = plan(state, np.broadcast_to(turn.ravel(), shape), v_sp, rules, hold=hold)
         spread = np.abs(then.points - now.points).max(axis=-1)
         disc = np.abs(then.centre - now.centre) + np.abs(then.radius_m - now.radius_m)
         worst = max(worst, float(np.max(np.maximum(spread, disc))))
@@ -402,8 +401,8 @@ def _held_gaps(rows, wide: model.State, psi, v, screen: _Screen, theirs, theirs_
     """``_gaps`` of the rows (U,) flying the setpoints (U, C) from ``wide`` (their states, (U, C)), the least over
     the holds 1, …, k: each hold's plans against theirs[hold − 1] (the backups time-aligned with it)."""
     out = None
-    for hold, backups in enumerate(theirs, start=1):
-        gaps = _gaps(rows, plan(wide, psi, v, rules, STRIDE, hold), screen, backups, theirs_at, fence, rules)
+    for hold, paths in plans(wide, psi, v, rules, STRIDE):
+        gaps = _gaps(rows, paths, screen, theirs[hold - 1], theirs_at, fence, rules)
         out = gaps if out is None else [(o, np.minimum(g, h), st) for (o, g, st), (_, h, _) in zip(out, gaps)]
     return out
 

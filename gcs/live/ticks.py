@@ -81,9 +81,9 @@ class HeldSetpoints:
 
     def tick(self, now: float) -> float | None:
         """A formation tick at now: the gap since the previous one when it is the first late one, else None."""
-        gap, self.last = (None if self.last is None else now - self.last), now
-        if gap is None or gap <= LATE_PERIODS * self.dt:
-            self.longest_s = max(self.longest_s, gap or 0.0)
+        gap, self.last = now - (now if self.last is None else self.last), now
+        self.longest_s = max(self.longest_s, gap)
+        if gap <= LATE_PERIODS * self.dt:
             return None
-        self.longest_s, self.late = max(self.longest_s, gap), self.late + 1
+        self.late += 1
         return gap if self.late == 1 else None
