@@ -31,7 +31,7 @@ def test_live_flight_is_safe(procs, tmp_path, flavour, config, scheme, n):  # no
     if HOVERS and not plane:                     # the stop backup (docs/bridge.md, "a swarm that can hover")
         path = tmp_path / path.name
         path.write_text((ROOT / "configs" / f"{config}.yaml").read_text().replace("\nparameters:", "\nparameters:\n  hovers: true", 1))
-    code, log, live, off, _, s = fly_and_judge(procs, tmp_path, flavour, scheme, speedup=20 if plane else 12,
+    code, log, live, off, _, s = fly_and_judge(procs, tmp_path, flavour, scheme, speedup=10 if plane else 12,
                                                sim_links=firmware_sim, config=path, vehicles=n,
                                                timeout_s=300 if plane else 200)
     record_run({"code": code, "t_arrival": live["t_arrival"], "d_mean": live["d_mean"], "d_min": live["d_min"],

@@ -1,6 +1,6 @@
 """The bridge learns each vehicle's envelope from its own parameters and flies the tighter of it and the
 scenario's: the per-flavour conversions, the parameter read (answered, partly answered, old names), and the
-ArduPlane heading command asking for the turn the guidance plans."""
+ArduPlane heading command asking for the turn the guidance plans (and vehicle_sim's firmware plane flying it)."""
 import asyncio
 import math
 from dataclasses import replace
@@ -17,7 +17,7 @@ from gcs.mavlink.autopilots.arduplane import TURN_EFFICIENCY
 from gcs.mavlink.clock import Clock
 from gcs.mavlink.telemetry import VehicleState
 
-from bridge_harness import SCENARIO1
+from bridge_harness import ROOT, SCENARIO1
 
 G = 9.80665
 
@@ -84,9 +84,10 @@ def _read(cls, values, deadline_s=3.0):
 
 def test_envelope_read_from_the_vehicle_with_old_names_as_fallback():
     (e, heard), _ = _read(ArduPlane, {"ARSPD_FBW_MIN": 12, "ARSPD_FBW_MAX": 25, "LIM_ROLL_CD": 4500,
-                                      "TECS_SINK_MIN": 2.0, "RLL2SRV_TCONST": 0.5})
+                                      "TECS_SINK_MIN": 2.0, "RLL2SRV_TCONST": 0.5, "GUIDED_P": 4000})
     assert e == ArduPlane.envelope(12, 25, 4500, 2.0, 0.5)
-    assert set(heard) == {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD", "TECS_SINK_MIN", "RLL2SRV_TCONST"}
+    assert set(heard) == {"ARSPD_FBW_MIN", "ARSPD_FBW_MAX", "LIM_ROLL_CD", "TECS_SINK_MIN", "RLL2SRV_TCONST",
+                          "GUIDED_P"}              # GUIDED_P: how the heading command is shaped (turn_command)
 
 
 def test_a_vehicle_that_does_not_answer_every_parameter_gives_no_envelope_and_is_asked_again():
@@ -127,3 +128,64 @@ def test_a_swarm_that_hovers_brakes_to_a_stop_and_its_commands_keep_v_min():
     assert copters.envelope.speed_min_m_s == 0.0 and safety.backup_setpoint(np.zeros(1), copters.safety_rules)[1] == 0
     with_plane = p.within(hovering.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)))
     assert not with_plane.hovers and with_plane.speed_min_m_s == 10.0
+
+
+def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
+    """vehicle_sim's firmware plane (its physics, no sockets) flying one heading setpoint as the bridge asks
+    for it every 0.1 s (ArduPlane.turn_command, or the setpoint itself with steer=False), beside Eq. 14 and
+    Eq. 1 on the bridge's envelope delayed by its response lag (what the safety filter plans with), from 15 m/s
+    level after 3 s of a turn at start_turn_deg (relative). → the largest gap between the two paths (m)."""
+    from gcs.guidance import model, tracking
+    from firmware_traces import swarm_for
+    p = scenario.load(ROOT / "configs" / "fixed-wing.yaml").parameters
+    p = p.within(p.envelope.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)))
+    env, dt = p.envelope, p.dt_s
+    sim = swarm_for("arduplane")
+    sim.take_off(0, 50.0, 15.0)
+    state = VehicleState(1)
+    ap = ArduPlane(1, state, None, _Fired(), Clock(1.0), p)
+    ours = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, 15.0))
+    delay = model.Delay(ours, env.response_lag_s)
+
+    def tick(t, psi_sp, fly_model):
+        nonlocal ours
+        state.heading_rad, state.speed_m_s = float(sim.heading_rad[0]), float(sim.speed_m_s[0])
+        ahead = delay.ahead(model.State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy()),
+                            t, env, p.k_psi_1_s, p.k_v_1_s, dt)
+        u, _ = tracking.commands(ahead.heading_rad, ahead.speed_m_s, psi_sp, 15.0, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
+                                 turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        course, accel = ap.turn_command(psi_sp, 15.0, float(u[0])) if steer else (psi_sp, 15.0 * float(
+            env.turn_rate_at(15.0)) / TURN_EFFICIENCY)
+        sim.fly_velocity(0, course, 15.0, accel)
+        delay.give(t, np.full(1, psi_sp), np.full(1, 15.0))
+        if fly_model:
+            psi, v = delay.in_effect(t)
+            u_m, u_v = tracking.commands(ours.heading_rad, ours.speed_m_s, psi, v, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
+                                         turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+            ours = model.step(ours, u_m, u_v, dt, env)
+        for _ in range(5):
+            sim.step(dt / 5)
+
+    t = 0.0
+    for _ in range(30):
+        tick(t, float(sim.heading_rad[0]) + math.radians(start_turn_deg), False)
+        t += dt
+    ours = model.State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy())
+    psi_sp, gap = float(sim.heading_rad[0]) + math.radians(setpoint), 0.0
+    for _ in range(int(seconds / dt)):
+        tick(t, psi_sp, True)
+        t += dt
+        gap = max(gap, float(np.linalg.norm(sim.position_m[0] - ours.position_m[0])))
+    return gap
+
+
+@pytest.mark.parametrize("setpoint_deg,start_turn_deg", [(20.0, 0.0), (-20.0, 60.0), (175.0, -60.0), (90.0, 0.0)],
+                         ids=["small-turn", "small-turn-out-of-a-turn", "reversal-out-of-a-turn", "quarter-turn"])
+def test_arduplane_flies_the_turn_the_safety_filter_plans(setpoint_deg, start_turn_deg):
+    """A plane's GUIDED heading loop banks 50° per radian of course error: short of its bank limit it turns
+    slower than Eq. 14 plans, and a course nearly behind it may be turned the other way from where it is than
+    from where the plan has it a response lag later. Asked for Eq. 14's turn (``turn_command``), vehicle_sim's
+    firmware plane keeps within 1.5 m of the plan over 12 s (0.03-0.83 m when measured); sent the course
+    itself, it strays 3.4-249 m."""
+    assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg) < 1.5
+    assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg, steer=False) > 3.0

@@ -307,7 +307,8 @@ class Mission:
         for k, s in enumerate(ids):
             ap = self.autopilots[s]
             if tick.fresh[k]:
-                ap.send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), self.s.altitude_m)
+                ap.send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), self.s.altitude_m,
+                                 float(tick.turn_rate_rad_s[k]))
             elif self.telemetry.vehicles[s].frozen and ap.hovers and ap.guided and s not in self.left_out:
                 ap.send_wait(self.s.altitude_m)
 

@@ -2,7 +2,15 @@
 airborne: back to that step) → GUIDED at altitude → GUIDED_CHANGE_HEADING
 (course over ground, compass degrees in [0, 360)) and GUIDED_CHANGE_SPEED (airspeed) as COMMAND_INT,
 tracked for their ACKs; resent when they change or once a second (the targets hold in between).
-Hold = LOITER."""
+Hold = LOITER.
+
+The turn is asked as the guidance's model flies it (Eq. 14's u_ψ from the state the setpoint acts on), not as
+a course for GUIDED to reach its own way (``turn_command``). GUIDED's heading loop banks GUIDED_P·(course
+error) within the bank limit atan(a/g) that param3's lateral acceleration a sets: a = V·|u|/TURN_EFFICIENCY is
+the bank of u's turn, and the course sent is led from the plane's own, on u's side, far enough that the loop
+saturates at that bank. Sent as the guidance's course, the plane turned at ~40 % of the planned rate short of
+saturation, and a course nearly behind it, planned as a turn one way from where the plane would be a response
+lag later, was turned the other way from where it was (docs/bridge.md)."""
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -11,12 +19,16 @@ from ...guidance.envelope import Envelope
 from .base import GRAVITY_M_S2, Autopilot
 
 RESEND_S = 1.0
-HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S = 1.0, 0.1
-# ArduPlane SITL 4.7 turned at ~65 % of the coordinated rate g·tanφ/V that GUIDED_CHANGE_HEADING's
-# acceleration (param3) allows: 90° in ~7 s at 15 m/s asked for 5 m/s² (19 °/s coordinated, 12-13 °/s flown;
-# ../shared/data/ardupilot-sitl). The bridge plans with what is flown and asks for that much more.
-TURN_EFFICIENCY = 0.65
+HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S, TURN_ACCEL_DEADBAND_M_S2 = 1.0, 0.1, 0.05
+# ArduPlane SITL 4.7 turned at ~70 % of the coordinated rate g·tanφ/V that GUIDED_CHANGE_HEADING's
+# acceleration (param3) allows: asked for 5 m/s² at 15 m/s airspeed (19.1 °/s coordinated) it turned at a
+# steady 13.2-13.3 °/s (../shared/data/ardupilot-sitl). The bridge plans with what is flown and asks for that
+# much more.
+TURN_EFFICIENCY = 0.7
 MIN_HEADING_ACCEL_M_S2 = 0.05            # ArduPlane floors param3 here
+GUIDED_P_DEFAULT = 5000.0                # centidegrees of bank per radian of course error
+LEAD_MIN_RAD, LEAD_MAX_RAD = math.radians(5.0), 0.5 * math.pi
+MIN_STEER_SPEED_M_S = 1.0                # below this (on the ground) the course asked is the guidance's own
 
 
 def compass_deg(psi_rad: float) -> float:
@@ -31,11 +43,13 @@ class ArduPlane(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "RTL"   # landing needs a mission
     hovers = False
     sent_heading_deg = sent_speed_m_s = None
+    sent_turn_accel_m_s2 = 0.0
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
+    steering_params = ("GUIDED_P",)
 
     @staticmethod
     def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s, roll_tconst_s):
@@ -56,16 +70,36 @@ class ArduPlane(Autopilot):
             return self.mode_step("TAKEOFF")
         return None if armed else self.arm_step()
 
-    def _send(self, heading_rad, speed_m_s, alt_m):
+    def turn_command(self, heading_rad: float, speed_m_s: float, turn_rate_rad_s: float) -> tuple[float, float]:
+        """GUIDED_CHANGE_HEADING's course (rad) and lateral acceleration (m/s², param3) for a turn at u =
+        turn_rate_rad_s (within the envelope's rate at the plane's speed V): a = V·|u|/TURN_EFFICIENCY, the
+        course led from the plane's (telemetry) by max(2·atan(a/g)/GUIDED_P, 5°), at most 90°, on u's side;
+        u = 0: the guidance's heading, wings level. Before the plane reports a course: the guidance's heading
+        at the planned rate at the speed asked."""
+        psi, v = self.state.heading_rad, self.state.speed_m_s
+        envelope = self.limits.envelope
+        if not (math.isfinite(psi) and v >= MIN_STEER_SPEED_M_S and math.isfinite(turn_rate_rad_s)):
+            return heading_rad, max(MIN_HEADING_ACCEL_M_S2,
+                                    speed_m_s * float(envelope.turn_rate_at(speed_m_s)) / TURN_EFFICIENCY)
+        limit = float(envelope.turn_rate_at(v))
+        u = min(max(turn_rate_rad_s, -limit), limit)
+        accel = max(MIN_HEADING_ACCEL_M_S2, v * abs(u) / TURN_EFFICIENCY)
+        if u == 0.0:
+            return heading_rad, accel
+        gain = math.radians(self.state.params.get("GUIDED_P", GUIDED_P_DEFAULT) / 100.0)   # bank per course error
+        lead = min(LEAD_MAX_RAD, max(LEAD_MIN_RAD, 2.0 * math.atan(accel / GRAVITY_M_S2) / max(gain, 1e-6)))
+        return (psi + math.copysign(lead, u)) % (2 * math.pi), accel
+
+    def _send(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s):
         now = self.clock.now()
-        heading = compass_deg(heading_rad)
+        course_rad, accel = self.turn_command(heading_rad, speed_m_s, turn_rate_rad_s)
+        heading = compass_deg(course_rad)
         if (self.sent_heading_deg is None or now - self.heading_sent_at >= RESEND_S
-                or abs(math.remainder(heading - self.sent_heading_deg, 360.0)) > HEADING_DEADBAND_DEG):
-            turn_rad_s = float(self.limits.envelope.turn_rate_at(speed_m_s))     # what the guidance plans at V
-            accel = max(MIN_HEADING_ACCEL_M_S2, speed_m_s * turn_rad_s / TURN_EFFICIENCY)
+                or abs(math.remainder(heading - self.sent_heading_deg, 360.0)) > HEADING_DEADBAND_DEG
+                or abs(accel - self.sent_turn_accel_m_s2) > TURN_ACCEL_DEADBAND_M_S2):
             self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
                                             mavlink.HEADING_TYPE_COURSE_OVER_GROUND, heading, accel, as_int=True))
-            self.sent_heading_deg, self.heading_sent_at = heading, now
+            self.sent_heading_deg, self.sent_turn_accel_m_s2, self.heading_sent_at = heading, accel, now
         if (self.sent_speed_m_s is None or now - self.speed_sent_at >= RESEND_S
                 or abs(speed_m_s - self.sent_speed_m_s) > SPEED_DEADBAND_M_S):
             accel = self.limits.envelope.longitudinal_accel_max_m_s2      # the guidance's a_lon, both ways
@@ -77,5 +111,5 @@ class ArduPlane(Autopilot):
                                             as_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT))
             self.sent_alt_m = alt_m
 
-    def send_setpoint(self, heading_rad, speed_m_s, alt_m):
-        self._send(*self.safe(heading_rad, speed_m_s), alt_m)
+    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):
+        self._send(*self.safe(heading_rad, speed_m_s), alt_m, turn_rate_rad_s)

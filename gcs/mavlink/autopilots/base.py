@@ -47,6 +47,7 @@ class Autopilot:
     hovers = True                          # waits for the swarm in place (a plane flies the guidance meanwhile)
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
+    steering_params: tuple = ()            # read with them: what the flavour's setpoints are shaped by
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -133,8 +134,10 @@ class Autopilot:
 
     async def read_envelope(self, deadline_s: float) -> tuple[Envelope | None, dict]:
         """What the vehicle says it can do, from its own parameters (``envelope_params``): its Envelope, or
-        None when it did not answer for all of them in time; and the parameters heard."""
+        None when it did not answer for all of them in time; and the parameters heard (``steering_params``
+        too, kept in ``state.params``)."""
         names = [n for group in self.envelope_params for n in ((group,) if isinstance(group, str) else group)]
+        names += self.steering_params
         heard = await self.read_params(names, deadline_s) if names else {}
         return self.envelope_from(heard), heard
 
@@ -258,8 +261,10 @@ class Autopilot:
     def guided(self) -> bool:
         return self.in_mode(self.guided_mode)
 
-    def send_setpoint(self, heading_rad: float, speed_m_s: float, alt_m: float) -> None:
-        """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude."""
+    def send_setpoint(self, heading_rad: float, speed_m_s: float, alt_m: float, turn_rate_rad_s: float = 0.0) -> None:
+        """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude; turn_rate_rad_s is
+        Eq. 14's u_ψ toward it from the state it acts on, as the guidance's model flies it (a flavour whose
+        autopilot steers otherwise asks for that turn)."""
         raise NotImplementedError
 
     def send_wait(self, alt_m: float) -> None:

@@ -50,5 +50,5 @@ class PX4(Autopilot):
         await self.clock.sleep(PROOF_OF_LIFE_S)
         await super().enter_guided(deadline_s, on_refusal)
 
-    def send_setpoint(self, heading_rad, speed_m_s, alt_m):
+    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):
         self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
