@@ -3,19 +3,17 @@
 Same judgement and tolerances as test_bridge_arducopter (per scheme: arrival within 30 % free-leader,
 20 % fixed-leader; d_mean within 35 % of the offline simulator flying the envelope the bridge flew, from the
 simulator's ground truth), except the planes: five of them fly configs/fixed-wing.yaml (scenario 1 scaled for
-12-20 m/s and ~13 °/s turns), and their formation phase starts after a TAKEOFF-mode climb on the initial
-headings at cruise speed (not from the seeded start), so their arrival time may differ by 35 % (measured on
-vehicle_sim's default paper dynamics: free-leader −26 % and −13 %, fixed-leader −3 % and +17 %, every flight
-d_min ≥ 53 m against d_safety 50 and 2.3–4.6 m clear of the obstacles; on the firmware-like plane these
-flights still enter obstacle 3: docs/bridge.md, issue 15's flights). The planes fly at 10x: at 20x on a
-loaded 2-core machine the bridge's ticks came up to 3.8 periods apart (its log says so) and two planes came
-to 44.8 m. Their arrival and d_mean are judged against the range of six offline seeds (0-5), widened by the
-tolerances: one CI flight arrived at 592.7 s against seed 0's 438.0 s (+35.3 %), while offline free-leader
-seeds span 377-471 s on the live rules and reached 617 s on the offline ones.
+12-20 m/s and ~13 °/s turns) on vehicle_sim's firmware-like ArduPlane (``--dynamics firmware``: GUIDED's
+heading loop, the bank's lag, TECS), and their formation phase starts after a TAKEOFF-mode climb on the
+initial headings at cruise speed (not from the seeded start), so their arrival time may differ by 35 %. The
+planes fly at 10x: at 20x on a loaded 2-core machine the bridge's ticks came up to 3.8 periods apart (its log
+says so) and two planes came to 44.8 m. Their arrival and d_mean are judged against the range of six offline
+seeds (0-5), widened by the tolerances: one CI flight arrived at 592.7 s against seed 0's 438.0 s (+35.3 %),
+while offline free-leader seeds span 377-471 s on the live rules and reached 617 s on the offline ones.
 """
 import pytest
 
-from bridge_harness import ROOT, fly_and_judge, offline
+from bridge_harness import ROOT, fly_and_judge, free_port, offline
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
@@ -25,8 +23,9 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
+    firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
     code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
-                                                   config=FIXED_WING, vehicles=5, timeout_s=200)
+                                                   sim_links=firmware, config=FIXED_WING, vehicles=5, timeout_s=200)
     envelope = live["bridge"]["bridge"]["envelope"]
     spread = offline(s, scheme, 5, envelope=envelope, seeds=range(1, 6))
     check_flight(code, log, live, off, modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35, spread=spread)
