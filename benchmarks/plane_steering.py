@@ -39,7 +39,7 @@ def fly(scheme: Scheme, seed: int, course: bool):
     p = s.parameters.within(envelope)
     start = scenario.start_state(s, N, seed)
     sim = Swarm(UNUSED_AIRFRAME, start.position_m, start.heading_rad, loop=cls.loop_class(N, **cls.loop_settings(defaults)))
-    states = [VehicleState(i + 1) for i in range(N)]
+    states = [VehicleState(i + 1, params={"GUIDED_P": defaults["GUIDED_P"]}) for i in range(N)]
     planes = [ArduPlane(i + 1, states[i], None, None, Clock(1.0), p) for i in range(N)]
     for i in range(N):
         sim.take_off(i, s.altitude_m, float(start.speed_m_s[i]))

@@ -142,7 +142,7 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
     env, dt = p.envelope, p.dt_s
     sim = swarm_for("arduplane")
     sim.take_off(0, 50.0, 15.0)
-    state = VehicleState(1)
+    state = VehicleState(1, params={"GUIDED_P": 5000.0})          # ArduPlane's default: 50° of bank per rad
     ap = ArduPlane(1, state, None, _Fired(), Clock(1.0), p)
     ours = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, 15.0))
     delay = model.Delay(ours, env.response_lag_s)
@@ -189,3 +189,17 @@ def test_arduplane_flies_the_turn_the_safety_filter_plans(setpoint_deg, start_tu
     itself, it strays 3.4-249 m."""
     assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg) < 1.5
     assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg, steer=False) > 3.0
+
+
+def test_arduplane_that_reports_no_guided_p_gets_the_course_itself():
+    """vehicle_sim's paper plane has no GUIDED heading loop (it flies Eq. 14 toward the course) and reports no
+    GUIDED_P: it gets the guidance's course. One that reports it gets the turn: the course led from its own on
+    the turn's side (a course 170° to the left, the turn to the right: led to the right)."""
+    p = scenario.load(SCENARIO1).parameters.within(Envelope(10, 30, math.radians(60), 3.0, 0.3))
+    paper = ArduPlane(1, VehicleState(1, heading_rad=0.0, speed_m_s=15.0), None, _Fired(), Clock(1.0), p)
+    assert paper.turn_command(math.radians(170), 15.0, -0.1)[0] == pytest.approx(math.radians(170))
+    firmware = ArduPlane(1, VehicleState(1, heading_rad=0.0, speed_m_s=15.0, params={"GUIDED_P": 5000.0}), None,
+                         _Fired(), Clock(1.0), p)
+    course, accel = firmware.turn_command(math.radians(170), 15.0, -0.1)
+    assert accel == pytest.approx(15.0 * 0.1 / TURN_EFFICIENCY)
+    assert -math.pi / 2 <= math.remainder(course, 2 * math.pi) < 0.0

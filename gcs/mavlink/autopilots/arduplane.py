@@ -26,7 +26,6 @@ HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S, TURN_ACCEL_DEADBAND_M_S2 = 1.0, 0.1, 0
 # much more.
 TURN_EFFICIENCY = 0.7
 MIN_HEADING_ACCEL_M_S2 = 0.05            # ArduPlane floors param3 here
-GUIDED_P_DEFAULT = 5000.0                # centidegrees of bank per radian of course error
 LEAD_MIN_RAD, LEAD_MAX_RAD = math.radians(5.0), 0.5 * math.pi
 MIN_STEER_SPEED_M_S = 1.0                # below this (on the ground) the course asked is the guidance's own
 
@@ -74,11 +73,13 @@ class ArduPlane(Autopilot):
         """GUIDED_CHANGE_HEADING's course (rad) and lateral acceleration (m/s², param3) for a turn at u =
         turn_rate_rad_s (within the envelope's rate at the plane's speed V): a = V·|u|/TURN_EFFICIENCY, the
         course led from the plane's (telemetry) by max(2·atan(a/g)/GUIDED_P, 5°), at most 90°, on u's side;
-        u = 0: the guidance's heading, wings level. Before the plane reports a course: the guidance's heading
+        u = 0: the guidance's heading, wings level. A plane that has not told its GUIDED_P (vehicle_sim's paper
+        dynamics has no such loop: it flies Eq. 14 toward the course) or its course yet: the guidance's heading
         at the planned rate at the speed asked."""
         psi, v = self.state.heading_rad, self.state.speed_m_s
         envelope = self.limits.envelope
-        if not (math.isfinite(psi) and v >= MIN_STEER_SPEED_M_S and math.isfinite(turn_rate_rad_s)):
+        gain_cdeg = self.state.params.get("GUIDED_P")
+        if not (gain_cdeg and math.isfinite(psi) and v >= MIN_STEER_SPEED_M_S and math.isfinite(turn_rate_rad_s)):
             return heading_rad, max(MIN_HEADING_ACCEL_M_S2,
                                     speed_m_s * float(envelope.turn_rate_at(speed_m_s)) / TURN_EFFICIENCY)
         limit = float(envelope.turn_rate_at(v))
@@ -86,8 +87,8 @@ class ArduPlane(Autopilot):
         accel = max(MIN_HEADING_ACCEL_M_S2, v * abs(u) / TURN_EFFICIENCY)
         if u == 0.0:
             return heading_rad, accel
-        gain = math.radians(self.state.params.get("GUIDED_P", GUIDED_P_DEFAULT) / 100.0)   # bank per course error
-        lead = min(LEAD_MAX_RAD, max(LEAD_MIN_RAD, 2.0 * math.atan(accel / GRAVITY_M_S2) / max(gain, 1e-6)))
+        gain = math.radians(gain_cdeg / 100.0)                   # rad of bank per rad of course error
+        lead = min(LEAD_MAX_RAD, max(LEAD_MIN_RAD, 2.0 * math.atan(accel / GRAVITY_M_S2) / gain))
         return (psi + math.copysign(lead, u)) % (2 * math.pi), accel
 
     def _send(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s):
