@@ -13,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from bridge_harness import fly_and_judge, free_port, record_run  # noqa: E402
+from bridge_harness import fly_and_judge, free_port, hovering, record_run  # noqa: E402
 from conftest import procs  # noqa: E402,F401
 
 SCHEMES = ["free-leader", "fixed-leader", "no-leader"]
@@ -29,8 +29,7 @@ def test_live_flight_is_safe(procs, tmp_path, flavour, config, scheme, n):  # no
     firmware_sim = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
     path = ROOT / "configs" / f"{config}.yaml"
     if HOVERS and not plane:                     # the stop backup (docs/bridge.md, "a swarm that can hover")
-        path = tmp_path / path.name
-        path.write_text((ROOT / "configs" / f"{config}.yaml").read_text().replace("\nparameters:", "\nparameters:\n  hovers: true", 1))
+        path = hovering(path, tmp_path)
     code, log, live, off, _, s = fly_and_judge(procs, tmp_path, flavour, scheme, speedup=10 if plane else 12,
                                                sim_links=firmware_sim, config=path, vehicles=n,
                                                timeout_s=300 if plane else 200)

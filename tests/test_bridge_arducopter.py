@@ -22,7 +22,7 @@ Measured values: docs/bridge.md.
 """
 import pytest
 
-from bridge_harness import fly_and_judge, record_run
+from bridge_harness import SCENARIO1, fly_and_judge, free_port, hovering, record_run
 
 LOITER = 5
 ARRIVAL_REL_TOL = {"free-leader": 0.30, "fixed-leader": 0.30, "no-leader": 0.50}
@@ -56,3 +56,20 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None, sp
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader", "no-leader"])
 def test_arducopter_swarm_arrives_safely_like_offline(procs, tmp_path, scheme):
     check_flight(*fly_and_judge(procs, tmp_path, "arducopter", scheme, speedup=12), hold_mode=LOITER)
+
+
+@pytest.mark.slow
+def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
+    """On vehicle_sim's firmware-like ArduCopter (``--dynamics firmware``: AC_PosControl's jerk-limited slew at
+    WPNAV_ACCEL, capped at WPNAV_SPEED), with the stop backup (``hovers: true``), the swarm keeps every rule
+    and arrives (benchmarks/live_matrix.py flies the whole matrix: docs/bridge.md, issue 15's flights; d_min
+    21.0 m and 11.2–12.0 m clear in two measurements). Its arrival is not judged against offline's: the
+    firmware copter slows into every turn and arrives 12–67 % later."""
+    firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
+    code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12,
+                                                   sim_links=firmware, config=hovering(SCENARIO1, tmp_path))
+    assert code == 0, log[-3000:]
+    assert live["t_arrival"] is not None, "no arrival in the ground truth"
+    assert live["d_min"] > s.parameters.d_safety_m
+    assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
+    assert modes == {i: LOITER for i in range(1, 8)}
