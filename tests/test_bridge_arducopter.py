@@ -14,7 +14,8 @@ d_mean 57–79 m (74.1), no-leader arrival ~185 s (282.2); three PX4 fixed-leade
 gave d_mean 75.5, 88.3 and 103.1 m (offline 102.2), so 25 % failed one CI run; live no-leader arrivals of
 the final code ranged 185–305 s against 211 s offline (40 % failed CI runs at 297 and 305 s); live free-leader
 arrivals of the final code ranged 109–157 s against 149.3 s offline (25 % failed a CI run at 109 s, TCP links).
-These tests fly vehicle_sim's default dynamics, `paper` (the agile vehicle; docs/vehicle_sim.md). On the
+These tests fly vehicle_sim's default dynamics, `paper` (the agile vehicle; docs/vehicle_sim.md), but the last
+one, judged by the rules only. On the
 firmware-faithful one (`--dynamics firmware`: AC_PosControl's slew, response lag 1 s, flown offline as a dead time):
 fixed-leader arrived 211.5 and 212.8 s live against 174.3 s offline (+21–22 %: the live swarm starts from a
 hover and the jerk-limited slew is slower out of it than the offline dead time), so its band is 30 %.
