@@ -13,7 +13,7 @@ while offline free-leader seeds span 377-471 s on the live rules and reached 617
 """
 import pytest
 
-from bridge_harness import ROOT, fly_and_judge, free_port, offline
+from bridge_harness import ROOT, fly_and_judge, free_port
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
@@ -24,11 +24,11 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
-    code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
-                                                   sim_links=firmware, config=FIXED_WING, vehicles=5, timeout_s=200)
-    envelope = live["bridge"]["bridge"]["envelope"]
-    spread = offline(s, scheme, 5, envelope=envelope, seeds=range(1, 6))
-    check_flight(code, log, live, off, modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35, spread=spread)
+    code, log, live, offline_runs, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
+                                                            sim_links=firmware, config=FIXED_WING, vehicles=5,
+                                                            timeout_s=200, seeds=range(6))
+    check_flight(code, log, live, offline_runs[0], modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35,
+                 spread=offline_runs[1:])
 
 
 @pytest.mark.slow
