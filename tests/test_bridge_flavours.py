@@ -11,9 +11,13 @@ says so) and two planes came to 44.8 m. Their arrival and d_mean are judged agai
 seeds (0-5), widened by the tolerances: one CI flight arrived at 592.7 s against seed 0's 438.0 s (+35.3 %),
 while offline free-leader seeds span 377-471 s on the live rules and reached 617 s on the offline ones.
 """
+from concurrent.futures import ProcessPoolExecutor
+
 import pytest
 
-from bridge_harness import ROOT, fly_and_judge, free_port
+from bridge_harness import ROOT, fly_and_judge, free_port, offline
+from gcs import scenario
+from gcs.mavlink.autopilots import ArduPlane
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
@@ -23,12 +27,17 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
+    s = scenario.load(FIXED_WING)
+    envelope = s.parameters.envelope.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)).as_dict()  # sim's defaults
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
-    code, log, live, offline_runs, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
-                                                            sim_links=firmware, config=FIXED_WING, vehicles=5,
-                                                            timeout_s=200, seeds=range(6))
-    check_flight(code, log, live, offline_runs[0], modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35,
-                 spread=offline_runs[1:])
+    with ProcessPoolExecutor(1) as pool:          # the other offline seeds fly on the other core meanwhile
+        spread = pool.submit(offline, s, scheme, 5, envelope=envelope, seeds=range(1, 6))
+        code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
+                                                       sim_links=firmware, config=FIXED_WING, vehicles=5,
+                                                       timeout_s=200)
+        spread = spread.result()
+    assert live["bridge"]["bridge"]["envelope"] == envelope       # the one the offline seeds flew
+    check_flight(code, log, live, off, modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35, spread=spread)
 
 
 @pytest.mark.slow
