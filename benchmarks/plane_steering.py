@@ -14,7 +14,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from firmware_traces import UNUSED_AIRFRAME  # noqa: E402
+from firmware_traces import UNUSED_AIRFRAME, plane_envelope  # noqa: E402
 from gcs import guidance, scenario  # noqa: E402
 from gcs.guidance import model, tracking  # noqa: E402
 from gcs.guidance.control import Scheme  # noqa: E402
@@ -33,9 +33,7 @@ def fly(scheme: Scheme, seed: int, course: bool):
     s = formation.live(scenario.load(ROOT / "configs" / "fixed-wing.yaml"))
     cls = FLAVOURS["arduplane"]
     defaults = SimParams(cls.make_param_specs())
-    envelope = s.parameters.envelope.tighter(ArduPlane.envelope(
-        defaults["AIRSPEED_MIN"], defaults["AIRSPEED_MAX"], defaults["ROLL_LIMIT_DEG"], defaults["TECS_SINK_MIN"],
-        defaults["RLL2SRV_TCONST"]))
+    envelope = s.parameters.envelope.tighter(plane_envelope())
     p = s.parameters.within(envelope)
     start = scenario.start_state(s, N, seed)
     sim = Swarm(UNUSED_AIRFRAME, start.position_m, start.heading_rad, loop=cls.loop_class(N, **cls.loop_settings(defaults)))
@@ -65,10 +63,8 @@ def fly(scheme: Scheme, seed: int, course: bool):
         asked += np.clip(sp.speed_m_s - asked, -step, step)
         for i, plane in enumerate(planes):
             states[i].heading_rad, states[i].speed_m_s = float(now.heading_rad[i]), float(now.speed_m_s[i])
-            heading, accel = plane.turn_command(float(sp.heading_rad[i]), float(sp.speed_m_s[i]), float(u[i]))
-            if course:
-                heading = float(sp.heading_rad[i])
-                accel = plane.turn_command(heading, float(sp.speed_m_s[i]), np.inf)[1]   # the planned rate's
+            heading, accel = (plane.course_command(float(sp.heading_rad[i]), float(sp.speed_m_s[i])) if course else
+                              plane.turn_command(float(sp.heading_rad[i]), float(sp.speed_m_s[i]), float(u[i])))
             sim.fly_velocity(i, heading, float(asked[i]), accel)
         for _ in range(SUBSTEPS):
             sim.step(p.dt_s / SUBSTEPS)

@@ -53,6 +53,14 @@ def swarm_for(flavour, overrides=None, heading_rad=0.0):
     return Swarm(UNUSED_AIRFRAME, [[0.0, 0.0]], [heading_rad], loop=loop)
 
 
+def plane_envelope():
+    """The Envelope a bridge reads from vehicle_sim's arduplane at its firmware defaults."""
+    from gcs.mavlink.autopilots import ArduPlane
+    d = Params(FLAVOURS["arduplane"].make_param_specs())
+    return ArduPlane.envelope(d["AIRSPEED_MIN"], d["AIRSPEED_MAX"], d["ROLL_LIMIT_DEG"], d["TECS_SINK_MIN"],
+                              d["RLL2SRV_TCONST"])
+
+
 def _record(s, t_s, out):
     v = s.ground_velocity_m_s()[0]
     out.append((t_s, v[1], v[0], float(s.speed_m_s[0]), (90.0 - math.degrees(s.heading_rad[0])) % 360.0))

@@ -136,9 +136,9 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
     Eq. 1 on the bridge's envelope delayed by its response lag (what the safety filter plans with), from 15 m/s
     level after 3 s of a turn at start_turn_deg (relative). → the largest gap between the two paths (m)."""
     from gcs.guidance import model, tracking
-    from firmware_traces import swarm_for
+    from firmware_traces import plane_envelope, swarm_for
     p = scenario.load(ROOT / "configs" / "fixed-wing.yaml").parameters
-    p = p.within(p.envelope.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)))
+    p = p.within(p.envelope.tighter(plane_envelope()))
     env, dt = p.envelope, p.dt_s
     sim = swarm_for("arduplane")
     sim.take_off(0, 50.0, 15.0)
@@ -154,8 +154,7 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
                             t, env, p.k_psi_1_s, p.k_v_1_s, dt)
         u, _ = tracking.commands(ahead.heading_rad, ahead.speed_m_s, psi_sp, 15.0, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
                                  turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        course, accel = ap.turn_command(psi_sp, 15.0, float(u[0])) if steer else (psi_sp, 15.0 * float(
-            env.turn_rate_at(15.0)) / TURN_EFFICIENCY)
+        course, accel = ap.turn_command(psi_sp, 15.0, float(u[0])) if steer else ap.course_command(psi_sp, 15.0)
         sim.fly_velocity(0, course, 15.0, accel)
         delay.give(t, np.full(1, psi_sp), np.full(1, 15.0))
         if fly_model:

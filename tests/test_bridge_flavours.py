@@ -16,8 +16,8 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 
 from bridge_harness import ROOT, fly_and_judge, free_port, offline
+from firmware_traces import plane_envelope
 from gcs import scenario
-from gcs.mavlink.autopilots import ArduPlane
 from test_bridge_arducopter import LOITER, check_flight
 
 PLANE_LOITER, PX4_LOITER = 12, (4 << 16) | (3 << 24)
@@ -28,7 +28,7 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
     s = scenario.load(FIXED_WING)
-    envelope = s.parameters.envelope.tighter(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.5)).as_dict()  # sim's defaults
+    envelope = s.parameters.envelope.tighter(plane_envelope()).as_dict()
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
     with ProcessPoolExecutor(1) as pool:          # the other offline seeds fly on the other core meanwhile
         spread = pool.submit(offline, s, scheme, 5, envelope=envelope, seeds=range(1, 6))

@@ -69,20 +69,23 @@ class ArduPlane(Autopilot):
             return self.mode_step("TAKEOFF")
         return None if armed else self.arm_step()
 
+    def course_command(self, heading_rad: float, speed_m_s: float) -> tuple[float, float]:
+        """GUIDED_CHANGE_HEADING's course (rad) and param3 (m/s²) for GUIDED to reach the guidance's heading its
+        own way, at the rate the guidance plans at the speed asked."""
+        rate = float(self.limits.envelope.turn_rate_at(speed_m_s))
+        return heading_rad, max(MIN_HEADING_ACCEL_M_S2, speed_m_s * rate / TURN_EFFICIENCY)
+
     def turn_command(self, heading_rad: float, speed_m_s: float, turn_rate_rad_s: float) -> tuple[float, float]:
         """GUIDED_CHANGE_HEADING's course (rad) and lateral acceleration (m/s², param3) for a turn at u =
         turn_rate_rad_s (within the envelope's rate at the plane's speed V): a = V·|u|/TURN_EFFICIENCY, the
         course led from the plane's (telemetry) by max(2·atan(a/g)/GUIDED_P, 5°), at most 90°, on u's side;
         u = 0: the guidance's heading, wings level. A plane that has not told its GUIDED_P (vehicle_sim's paper
-        dynamics has no such loop: it flies Eq. 14 toward the course) or its course yet: the guidance's heading
-        at the planned rate at the speed asked."""
+        dynamics has no such loop: it flies Eq. 14 toward the course) or its course yet: ``course_command``."""
         psi, v = self.state.heading_rad, self.state.speed_m_s
-        envelope = self.limits.envelope
         gain_cdeg = self.state.params.get("GUIDED_P")
         if not (gain_cdeg and math.isfinite(psi) and v >= MIN_STEER_SPEED_M_S and math.isfinite(turn_rate_rad_s)):
-            return heading_rad, max(MIN_HEADING_ACCEL_M_S2,
-                                    speed_m_s * float(envelope.turn_rate_at(speed_m_s)) / TURN_EFFICIENCY)
-        limit = float(envelope.turn_rate_at(v))
+            return self.course_command(heading_rad, speed_m_s)
+        limit = float(self.limits.envelope.turn_rate_at(v))
         u = min(max(turn_rate_rad_s, -limit), limit)
         accel = max(MIN_HEADING_ACCEL_M_S2, v * abs(u) / TURN_EFFICIENCY)
         if u == 0.0:
