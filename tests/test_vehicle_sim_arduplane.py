@@ -11,6 +11,7 @@ UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 MANUAL, RTL, LOITER, TAKEOFF, GUIDED = 0, 11, 12, 13, 15
 SPEED_MIN_M_S = 10.0         # ArduPlane's AIRSPEED_MIN default
 N = 4
+EARTH_M_PER_RAD = 6378137.0
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +30,12 @@ def launch(sim, sysid):
     assert up is not None
     sim.set_mode(sysid, GUIDED)
     assert sim.heartbeat(sysid, lambda m: m.custom_mode == GUIDED) is not None
+
+
+def north_east_m(gpi, ref):
+    """gpi's position in metres north and east of ref's (flat earth: a few hundred metres)."""
+    return ((gpi.lat - ref.lat) * 1e-7 * EARTH_M_PER_RAD * math.pi / 180,
+            (gpi.lon - ref.lon) * 1e-7 * EARTH_M_PER_RAD * math.pi / 180 * math.cos(math.radians(ref.lat * 1e-7)))
 
 
 def course_deg(gpi):
@@ -53,6 +60,27 @@ def test_nav_takeoff_fails_and_takeoff_mode_climbs_to_tkoff_alt_then_loiters(sim
     assert sim.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 30) == FAILED    # QuadPlane only
     launch(sim, 1)
     assert sim.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == FAILED             # flying
+
+
+def test_takeoff_mode_loiters_tkoff_dist_ahead_of_the_launch(sim):
+    """As ArduPlane's ModeTakeoff (and SITL's trace): on its heading, then around the point TKOFF_DIST (here
+    300 m) ahead of where it launched, not where it reached TKOFF_ALT (about 220 m out) nor over the field it
+    launched from (its
+    radius, WP_LOITER_RAD 80 m, comes out at about 117 m at 22 m/s: vehicle_sim's L1 orbit, not checked here)."""
+    sim.stream(3, 33, 10)
+    assert sim.set_param(3, "TKOFF_DIST", 300).param_value == 300
+    sim.set_mode(3, TAKEOFF)
+    parked = sim.recv("GLOBAL_POSITION_INT", 3)
+    course = math.radians(parked.hdg / 100.0)                                   # compass: x north, y east
+    assert sim.arm(3) == ACCEPTED
+    start = sim.recv("GLOBAL_POSITION_INT", 3, lambda m: speed_m_s(m) > 1.0)
+    loiter = (300 * math.cos(course), 300 * math.sin(course))
+    first = sim.recv("GLOBAL_POSITION_INT", 3, lambda m: m.time_boot_ms > start.time_boot_ms + 25000, sim_s=60)
+    track = [north_east_m(m, start) for m in [first] + [sim.recv("GLOBAL_POSITION_INT", 3) for _ in range(400)]]
+    north, east = zip(*track)                                                  # 40 s: more than one circle
+    centre = ((max(north) + min(north)) / 2, (max(east) + min(east)) / 2)
+    assert math.dist(centre, loiter) < 25, (centre, loiter)
+    assert min(math.hypot(*p) for p in track) > 150
 
 
 def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):

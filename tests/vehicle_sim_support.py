@@ -156,6 +156,11 @@ class Sim:
     def wait_until(self, sysid, msg_type, cond, sim_s):
         return self.recv(msg_type, sysid, cond, sim_s)
 
+    def set_param(self, sysid, name, value, sim_s=5.0):
+        """PARAM_SET, and the PARAM_VALUE that answers it (None if none came)."""
+        self.mav.param_set_send(sysid, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)
+        return self.recv("PARAM_VALUE", sysid, lambda m: m.param_id == name, sim_s)
+
     def param(self, sysid, name, sim_s=5.0):
         self.mav.param_request_read_send(sysid, 1, name.encode(), -1)
         return self.recv("PARAM_VALUE", sysid, lambda m: m.param_id == name, sim_s)

@@ -7,6 +7,7 @@ navigating), TECS's airspeed demand (TECS_CLMB_MAX, TECS_SINK_MIN) within AIRSPE
 """
 import math
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import setpoints
@@ -39,7 +40,7 @@ class ArduPlane(ArduPilot):
     guided_course_rad = guided_speed_m_s = None
     speed_goal_m_s, speed_slew_m_s2, speed_slewed_at_s = None, math.inf, 0.0    # GUIDED_CHANGE_SPEED's slew
     guided_accel_m_s2 = MIN_HEADING_ACCEL_M_S2
-    takeoff_climbing = False
+    takeoff_start_m = takeoff_course_rad = None      # where and on which course TAKEOFF launched it
 
     loop_class = BankAndTecs
     loop_params = ("ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING", "GUIDED_P", "RLL2SRV_TCONST", "TECS_CLMB_MAX",
@@ -66,7 +67,8 @@ class ArduPlane(ArduPilot):
                 Spec("RLL2SRV_TCONST", 0.5, minimum=0.4, maximum=1.0),
                 Spec("TECS_CLMB_MAX", 5.0, minimum=0.1, maximum=20),
                 Spec("TECS_SINK_MIN", 2.0, minimum=0.1, maximum=10),
-                Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("WP_LOITER_RAD", 80, INT16, -32767, 32767),
+                Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("TKOFF_DIST", 200, INT16, 0, 500),
+                Spec("TKOFF_LVL_ALT", 10, INT16, 0, 50), Spec("WP_LOITER_RAD", 80, INT16, -32767, 32767),
                 Spec("RTL_ALTITUDE", 100.0, minimum=-1, maximum=32000))
 
     @staticmethod
@@ -125,19 +127,26 @@ class ArduPlane(ArduPilot):
         return ACCEPTED
 
     def update_flavour(self, t_s):
+        """TAKEOFF as ArduPlane's ModeTakeoff flies it: launched on its heading, wings level below TKOFF_LVL_ALT;
+        from there (or TKOFF_DIST out) it navigates to the loiter point TKOFF_DIST ahead of the launch on the
+        course flown from it, at TKOFF_ALT, and circles it at WP_LOITER_RAD."""
         s, i = self.swarm, self.i
         if self.speed_goal_m_s is not None and self.guided_speed_m_s != self.speed_goal_m_s:
             self._slew_speed(t_s)
         if self.mode_name != "TAKEOFF":
-            self.takeoff_climbing = False
+            self.takeoff_start_m = None
             return
-        if self.armed and not self.airborne:        # launched on its initial heading
+        if self.armed and not self.airborne:
             s.take_off(i, self.params["TKOFF_ALT"], self.params["AIRSPEED_CRUISE"])
             s.fly_velocity(i, float(s.heading_rad[i]), self.params["AIRSPEED_CRUISE"])
-            self.takeoff_climbing = True
-        elif self.takeoff_climbing and s.alt_m[i] >= self.params["TKOFF_ALT"] - 1.0:
-            self.takeoff_climbing = False
-            self.loiter_here()
+            self.takeoff_start_m, self.takeoff_course_rad = s.position_m[i].copy(), None
+        elif self.takeoff_start_m is not None and self.takeoff_course_rad is None:
+            out = s.position_m[i] - self.takeoff_start_m
+            dist = self.params["TKOFF_DIST"]
+            if s.alt_m[i] >= self.params["TKOFF_LVL_ALT"] or math.hypot(*out) >= dist:
+                self.takeoff_course_rad = math.atan2(out[1], out[0]) if out.any() else float(s.heading_rad[i])
+                c = self.takeoff_course_rad
+                self.loiter_here(self.takeoff_start_m + dist * np.array([math.cos(c), math.sin(c)]))
 
     def gcs_failsafe_action(self, t_s):
         glide = int(self.params["FS_LONG_ACTN"]) == 2
