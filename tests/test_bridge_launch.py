@@ -32,12 +32,13 @@ LINK_TIMEOUT = ["--link-timeout", "10"]
 # (1 s) then fails offboard (one benchmark run's PX4 swarm never arrived so); 3 s, as ArduCopter's GUID_TIMEOUT.
 SETPOINT_TIMEOUT = {"px4": ["--setpoint-timeout", "3"]}
 CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
-# issue 14, open: five planes launched together on this copter-sized course keep d_safety only just (smallest
-# 11.7 m over six seeds once; since, 9.7 m in a CI run and 6.1 m in one of five seeds, both before the
-# formation, while a plane climbs on its take-off heading in TAKEOFF mode, which nobody steers)
-PLANE_LAUNCH = pytest.mark.xfail(strict=False, reason="issue 14: planes on the short course come within d_safety "
-                                 "during the launch in some seeds (docs/reliability.md)")
-PARAMS = [pytest.param(f, x, id=f"{f}-{x}", marks=PLANE_LAUNCH if f == "arduplane" else ()) for f, x in CASES]
+# issue 14: planes take off only when their departure path is clear (gcs.guidance.departure); at 200 ms latency
+# the bridge's own view of a plane (positions flown on straight over the age and the uplink delay) broke a rule
+# that the truth kept in 2 of 20 seeds (exit 3)
+PLANE_LATENCY = pytest.mark.xfail(strict=False, reason="issue 14: at 200 ms latency the bridge's straight "
+                                  "prediction of a plane may break a rule the truth keeps (docs/reliability.md)")
+PARAMS = [pytest.param(f, x, id=f"{f}-{x}", marks=PLANE_LATENCY if (f, x) == ("arduplane", "latency200-loss10")
+                       else ()) for f, x in CASES]
 
 
 def last_line(log: str) -> str:

@@ -31,7 +31,7 @@ from . import liveview, rules
 from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
-from ..guidance import model, safety
+from ..guidance import departure, model, safety
 from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
@@ -51,6 +51,7 @@ ACTIONS = ("hold", "rtl", "land")
 STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
 PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 MIN_VEHICLES = 3                  # the smallest triangular mesh
+DEPARTURE_MARGIN = 0.2            # of d_safety: a departure path's clearance beyond R̄ (or d_safety)
 
 
 class MissionError(RuntimeError):
@@ -125,6 +126,8 @@ class Mission:
         self.members = self.sysids                # the formation's columns: every vehicle with a position
         self.stood_down = set()                   # left out and held or disarmed (no exit action then)
         self.unguided = set()                     # in the formation but out of their guided mode
+        self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
+        self.departure_noted = set()
         self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
@@ -293,7 +296,8 @@ class Mission:
             seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
             _, tick, _ = formation.from_telemetry(self.s, Scheme.FREE_LEADER, self.telemetry, seen, now,
                                                   self._target(0.0), None, self.o.stale_s, self.ghost_horizon_s,
-                                                  self.o.predict, guided=[s in movers for s in seen])
+                                                  self.o.predict, guided=[s in movers for s in seen],
+                                                  grounded=[self._grounded(s) for s in seen])
             self._send(tick, seen)
         flying = [s for s in self.sysids if s not in self.left_out]
         if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided
@@ -429,6 +433,10 @@ class Mission:
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
             self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
         else:
+            if not ap.hovers:
+                self.phase[s] = "departure"
+                if not await ap.until(lambda: self._clear_to_depart(s), self.o.arm_timeout_s):
+                    raise MissionError(f"vehicle {s}: its departure path not clear after {self.o.arm_timeout_s:.0f} s")
             self.phase[s] = "launch"
             await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
         self.phase[s] = "climb"
@@ -440,6 +448,44 @@ class Mission:
             await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
+
+    def _grounded(self, s: int) -> bool:
+        """A plane held on the ground: not cleared to take off (``_clear_to_depart``) and standing still."""
+        ap = self.autopilots.get(s)
+        return (ap is not None and not ap.hovers and s not in self.departing
+                and not self.telemetry.vehicles[s].speed_m_s > departure.PARKED_M_S)
+
+    def _clear_to_depart(self, s: int) -> bool:
+        """Whether plane s may take off now (``departure``; polled, not checked on every message): nothing that
+        nobody steers within the larger of R̄ and d_safety, + DEPARTURE_MARGIN · d_safety, of its departure path
+        (handed to the guidance, it is then outside the circle a parked plane is avoided as): at its cruise
+        speed (AIRSPEED_CRUISE) for the ghost horizon or its take-off (``ArduPlane.takeoff``), the longer. If so it is
+        departing from then on: along its nose for the others' checks, so that two planes cleared one after the
+        other see each other's paths. The first wait is noted."""
+        vs, p = self.telemetry.vehicles, self.s.parameters
+        seen = [k for k in self.sysids if vs[k].position_m is not None]
+        if s not in seen:
+            return False
+        steered = np.array([self.phase[k] in ("ready", "formation") and not self.autopilots[k].hovers
+                            and self.autopilots[k].guided for k in seen])
+        nose = np.array([k in self.autopilots and not self.autopilots[k].hovers and not self._grounded(k)
+                         for k in seen]) & ~steered
+        nose[seen.index(s)] = True
+        speed_min, horizon = np.full(len(seen), p.speed_ref_m_s), np.full(len(seen), self.ghost_horizon_s)
+        for j in np.flatnonzero(nose):
+            cruise, unsteered_s = self.autopilots[seen[j]].takeoff(self.s.altitude_m)
+            speed_min[j], horizon[j] = cruise or p.speed_ref_m_s, max(self.ghost_horizon_s, unsteered_s)
+        segments = departure.paths(*self.telemetry.arrays(seen), nose, speed_min, horizon)
+        clearance = max(p.vehicle_radius_m, p.d_safety_m) + DEPARTURE_MARGIN * p.d_safety_m
+        blocked = departure.blockers(seen.index(s), segments, ~steered, clearance)
+        if len(blocked) == 0:
+            self.departing.add(s)
+            return True
+        if s not in self.departure_noted:
+            self.departure_noted.add(s)
+            self.view.note(f"vehicle {s}: waits to take off: " + ", ".join(str(seen[j]) for j in blocked)
+                           + " on or near its departure path")
+        return False
 
     async def _launch_or_leave_out(self, s: int) -> None:
         try:

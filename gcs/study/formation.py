@@ -156,7 +156,8 @@ def live(s: Scenario) -> Scenario:
 
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
-                   fresh=None, guided=None, pending: model.Delay | None = None) -> tuple[State, Tick, bool]:
+                   fresh=None, guided=None, pending: model.Delay | None = None,
+                   grounded=None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
     (vehicle clock): (the state seen, the tick, whether the swarm has arrived). The state seen is what the
     record and its rules judge: the telemetry, predicted (below) over its age and the uplink delay, never
@@ -166,7 +167,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     commanded); and, if ``guided`` (N,) is given, among those the bridge may command (the live mission: not
     left out, in their guided mode, or the ready planes before the formation). Stale vehicles are avoided as
     ``ghosts``; one not guided at all (a plane about to launch or climbing on its take-off heading, one out of
-    its guided mode) along its nose at no less than the cruise speed for the whole horizon ahead. With
+    its guided mode) along its nose at no less than the cruise speed for the whole horizon ahead, unless
+    ``grounded`` (N,) says the bridge holds it on the ground (a plane not yet cleared to take off,
+    ``gcs.guidance.departure``): avoided where it stands. With
     ``predicted`` the fresh ones are guided from where they will be when the setpoint takes effect
     (``predict``: the sample's age plus the uplink delay, at most stale_s), then, given the setpoints still
     ``pending`` in the autopilots' response lag, flown on through them for the lag (``model.Delay.ahead``), as
@@ -179,7 +182,8 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     ours = np.ones(len(vs), dtype=bool) if guided is None else np.asarray(guided, dtype=bool)
     fresh = np.asarray(fresh, dtype=bool) & ours
     state = State(position, heading, speed)
-    ahead = state._replace(speed_m_s=np.where(ours, speed, np.maximum(speed, s.parameters.speed_ref_m_s)))
+    nose = np.where(ours, speed, np.maximum(speed, s.parameters.speed_ref_m_s))
+    ahead = state._replace(speed_m_s=nose if grounded is None else np.where(grounded, 0.0, nose))
     ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, ghost_horizon_s)), s.parameters.vehicle_radius_m,
                    ghost_horizon_s)
     if predicted:

@@ -27,6 +27,8 @@ HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S, TURN_ACCEL_DEADBAND_M_S2 = 1.0, 0.1, 0
 TURN_EFFICIENCY = 0.7
 MIN_HEADING_ACCEL_M_S2 = 0.05            # ArduPlane floors param3 here
 LEAD_MIN_RAD, LEAD_MAX_RAD = math.radians(5.0), 0.5 * math.pi
+TECS_CLMB_MAX_DEFAULT_M_S = 5.0
+GUIDED_SWITCH_S = 2.0                    # at altitude, until GUIDED is in: a mode change or two over a lossy link
 MIN_STEER_SPEED_M_S = 1.0                # below this (on the ground) the course asked is the guidance's own
 
 
@@ -48,7 +50,7 @@ class ArduPlane(Autopilot):
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
-    steering_params = ("GUIDED_P",)
+    flight_params = ("GUIDED_P", "AIRSPEED_CRUISE", "TECS_CLMB_MAX")
 
     @staticmethod
     def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s, roll_tconst_s):
@@ -68,6 +70,13 @@ class ArduPlane(Autopilot):
         if mode != self.modes["TAKEOFF"]:
             return self.mode_step("TAKEOFF")
         return None if armed else self.arm_step()
+
+    def takeoff(self, alt_m: float) -> tuple[float | None, float]:
+        """TAKEOFF mode's flight until the bridge can steer the plane: (its airspeed, AIRSPEED_CRUISE, or None
+        unheard; how long, s: the climb to 90 % of alt_m at TECS_CLMB_MAX, ArduPlane's 5 m/s unheard, and
+        GUIDED_SWITCH_S for the mode change over the link)."""
+        climb = self.state.params.get("TECS_CLMB_MAX") or TECS_CLMB_MAX_DEFAULT_M_S
+        return self.state.params.get("AIRSPEED_CRUISE"), 0.9 * alt_m / climb + GUIDED_SWITCH_S
 
     def course_command(self, heading_rad: float, speed_m_s: float) -> tuple[float, float]:
         """GUIDED_CHANGE_HEADING's course (rad) and param3 (m/s²) for GUIDED to reach the guidance's heading its

@@ -47,7 +47,7 @@ class Autopilot:
     hovers = True                          # waits for the swarm in place (a plane flies the guidance meanwhile)
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
-    steering_params: tuple = ()            # read with them: what the flavour's setpoints are shaped by
+    flight_params: tuple = ()              # read with them: what its setpoints and take-off are shaped by
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -134,10 +134,10 @@ class Autopilot:
 
     async def read_envelope(self, deadline_s: float) -> tuple[Envelope | None, dict]:
         """What the vehicle says it can do, from its own parameters (``envelope_params``): its Envelope, or
-        None when it did not answer for all of them in time; and the parameters heard (``steering_params``
+        None when it did not answer for all of them in time; and the parameters heard (``flight_params``
         too, kept in ``state.params``)."""
         names = [n for group in self.envelope_params for n in ((group,) if isinstance(group, str) else group)]
-        names += self.steering_params
+        names += self.flight_params
         heard = await self.read_params(names, deadline_s) if names else {}
         return self.envelope_from(heard), heard
 

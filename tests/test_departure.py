@@ -1,0 +1,58 @@
+"""gcs.guidance.departure: when a plane may take off (docs/bridge.md, "Launch")."""
+import numpy as np
+import pytest
+
+from gcs.guidance import departure
+
+
+def seg(*points):
+    return np.array(points, dtype=float).reshape(2, 2)
+
+
+@pytest.mark.parametrize("a,b,expected", [
+    (seg(0, 0, 10, 0), seg(0, 5, 10, 5), 5.0),             # parallel
+    (seg(0, 0, 10, 0), seg(5, -5, 5, 5), 0.0),             # crossing
+    (seg(0, 0, 10, 0), seg(13, 4, 20, 4), 5.0),            # end to end (3-4-5)
+    (seg(0, 0, 10, 0), seg(4, 3, 4, 3), 3.0),              # a point beside
+    (seg(2, 2, 2, 2), seg(5, 6, 5, 6), 5.0),               # two points
+    (seg(0, 0, 10, 0), seg(10, 0, 10, 8), 0.0),            # touching ends
+])
+def test_segment_distance(a, b, expected):
+    assert departure.segment_distance_m(a, b) == pytest.approx(expected)
+    assert departure.segment_distance_m(b, a) == pytest.approx(expected)
+    assert departure.segment_distance_m(a[None], np.stack((b, b)))[1] == pytest.approx(expected)   # broadcast
+
+
+def layout(position_m, heading_deg, speed_m_s, nose):
+    """Departure segments at 5 m/s for 5 s (25 m) along the nose where ``nose``."""
+    return departure.paths(np.array(position_m, float), np.radians(heading_deg), np.array(speed_m_s, float),
+                           np.array(nose), 5.0, 5.0)
+
+
+def test_a_parked_vehicle_beside_the_take_off_path_blocks_it_and_one_behind_does_not():
+    # plane 0 heads east from the origin; 1 is parked 20 m ahead and 5 m to the side; 2 parked 20 m behind
+    seg_ = layout([[0, 0], [20, 5], [-20, 0]], [0, 0, 0], [0, 0, 0], [True, False, False])
+    assert departure.blockers(0, seg_, [True] * 3, 10.0).tolist() == [1]
+    assert departure.blockers(1, layout([[0, 0], [20, 5], [-20, 0]], [0, 0, 0], [0, 0, 0], [False, True, False]),
+                              [True] * 3, 10.0).tolist() == []            # 1 goes first: nothing ahead of it
+
+
+def test_a_plane_cleared_before_blocks_a_converging_one_but_not_a_diverging_one():
+    # as in a lossy-link run: two planes 22 m apart, tracks converging at 40 degrees, both let go together
+    position, heading = [[171.2, 137.9], [193.3, 136.1]], [28.6, 68.8]
+    both = layout(position, heading, [0, 0], [True, True])
+    assert departure.blockers(1, both, [True, True], 10.0).tolist() == [0]
+    apart = layout(position, [68.8, 28.6], [0, 0], [True, True])          # swapped: they diverge
+    assert departure.blockers(1, apart, [True, True], 10.0).tolist() == []
+
+
+def test_moving_vehicles_are_checked_along_their_velocity_and_steered_ones_not_at_all():
+    # a vehicle 30 m ahead flying across the path at 10 m/s: its next 5 s sweep over it
+    seg_ = layout([[0, 0], [30, -20]], [0, 90], [0, 10], [True, False])
+    assert departure.blockers(0, seg_, [True, True], 10.0).tolist() == [1]
+    assert departure.blockers(0, seg_, [True, False], 10.0).tolist() == []   # steered: it avoids the path
+
+
+def test_a_vehicle_with_no_position_does_not_block():
+    seg_ = layout([[0, 0], [np.nan, np.nan]], [0, 0], [0, 0], [True, False])
+    assert departure.blockers(0, seg_, [True, True], 10.0).tolist() == []
