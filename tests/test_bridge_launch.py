@@ -32,13 +32,6 @@ LINK_TIMEOUT = ["--link-timeout", "10"]
 # (1 s) then fails offboard (one benchmark run's PX4 swarm never arrived so); 3 s, as ArduCopter's GUID_TIMEOUT.
 SETPOINT_TIMEOUT = {"px4": ["--setpoint-timeout", "3"]}
 CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
-# issue 14: planes take off only when their departure path is clear (gcs.guidance.departure); at 200 ms latency
-# the bridge's own view of a plane (positions flown on straight over the age and the uplink delay) broke a rule
-# that the truth kept in 2 of 20 seeds (exit 3)
-PLANE_LATENCY = pytest.mark.xfail(strict=False, reason="issue 14: at 200 ms latency the bridge's straight "
-                                  "prediction of a plane may break a rule the truth keeps (docs/reliability.md)")
-PARAMS = [pytest.param(f, x, id=f"{f}-{x}", marks=PLANE_LATENCY if (f, x) == ("arduplane", "latency200-loss10")
-                       else ()) for f, x in CASES]
 
 
 def last_line(log: str) -> str:
@@ -46,7 +39,7 @@ def last_line(log: str) -> str:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("flavour,fault", PARAMS)
+@pytest.mark.parametrize("flavour,fault", CASES, ids=[f"{f}-{x}" for f, x in CASES])
 def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path, flavour, fault):
     k = CASES.index((flavour, fault))
     seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))

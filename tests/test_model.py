@@ -147,6 +147,28 @@ def test_delay_ahead_is_the_model_flying_the_pending_setpoints():
     np.testing.assert_allclose(got.speed_m_s, expect.speed_m_s, atol=1e-12)
 
 
+def test_delay_catches_a_late_sample_up_through_the_setpoints_given_since():
+    """A sample 0.4 s old (its age plus the uplink delay), no response lag: the vehicle has flown the four
+    setpoints given since (a turn to 1.5 rad), not straight on; a vehicle with no lead is left as it is."""
+    dt, turn = 0.1, [(0.5, 5.0), (1.0, 5.0), (1.5, 5.0), (1.5, 5.0)]
+    s = model.State(np.zeros((2, 2)), np.zeros(2), np.full(2, 5.0))
+    d = model.Delay(s, 0.0, history_s=1.0)
+    for k, (psi, v) in enumerate(turn):
+        d.give(1.0 + dt * k, np.full(2, psi), np.full(2, v))
+    expect = one(0.0, 0.0, 0.0, 5.0)
+    for psi, v in turn:                        # 1.0 .. 1.4: each flown for its period
+        u_psi, u_v = tracking.commands(expect.heading_rad, expect.speed_m_s, psi, v, k_psi=2.0, k_v=1.0,
+                                       turn_rate_max_rad_s=LIMITS.turn_rate_max_rad_s)
+        expect = model.step(expect, u_psi, u_v, dt, LIMITS)
+    got = d.caught_up(s, 1.4, np.array([0.4, 0.0]), LIMITS, 2.0, 1.0, dt)
+    np.testing.assert_allclose(got.position_m[0], expect.position_m[0], atol=1e-9)
+    assert got.heading_rad[0] == pytest.approx(float(expect.heading_rad[0])) and got.heading_rad[0] > 0.3
+    np.testing.assert_array_equal(got.position_m[1], s.position_m[1])
+    assert got.heading_rad[1] == 0.0
+    straight = s.position_m[0] + [5.0 * 0.4, 0.0]
+    assert np.linalg.norm(got.position_m[0] - straight) > 0.3             # what flying on straight gets wrong
+
+
 def test_the_tighter_envelope_answers_as_late_as_the_slower_and_round_trips_its_lag():
     a, b = Envelope(0.0, 10.0, np.radians(60.0), 2.5, 2.5, 1.0), Envelope(2.0, 12.0, 1.0, response_lag_s=0.3)
     assert a.tighter(b).response_lag_s == b.tighter(a).response_lag_s == 1.0

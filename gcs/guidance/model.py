@@ -47,19 +47,20 @@ class Delay:
     """The autopilot's response lag τ as a dead time on the setpoints (ψ, V) (..., N): a setpoint given at t is
     flown from t + τ until the next one takes over, the far-field equivalent of a first-order lag of time
     constant τ (both leave the vehicle τ·ΔV behind an instant answer). Before the first, the vehicles hold the
-    heading and speed of ``state``. Times in s on any clock, increasing."""
+    heading and speed of ``state``. Times in s on any clock, increasing. Setpoints are kept history_s longer
+    than they can be in effect, for ``caught_up``."""
 
-    def __init__(self, state: State, lag_s: float):
-        self.lag_s = float(lag_s)
+    def __init__(self, state: State, lag_s: float, history_s: float = 0.0):
+        self.lag_s, self.history_s = float(lag_s), float(history_s)
         self.times = [-np.inf]
         self.setpoints = [(np.asarray(state.heading_rad, float), np.asarray(state.speed_m_s, float))]
 
     def give(self, t_s: float, heading_rad, speed_m_s) -> None:
         """The setpoints given at t_s (not before the last given: a clock held back counts as the same time);
-        those that can no longer be in effect are forgotten."""
+        those no longer needed are forgotten."""
         self.times.append(max(t_s, self.times[-1]))
         self.setpoints.append((np.asarray(heading_rad, float), np.asarray(speed_m_s, float)))
-        first = self._index(t_s)
+        first = self._index(t_s - self.history_s)
         del self.times[:first], self.setpoints[:first]
 
     def _index(self, t_s: float) -> int:
@@ -73,16 +74,37 @@ class Delay:
     def ahead(self, state: State, t_s: float, envelope: Envelope, k_psi: float, k_v: float, dt_s: float) -> State:
         """Where the vehicles will be when a setpoint given at t_s takes effect (t_s + τ): ``state`` (at t_s)
         flown through Eq. 14–15 and Eq. 1 on the setpoints in effect meanwhile, in steps of at most dt_s."""
-        start = self._index(t_s)
-        ends = np.clip([t + self.lag_s for t in self.times[start + 1:]] + [t_s + self.lag_s], t_s, t_s + self.lag_s)
-        now = t_s
-        for (psi, v), end in zip(self.setpoints[start:], ends):
-            steps = int(np.ceil((end - now) / dt_s - 1e-9))
+        return self._fly(state, t_s, t_s + self.lag_s, envelope, k_psi, k_v, dt_s)
+
+    def caught_up(self, state: State, t_s: float, lead_s, envelope: Envelope, k_psi: float, k_v: float,
+                  dt_s: float) -> State:
+        """Each vehicle's ``state`` as of lead_s (N,) before t_s, flown on to t_s through the setpoints in effect
+        meanwhile (as ``ahead``): a live sample lead_s old on a link whose uplink delays setpoints, its age plus
+        that delay (at most history_s), brought to when a setpoint given at t_s reaches the vehicle."""
+        return self._fly(state, t_s - np.asarray(lead_s, dtype=float), t_s, envelope, k_psi, k_v, dt_s)
+
+    def _fly(self, state: State, begin_s, end_s: float, envelope, k_psi, k_v, dt_s) -> State:
+        """state flown from begin_s (scalar, or (N,): each vehicle from its own) to end_s; split where a
+        setpoint takes over or a vehicle starts, in steps of at most dt_s."""
+        begin = np.asarray(begin_s, dtype=float)
+        now = float(begin.min()) if begin.ndim else float(begin)
+        starts = set(np.unique(begin).tolist()) if begin.ndim else set()
+        marks = sorted({m for m in [t + self.lag_s for t in self.times[1:]] + list(starts)
+                        if now + 1e-9 < m < end_s} | {end_s})          # 1e-9: as _index counts a take-over
+        for mark in marks:
+            if mark <= now:
+                continue
+            psi, v = self.in_effect(now)
+            moving = None if not begin.ndim else begin <= now + 1e-9
+            steps = int(np.ceil((mark - now) / dt_s - 1e-9))
             for _ in range(steps):
                 u_psi, u_v = commands(state.heading_rad, state.speed_m_s, psi, v, k_psi=k_psi, k_v=k_v,
                                       turn_rate_max_rad_s=envelope.turn_rate_max_rad_s)
-                state = step(state, u_psi, u_v, (end - now) / steps, envelope)
-            now = end
+                new = step(state, u_psi, u_v, (mark - now) / steps, envelope)
+                state = new if moving is None else State(np.where(moving[..., None], new.position_m, state.position_m),
+                                                         np.where(moving, new.heading_rad, state.heading_rad),
+                                                         np.where(moving, new.speed_m_s, state.speed_m_s))
+            now = mark
         return state
 
     def keep(self, rows) -> None:

@@ -359,7 +359,8 @@ class Mission:
         self.members = [s for s in self.sysids if vs[s].position_m is not None]   # the rest never reported one
         position, _, _ = self.telemetry.arrays(self.members)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
-        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), self.s.parameters.response_lag_s)
+        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), self.s.parameters.response_lag_s,
+                                   history_s=self.o.stale_s)
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         flying = [s for s in self.sysids if s not in self.left_out]

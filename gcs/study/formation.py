@@ -170,10 +170,12 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     its guided mode) along its nose at no less than the cruise speed for the whole horizon ahead, unless
     ``grounded`` (N,) says the bridge holds it on the ground (a plane not yet cleared to take off,
     ``gcs.guidance.departure``): avoided where it stands. With
-    ``predicted`` the fresh ones are guided from where they will be when the setpoint takes effect
-    (``predict``: the sample's age plus the uplink delay, at most stale_s), then, given the setpoints still
-    ``pending`` in the autopilots' response lag, flown on through them for the lag (``model.Delay.ahead``), as
-    the offline simulator does. Arrival is judged on the measured positions of the fresh."""
+    ``predicted`` the fresh ones are guided from where they will be when the setpoint takes effect: flown on
+    over the sample's age plus the uplink delay (at most stale_s), through the setpoints given meanwhile if
+    they are ``pending`` (``model.Delay.caught_up``: at 200 ms latency a braking plane flown on straight came
+    out inside an obstacle the truth kept clear of), else at their last velocity (``predict``); then through
+    the setpoints still pending in the autopilots' response lag, for the lag (``model.Delay.ahead``), as the
+    offline simulator does. Arrival is judged on the measured positions of the fresh."""
     position, heading, speed = telemetry.arrays(sysids)
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])
@@ -186,12 +188,13 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     ahead = state._replace(speed_m_s=nose if grounded is None else np.where(grounded, 0.0, nose))
     ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, ghost_horizon_s)), s.parameters.vehicle_radius_m,
                    ghost_horizon_s)
+    p = s.parameters
     if predicted:
-        lead = [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs]
-        state = predict(state, np.where(fresh, lead, 0.0))
+        lead = np.where(fresh, [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs], 0.0)
+        state = (predict(state, lead) if pending is None else
+                 pending.caught_up(state, now, lead, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s))
     guided_from = state
     if predicted and pending is not None:
-        p = s.parameters
         guided_from = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
     return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
 
