@@ -31,7 +31,7 @@ from . import liveview, rules
 from ..study import formation
 from ..study import metrics, runlog
 from ..guidance.control import Scheme
-from ..guidance import departure, model, safety
+from ..guidance import model, safety
 from ..guidance.envelope import Envelope
 from ..mavlink import autopilots
 from ..mavlink.clock import Clock
@@ -43,19 +43,13 @@ from ..mavlink.telemetry import LocalFrame, Telemetry
 from ..guidance.model import State
 from ..scenario import Scenario
 from ..study.simulate import Flight
+from .launch import Launch, MissionError
 from .ticks import HeldSetpoints, TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
 ACTIONS = ("hold", "rtl", "land")
-STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
-PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 MIN_VEHICLES = 3                  # the smallest triangular mesh
-DEPARTURE_MARGIN = 0.2            # of d_safety: a departure path's clearance beyond R̄ (or d_safety)
-
-
-class MissionError(RuntimeError):
-    """The flight cannot go on (a vehicle missing, refusing, lost, or the time limit)."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +107,7 @@ class Record:
                       safety.Report(*map(np.stack, zip(*self.filtered))) if self.filtered else None)
 
 
-class Mission:
+class Mission(Launch):
     def __init__(self, o: Options, stream=None):
         if o.on_arrival not in ACTIONS or o.on_exit not in ACTIONS:
             raise ValueError(f"actions are {ACTIONS}")
@@ -316,16 +310,6 @@ class Mission:
             elif self.telemetry.vehicles[s].frozen and ap.hovers and ap.guided and s not in self.left_out:
                 ap.send_wait(self.s.altitude_m)
 
-    async def _read_envelope(self, s: int, ap) -> None:
-        envelope, heard = await ap.read_envelope(PARAM_READ_S)
-        self.vehicle_envelopes[s] = envelope
-        if envelope is not None:
-            self.telemetry.vehicles[s].speed_max_m_s = float(envelope.speed_max_m_s)
-        said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
-        self.view.note(f"vehicle {s}: envelope {envelope} ({said})" if envelope is not None else
-                       f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "
-                       "the scenario's envelope stands for it")
-
     def _fly_within_envelopes(self) -> None:
         """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
         vehicle's known so far: the narrowest speed band and the smallest of each limit in the swarm; down to 0 m/s
@@ -392,129 +376,6 @@ class Mission:
         return rows
 
     # --- lifecycle ---
-    async def _preflight(self) -> None:
-        vs = self.telemetry.vehicles
-        try:
-            await self.when(lambda: all(vs[s].heartbeat_at is not None for s in self.sysids), self.o.wait_s,
-                            "heartbeats")
-        except MissionError:
-            missing = [s for s in self.sysids if vs[s].heartbeat_at is None]
-            self._leave_out(missing, f"no heartbeat within {self.o.wait_s:.0f} s from sysid(s) "
-                                     f"{', '.join(map(str, missing))}")
-        for s in self.sysids:
-            if s in self.left_out:
-                continue
-            cls = autopilots.from_heartbeat(vs[s].mav_type, vs[s].autopilot)
-            if cls is None:
-                raise MissionError(f"vehicle {s}: cannot guide MAV_TYPE {vs[s].mav_type} / "
-                                   f"MAV_AUTOPILOT {vs[s].autopilot}")
-            self.autopilots[s] = cls(s, vs[s], self.links, self.commands, self.clock, self.s.parameters)
-        self.view.note("vehicles: " + ", ".join(f"{s} {ap.name}" for s, ap in self.autopilots.items()))
-
-    def _leave_out(self, sysids, reason: str) -> None:
-        """These vehicles cannot fly this mission: MissionError(reason) if too few are left, else noted."""
-        self.left_out.update({s: reason for s in sysids})
-        for s in sysids:
-            self.phase[s] = "left out"
-        can_fly = len(self.sysids) - len(self.left_out)
-        if can_fly < self.min_vehicles:
-            raise MissionError(f"{reason}; {can_fly} of {len(self.sysids)} vehicles can fly, "
-                               f"--min-vehicles {self.min_vehicles}")
-        self.view.note(f"left out: {reason}; the formation flies without it ({can_fly} vehicles)")
-
-    async def _launch(self, s: int) -> None:
-        ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
-        self.phase[s] = "streams"
-        await self._request_streams(s)
-        await self._read_envelope(s, ap)
-        if self.o.setpoint_timeout_s is not None:
-            name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
-            self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
-                           f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
-        if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
-            self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
-        else:
-            if not ap.hovers:
-                self.phase[s] = "departure"
-                if not await ap.until(lambda: self._clear_to_depart(s), self.o.arm_timeout_s):
-                    raise MissionError(f"vehicle {s}: its departure path not clear after {self.o.arm_timeout_s:.0f} s")
-            self.phase[s] = "launch"
-            await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
-        self.phase[s] = "climb"
-        await self.when(lambda: ap.climbed(alt), self.o.climb_timeout_s, f"vehicle {s} to climb to {alt:.0f} m")
-        if ap.streams_before_guided:
-            self.phase[s] = "ready"
-            await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
-        else:
-            await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
-            self.phase[s] = "ready"
-        await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
-
-    def _grounded(self, s: int) -> bool:
-        """A plane held on the ground: not cleared to take off (``_clear_to_depart``) and standing still."""
-        ap = self.autopilots.get(s)
-        return (ap is not None and not ap.hovers and s not in self.departing
-                and not self.telemetry.vehicles[s].speed_m_s > departure.PARKED_M_S)
-
-    def _clear_to_depart(self, s: int) -> bool:
-        """Whether plane s may take off now (``departure``; polled, not checked on every message): nothing that
-        nobody steers within the larger of R̄ and d_safety, + DEPARTURE_MARGIN · d_safety, of its departure path
-        (handed to the guidance, it is then outside the circle a parked plane is avoided as): at its cruise
-        speed (AIRSPEED_CRUISE) for the ghost horizon or its take-off (``ArduPlane.takeoff``), the longer. If so it is
-        departing from then on: along its nose for the others' checks, so that two planes cleared one after the
-        other see each other's paths. The first wait is noted."""
-        vs, p = self.telemetry.vehicles, self.s.parameters
-        seen = [k for k in self.sysids if vs[k].position_m is not None]
-        if s not in seen:
-            return False
-        steered = np.array([self.phase[k] in ("ready", "formation") and not self.autopilots[k].hovers
-                            and self.autopilots[k].guided for k in seen])
-        nose = np.array([k in self.autopilots and not self.autopilots[k].hovers and not self._grounded(k)
-                         for k in seen]) & ~steered
-        nose[seen.index(s)] = True
-        speed_min, horizon = np.full(len(seen), p.speed_ref_m_s), np.full(len(seen), self.ghost_horizon_s)
-        for j in np.flatnonzero(nose):
-            cruise, unsteered_s = self.autopilots[seen[j]].takeoff(self.s.altitude_m)
-            speed_min[j], horizon[j] = cruise or p.speed_ref_m_s, max(self.ghost_horizon_s, unsteered_s)
-        segments = departure.paths(*self.telemetry.arrays(seen), nose, speed_min, horizon)
-        clearance = max(p.vehicle_radius_m, p.d_safety_m) + DEPARTURE_MARGIN * p.d_safety_m
-        blocked = departure.blockers(seen.index(s), segments, ~steered, clearance)
-        if len(blocked) == 0:
-            self.departing.add(s)
-            return True
-        if s not in self.departure_noted:
-            self.departure_noted.add(s)
-            self.view.note(f"vehicle {s}: waits to take off: " + ", ".join(str(seen[j]) for j in blocked)
-                           + " on or near its departure path")
-        return False
-
-    async def _launch_or_leave_out(self, s: int) -> None:
-        try:
-            await self._launch(s)
-        except (MissionError, autopilots.RefusedError) as e:
-            self._leave_out([s], str(e))
-            self.stood_down.add(s)
-            await self.autopilots[s].stand_down()
-
-    async def _request_streams(self, s: int) -> None:
-        """Streams requested until positions arrive at half the rate asked or more (a lossy link loses requests
-        and ACKs alike; a vehicle's default stream may already be slower), for at most wait_s; then on with a
-        slower stream (noted), or MissionError if no position came at all."""
-        ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.o.rate_hz
-        end = self.clock.now() + self.o.wait_s
-        while True:
-            await ap.request_streams(rate)
-            before = v.counts.get("GLOBAL_POSITION_INT", 0)
-            await self.clock.sleep(STREAMS_CHECK_S)
-            hz = (v.counts.get("GLOBAL_POSITION_INT", 0) - before) / STREAMS_CHECK_S
-            if hz >= 0.5 * rate:
-                return
-            if self.clock.now() >= end:
-                if v.position_m is None:
-                    raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
-                self.view.note(f"vehicle {s}: positions at {hz:.1f} Hz, not {rate:g}: flying on")
-                return
-
     async def _fly(self) -> None:
         await self._preflight()
         tasks = [asyncio.get_running_loop().create_task(self._launch_or_leave_out(s)) for s in self.autopilots]
