@@ -2,6 +2,7 @@
 DO_REPOSITION, the rejections, 1 Hz default streams, and a plane never below its minimum speed."""
 import math
 
+import numpy as np
 import pytest
 
 from vehicle_sim_support import Sim, mavlink, speed_m_s
@@ -63,10 +64,10 @@ def test_nav_takeoff_fails_and_takeoff_mode_climbs_to_tkoff_alt_then_loiters(sim
 
 
 def test_takeoff_mode_loiters_tkoff_dist_ahead_of_the_launch(sim):
-    """As ArduPlane's ModeTakeoff (and SITL's trace): on its heading, then around the point TKOFF_DIST (here
+    """As ArduPlane's ModeTakeoff (and SITL's trace): on its heading, then round the point TKOFF_DIST (here
     300 m) ahead of where it launched, not where it reached TKOFF_ALT (about 220 m out) nor over the field it
-    launched from (its
-    radius, WP_LOITER_RAD 80 m, comes out at about 117 m at 22 m/s: vehicle_sim's L1 orbit, not checked here)."""
+    launched from; on the circle AP_L1_Control's loiter flies: SITL's trace circled at 94 m for WP_LOITER_RAD
+    80 at 24 m/s (vehicle_sim's orbit, before that law, at 117 m)."""
     sim.stream(3, 33, 10)
     assert sim.set_param(3, "TKOFF_DIST", 300).param_value == 300
     sim.set_mode(3, TAKEOFF)
@@ -76,11 +77,14 @@ def test_takeoff_mode_loiters_tkoff_dist_ahead_of_the_launch(sim):
     start = sim.recv("GLOBAL_POSITION_INT", 3, lambda m: speed_m_s(m) > 1.0)
     loiter = (300 * math.cos(course), 300 * math.sin(course))
     first = sim.recv("GLOBAL_POSITION_INT", 3, lambda m: m.time_boot_ms > start.time_boot_ms + 25000, sim_s=60)
-    track = [north_east_m(m, start) for m in [first] + [sim.recv("GLOBAL_POSITION_INT", 3) for _ in range(400)]]
-    north, east = zip(*track)                                                  # 40 s: more than one circle
-    centre = ((max(north) + min(north)) / 2, (max(east) + min(east)) / 2)
+    track = np.array([north_east_m(m, start) for m in [first] + [sim.recv("GLOBAL_POSITION_INT", 3)
+                                                                  for _ in range(400)]])   # 40 s: > 1 circle
+    a, b = np.c_[2 * track, np.ones(len(track))], (track ** 2).sum(axis=1)                 # the circle fitted
+    x = np.linalg.lstsq(a, b, rcond=None)[0]
+    centre, radius = x[:2], math.sqrt(x[2] + x[0] ** 2 + x[1] ** 2)
     assert math.dist(centre, loiter) < 25, (centre, loiter)
-    assert min(math.hypot(*p) for p in track) > 150
+    assert 85 < radius < 100, radius
+    assert np.hypot(*track.T).min() > 150
 
 
 def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):

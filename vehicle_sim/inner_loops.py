@@ -152,6 +152,9 @@ class BankAndTecs:
                                   np.arctan(np.where(guided, swarm.turn_accel_m_s2, 0.0) / GRAVITY_M_S2))
         l1_accel = (4.0 * np.pi * self.l1_damping / self.l1_period_s * v
                     * np.sin(np.clip(eta, -0.5 * np.pi, 0.5 * np.pi)))
+        orbit = swarm.orbiting & ~guided
+        if orbit.any():
+            l1_accel = np.where(orbit, self._loiter_accel(swarm, v), l1_accel)
         demand = np.where(guided, np.clip(self.heading_p * eta, -guided_limit, guided_limit),
                           np.clip(np.arctan(l1_accel / GRAVITY_M_S2), -self.roll_limit_rad, self.roll_limit_rad))
         self.bank_rad = self.bank_rad + (demand - self.bank_rad) * np.minimum(1.0, dt_s / self.roll_tau_s)
@@ -163,3 +166,25 @@ class BankAndTecs:
         u_v = (self.speed_demand_m_s - swarm.speed_m_s) / AIRSPEED_LAG_S
         speed_min = np.where(air, self.speed_min_m_s, 0.0)
         return u_psi, u_v, model.Envelope(speed_min, self.speed_max_m_s, _unlimited(swarm.n))
+
+    def _loiter_accel(self, swarm, v):
+        """AP_L1_Control::update_loiter's lateral acceleration (m/s², + to the left) round each vehicle's
+        circle: PD on the radial error and velocity (ω = 2π/NAVL1_PERIOD: ω², 2ζω) plus the centripetal
+        V_t²/max(r/2, r + e), in the orbit's direction; outside the circle, L1's capture toward its centre
+        (4πζV/T·sin ν, ν the bearing of the centre off the velocity, within ±90°) while that asks for the
+        smaller turn in the orbit's direction. With the 70 % turn per bank the circle settles outside r:
+        SITL's trace circled at 94 m for WP_LOITER_RAD 80 at 24 m/s (this law: 95 m)."""
+        rel = swarm.position_m - swarm.target_m
+        dist = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
+        ox, oy = rel[:, 0] / dist, rel[:, 1] / dist
+        ux, uy = np.cos(swarm.heading_rad), np.sin(swarm.heading_rad)
+        nu = np.clip(np.arctan2(uy * ox - ux * oy, -(ux * ox + uy * oy)), -0.5 * np.pi, 0.5 * np.pi)
+        capture = 4.0 * np.pi * self.l1_damping / self.l1_period_s * v * np.sin(nu)
+        d, r = swarm.orbit_direction, swarm.radius_m
+        v_out, v_tangent = v * (ux * ox + uy * oy), d * v * (uy * ox - ux * oy)
+        e = dist - r
+        omega = 2.0 * np.pi / self.l1_period_s
+        pd = omega * omega * e + 2.0 * self.l1_damping * omega * v_out
+        pd = np.where((v_out > 0.0) & (v_tangent < 0.0), np.maximum(pd, 0.0), pd)   # flying the wrong way
+        circle = d * (pd + v_tangent ** 2 / np.maximum(0.5 * r, r + e))
+        return np.where((e > 0.0) & (d * capture < d * circle), capture, circle)

@@ -99,6 +99,11 @@ class Swarm:
         self.speed_cmd_m_s[i], self.orbit_direction[i] = speed_m_s, direction
         self.turn_accel_m_s2[i] = np.nan
 
+    @property
+    def orbiting(self) -> np.ndarray:
+        """(N,) which vehicles circle a point (``orbit``: target_m, radius_m, orbit_direction)."""
+        return self.nav == ORBIT
+
     def hold_altitude(self, i, alt_m):
         self.alt_target_m[i], self.climb_cmd_m_s[i] = alt_m, np.nan
 
