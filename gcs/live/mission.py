@@ -5,10 +5,10 @@ heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a co
 
 The formation tick follows the telemetry (``gcs.ticks``).
 
-A vehicle that cannot launch (no heartbeat within ``wait_s``, not airborne after ``arm_timeout_s``, not at
-altitude after ``climb_timeout_s``, its guided mode refused) is left out: held if airborne, disarmed on the
-ground, avoided where it is reported; the formation starts without it while at least ``min_vehicles`` can
-fly, and the mission stops when fewer can.
+A vehicle that cannot launch (no heartbeat within ``wait_s``; a plane whose departure path is not clear, or
+any vehicle not airborne, after ``arm_timeout_s``; not at altitude after ``climb_timeout_s``; its guided mode
+refused) is left out: held if airborne, disarmed on the ground, avoided where it is reported; the formation
+starts without it while at least ``min_vehicles`` can fly, and the mission stops when fewer can.
 
 Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. A flight
 whose record (the telemetry the guidance flew on) broke a rule — two vehicles closer than d_safety, one inside
@@ -121,7 +121,7 @@ class Mission(Launch):
         self.stood_down = set()                   # left out and held or disarmed (no exit action then)
         self.unguided = set()                     # in the formation but out of their guided mode
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
-        self.departure_noted = set()
+        self.departure_noted = set()              # planes whose wait for a clear departure path was noted
         self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
