@@ -1,8 +1,15 @@
-"""gcs.guidance.departure: when a plane may take off (docs/bridge.md, "Launch")."""
+"""gcs.guidance.departure: when a plane may take off (docs/bridge.md, "Launch"); and the mission's rule on it."""
+import os
+
 import numpy as np
 import pytest
 
+from bridge_harness import ROOT
+from gcs import scenario
 from gcs.guidance import departure
+from gcs.live.mission import Mission, Options
+from gcs.mavlink.autopilots import ArduPlane
+from gcs.mavlink.telemetry import LocalFrame, Telemetry
 
 
 def seg(*points):
@@ -56,3 +63,25 @@ def test_moving_vehicles_are_checked_along_their_velocity_and_steered_ones_not_a
 def test_a_vehicle_with_no_position_does_not_block():
     seg_ = layout([[0, 0], [np.nan, np.nan]], [0, 0], [0, 0], [True, False])
     assert departure.blockers(0, seg_, [True, True], 10.0).tolist() == []
+
+
+def test_the_bridge_holds_a_plane_whose_departure_path_a_parked_or_departing_plane_blocks():
+    """The mission's rule (gcs.live.launch): plane 1 parked behind plane 2 (20 m ahead, 3 m aside, both facing
+    east) waits; 2 goes; 1 still waits while 2 rolls ahead on a path 3 m from its own; once 2 is 60 m on, 1
+    goes. A plane held on the ground is avoided where it stands, one cleared to go along its nose."""
+    sysids = (1, 2, 3)
+    m = Mission(Options(connect=("none",), sysids=sysids, scenario=scenario.load(ROOT / "configs" / "short.yaml")),
+                stream=open(os.devnull, "w"))
+    m.telemetry = Telemetry(sysids, LocalFrame(-35.363261, 149.165230))
+    for s, xy in zip(sysids, ([0.0, 0.0], [20.0, 3.0], [0.0, 60.0])):
+        v = m.telemetry.vehicles[s]
+        v.position_m, v.heading_rad, v.speed_m_s = np.array(xy), 0.0, 0.0
+        m.autopilots[s] = ArduPlane(s, v, None, None, None, m.s.parameters)
+        m.phase[s] = "departure"
+    assert not m._clear_to_depart(1) and m._grounded(1) and m._grounded(2)
+    assert m._clear_to_depart(2) and not m._grounded(2)
+    assert not m._clear_to_depart(1)                      # 2's own path, parallel 3 m away
+    v2 = m.telemetry.vehicles[2]
+    v2.position_m, v2.speed_m_s = np.array([60.0, 3.0]), 5.0
+    assert m._clear_to_depart(1)
+    assert m._clear_to_depart(3)                          # 60 m to the side of both paths
