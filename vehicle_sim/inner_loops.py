@@ -150,8 +150,7 @@ class BankAndTecs:
         guided = np.isfinite(swarm.turn_accel_m_s2)
         guided_limit = np.minimum(self.roll_limit_rad,
                                   np.arctan(np.where(guided, swarm.turn_accel_m_s2, 0.0) / GRAVITY_M_S2))
-        l1_accel = (4.0 * np.pi * self.l1_damping / self.l1_period_s * v
-                    * np.sin(np.clip(eta, -0.5 * np.pi, 0.5 * np.pi)))
+        l1_accel = self._l1_accel(v, eta)
         orbit = swarm.orbiting & ~guided
         if orbit.any():
             l1_accel = np.where(orbit, self._loiter_accel(swarm, v), l1_accel)
@@ -167,6 +166,10 @@ class BankAndTecs:
         speed_min = np.where(air, self.speed_min_m_s, 0.0)
         return u_psi, u_v, model.Envelope(speed_min, self.speed_max_m_s, _unlimited(swarm.n))
 
+    def _l1_accel(self, v, eta):
+        """L1's lateral acceleration a = 4πζV/T·sin η (m/s², + to the left), η within ±90°."""
+        return 4.0 * np.pi * self.l1_damping / self.l1_period_s * v * np.sin(np.clip(eta, -0.5 * np.pi, 0.5 * np.pi))
+
     def _loiter_accel(self, swarm, v):
         """AP_L1_Control::update_loiter's lateral acceleration (m/s², + to the left) round each vehicle's
         circle: PD on the radial error and velocity (ω = 2π/NAVL1_PERIOD: ω², 2ζω) plus the centripetal
@@ -178,8 +181,7 @@ class BankAndTecs:
         dist = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
         ox, oy = rel[:, 0] / dist, rel[:, 1] / dist
         ux, uy = np.cos(swarm.heading_rad), np.sin(swarm.heading_rad)
-        nu = np.clip(np.arctan2(uy * ox - ux * oy, -(ux * ox + uy * oy)), -0.5 * np.pi, 0.5 * np.pi)
-        capture = 4.0 * np.pi * self.l1_damping / self.l1_period_s * v * np.sin(nu)
+        capture = self._l1_accel(v, np.arctan2(uy * ox - ux * oy, -(ux * ox + uy * oy)))
         d, r = swarm.orbit_direction, swarm.radius_m
         v_out, v_tangent = v * (ux * ox + uy * oy), d * v * (uy * ox - ux * oy)
         e = dist - r
