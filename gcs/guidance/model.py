@@ -85,25 +85,28 @@ class Delay:
 
     def _fly(self, state: State, begin_s, end_s: float, envelope, k_psi, k_v, dt_s) -> State:
         """state flown from begin_s (scalar, or (N,): each vehicle from its own) to end_s; split where a
-        setpoint takes over or a vehicle starts, in steps of at most dt_s."""
+        setpoint takes over, in steps of at most dt_s (a vehicle starting within a part flies its rest in as
+        many, shorter, steps)."""
         begin = np.asarray(begin_s, dtype=float)
-        now = float(begin.min()) if begin.ndim else float(begin)
-        starts = set(np.unique(begin).tolist()) if begin.ndim else set()
-        marks = sorted({m for m in [t + self.lag_s for t in self.times[1:]] + list(starts)
-                        if now + 1e-9 < m < end_s} | {end_s})          # 1e-9: as _index counts a take-over
+        now = float(begin.min())
+        marks = sorted({m for m in (t + self.lag_s for t in self.times[1:]) if now + 1e-9 < m < end_s}
+                       | {end_s})                                       # 1e-9: as _index counts a take-over
         for mark in marks:
             if mark <= now:
                 continue
             psi, v = self.in_effect(now)
-            moving = None if not begin.ndim else begin <= now + 1e-9
             steps = int(np.ceil((mark - now) / dt_s - 1e-9))
+            span = mark - now if not begin.ndim else np.clip(mark - np.maximum(begin, now), 0.0, None)
             for _ in range(steps):
                 u_psi, u_v = commands(state.heading_rad, state.speed_m_s, psi, v, k_psi=k_psi, k_v=k_v,
                                       turn_rate_max_rad_s=envelope.turn_rate_max_rad_s)
-                new = step(state, u_psi, u_v, (mark - now) / steps, envelope)
-                state = new if moving is None else State(np.where(moving[..., None], new.position_m, state.position_m),
-                                                         np.where(moving, new.heading_rad, state.heading_rad),
-                                                         np.where(moving, new.speed_m_s, state.speed_m_s))
+                new = step(state, u_psi, u_v, span / steps, envelope)
+                if begin.ndim:                                          # not started yet: as it is
+                    moving = span > 0.0
+                    new = State(np.where(moving[..., None], new.position_m, state.position_m),
+                                np.where(moving, new.heading_rad, state.heading_rad),
+                                np.where(moving, new.speed_m_s, state.speed_m_s))
+                state = new
             now = mark
         return state
 
