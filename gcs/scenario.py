@@ -19,6 +19,7 @@ from .guidance import Obstacles, Params
 from .guidance.model import State
 
 Point = tuple[float, float]
+FAR_M = 5000.0                 # positions farther than this beyond every feature: another frame (a wrong origin)
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,19 @@ class Scenario:
     def obstacle_arrays(self) -> Obstacles:
         return Obstacles(np.array([o.center_m for o in self.obstacles], dtype=float).reshape(-1, 2),
                          np.array([o.radius_m for o in self.obstacles], dtype=float))
+
+    def beyond_features_m(self, position_m) -> np.ndarray:
+        """How far each position (…, 2) lies outside the box of the scenario's features (start, target, obstacles,
+        fence), m; 0 inside. Far beyond (FAR_M): not this scenario's frame (a wrong ``origin:``)."""
+        o = self.obstacle_arrays
+        features = [np.asarray(self.target.position_m, float)[None], np.asarray(self.start.center_m, float)[None],
+                    o.center_m - o.radius_m[:, None], o.center_m + o.radius_m[:, None]]
+        if self.geofence is not None:
+            features.append(np.asarray(self.geofence.polygon_m, float))
+        box = np.vstack(features)
+        p = np.asarray(position_m, float)
+        outside = np.maximum(box.min(axis=0) - p, 0.0) + np.maximum(p - box.max(axis=0), 0.0)
+        return np.hypot(outside[..., 0], outside[..., 1])
 
     @property
     def fence(self) -> Optional[fence_rule.Fence]:

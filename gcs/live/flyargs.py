@@ -49,7 +49,10 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     p.add_argument("--on-exit", choices=ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
     p.add_argument("--source-system", type=int, default=254, help="the bridge's own sysid (a GCS is usually 255)")
     p.add_argument("--source-component", type=int, default=190)
-    p.add_argument("--wait", type=float, default=60.0, metavar="S", help="for every expected vehicle's heartbeat")
+    p.add_argument("--wait", type=float, default=120.0, metavar="S",
+                   help="from the start, for every expected vehicle to be ready: its tcp: link listening, its "
+                        "heartbeat, a usable position (GPS fix, EKF using it: an autopilot boots for 20-40 s); a "
+                        "vehicle not ready by then is left out, naming what it lacks (default 120)")
     p.add_argument("--arm-timeout", type=float, default=120.0, metavar="S",
                    help="each vehicle's launch (mode, arm, take-off, as its state calls for) until it climbs; "
                         "then it is left out")

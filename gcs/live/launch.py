@@ -1,19 +1,30 @@
 """A live flight's launch, vehicle by vehicle: preflight (heartbeats, flavours), streams, the envelope read,
-the departure a plane waits for (``gcs.guidance.departure``), the take-off, the climb and the guided mode;
-or, when a vehicle cannot launch, left out (``Mission``'s docstring says the rule). A part of ``Mission``,
-which it is mixed into: it uses the mission's telemetry, autopilots, clock and view."""
+the wait for a usable position (an autopilot powered with the bridge boots for 20-40 s: no GPS fix, then an
+EKF not using it), its identity (one source per sysid, a position in the scenario's frame), the departure a
+plane waits for (``gcs.guidance.departure``), the take-off, the climb and the guided mode; or, when a vehicle
+cannot launch, left out (``Mission``'s docstring says the rule). ``--wait`` bounds everything up to a usable
+position, from the bridge's start. A part of ``Mission``, which it is mixed into: it uses the mission's
+telemetry, autopilots, clock and view."""
 import numpy as np
 
 from ..guidance import departure
 from ..mavlink import autopilots
+from ..scenario import FAR_M
 
 STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
 PARAM_READ_S = 5.0                # a vehicle's envelope parameters not all heard by then: the scenario's is flown
 DEPARTURE_MARGIN = 0.2            # of d_safety: a departure path's clearance beyond R̄ (or d_safety)
+IDENTITY_S = 2.5                  # a vehicle heard this long (two heartbeats) before it is armed: a second source shows
+FAR_JUMPS = 3                     # positions refused this often for lying km away: two aircraft under one sysid
+POSITION_POLL_S = 0.2
 
 
 class MissionError(RuntimeError):
     """The flight cannot go on (a vehicle missing, refusing, lost, or the time limit)."""
+
+
+class FrameError(RuntimeError):
+    """A vehicle lies far outside the scenario: the scenario's frame (its ``origin:``) is wrong; nothing flies."""
 
 
 class Launch:
@@ -21,6 +32,7 @@ class Launch:
 
     async def _preflight(self) -> None:
         vs = self.telemetry.vehicles
+        self.ready_by = self.clock.now() + self.o.wait_s
         try:
             await self.when(lambda: all(vs[s].heartbeat_at is not None for s in self.sysids), self.o.wait_s,
                             "heartbeats")
@@ -37,6 +49,7 @@ class Launch:
                                    f"MAV_AUTOPILOT {vs[s].autopilot}")
             self.autopilots[s] = cls(s, vs[s], self.links, self.commands, self.clock, self.s.parameters)
         self.view.note("vehicles: " + ", ".join(f"{s} {ap.name}" for s, ap in self.autopilots.items()))
+        self.identified_at = self.clock.now() + IDENTITY_S
 
     def _leave_out(self, sysids, reason: str) -> None:
         """These vehicles cannot fly this mission: MissionError(reason) if too few are left, else noted."""
@@ -58,13 +71,17 @@ class Launch:
             name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
             self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
                            f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
+        self.phase[s] = "position"
+        await self._await_position(s)
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
             self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
         else:
+            await self._check_identity(s)
             if not ap.hovers:
                 self.phase[s] = "departure"
                 if not await ap.until(lambda: self._clear_to_depart(s), self.o.arm_timeout_s):
                     raise MissionError(f"vehicle {s}: its departure path not clear after {self.o.arm_timeout_s:.0f} s")
+                await self._check_identity(s)
             self.phase[s] = "launch"
             await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
         self.phase[s] = "climb"
@@ -76,6 +93,38 @@ class Launch:
             await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)
             self.phase[s] = "ready"
         await self.when(lambda: ap.guided, 10.0, f"vehicle {s} to report mode {ap.guided_mode}")
+
+    async def _await_position(self, s: int) -> None:
+        """Until the vehicle has a usable position (``VehicleState.waiting_for``), noted each time what it waits
+        for changes; MissionError naming what it lacks and its own last refusal once ``--wait`` has run out."""
+        v, said = self.telemetry.vehicles[s], None
+        while (lacking := v.waiting_for()) is not None:
+            if lacking != said:
+                self.view.note(f"vehicle {s}: waiting for {lacking}")
+                said = lacking
+            if self.clock.now() >= self.ready_by:
+                raise MissionError(f"vehicle {s}: not ready within --wait {self.o.wait_s:.0f} s: no {lacking}"
+                                   + (f" (it says: {v.refusal_text})" if v.refusal_text else ""))
+            await self.clock.sleep(POSITION_POLL_S)
+        if said is not None:
+            self.view.note(f"vehicle {s}: position ready")
+
+    async def _check_identity(self, s: int) -> None:
+        """Before a vehicle is armed: one aircraft behind its sysid (``Sources.conflicts``; positions kilometres
+        apart under it: MissionError, the rest fly), and in the scenario's frame (FrameError: nothing flies)."""
+        await self.clock.sleep_until(self.identified_at)
+        v = self.telemetry.vehicles[s]
+        two = self.links.sources.conflicts.get(s)
+        if two is None and v.far_jumps >= FAR_JUMPS:
+            two = f"positions over {v.far_jumps} times kilometres apart from one source"
+        if two is not None:
+            raise MissionError(f"vehicle {s}: not armed: sysid {s} is claimed by two sources ({two}); check for two "
+                               "aircraft with the same SYSID_THISMAV / MAV_SYS_ID, or fly with --signing-key")
+        far_m = float(self.s.beyond_features_m(v.position_m))
+        if far_m > FAR_M:
+            raise FrameError(f"vehicle {s} is {far_m / 1000:.0f} km outside the scenario (its start, target and "
+                             f"obstacles): check the scenario's origin: ({self.s.origin.lat_deg:.6f}, "
+                             f"{self.s.origin.lon_deg:.6f}); nothing armed")
 
     def _grounded(self, s: int) -> bool:
         """A plane held on the ground: not cleared to take off (``_clear_to_depart``) and standing still."""
@@ -126,9 +175,10 @@ class Launch:
     async def _request_streams(self, s: int) -> None:
         """Streams requested until positions arrive at half the rate asked or more (a lossy link loses requests
         and ACKs alike; a vehicle's default stream may already be slower), for at most wait_s; then on with a
-        slower stream (noted), or MissionError if no position came at all."""
+        slower stream (noted), or MissionError if no GLOBAL_POSITION_INT came at all (one without a fix counts:
+        the wait for a usable position is ``_await_position``)."""
         ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.o.rate_hz
-        end = self.clock.now() + self.o.wait_s
+        end = max(self.ready_by, self.clock.now() + STREAMS_CHECK_S)
         while True:
             await ap.request_streams(rate)
             before = v.counts.get("GLOBAL_POSITION_INT", 0)
@@ -137,8 +187,8 @@ class Launch:
             if hz >= 0.5 * rate:
                 return
             if self.clock.now() >= end:
-                if v.position_m is None:
-                    raise MissionError(f"vehicle {s}: no position within {self.o.wait_s:.0f} s")
+                if not v.counts.get("GLOBAL_POSITION_INT"):
+                    raise MissionError(f"vehicle {s}: no GLOBAL_POSITION_INT within --wait {self.o.wait_s:.0f} s")
                 self.view.note(f"vehicle {s}: positions at {hz:.1f} Hz, not {rate:g}: flying on")
                 return
 

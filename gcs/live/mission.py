@@ -5,12 +5,16 @@ heartbeat (1 Hz), the setpoints and the live view; each vehicle's launch is a co
 
 The formation tick follows the telemetry (``gcs.ticks``).
 
-A vehicle that cannot launch (no heartbeat within ``wait_s``; a plane whose departure path is not clear, or
+A vehicle that cannot launch (no heartbeat or no usable position within ``wait_s`` of the start; two sources
+claiming its sysid; a plane whose departure path is not clear, or
 any vehicle not airborne, after ``arm_timeout_s``; not at altitude after ``climb_timeout_s``; its guided mode
 refused) is left out: held if airborne, disarmed on the ground, avoided where it is reported; the formation
 starts without it while at least ``min_vehicles`` can fly, and the mission stops when fewer can.
 
-Ctrl-C, a lost link or any error → the ``on_exit`` action for every vehicle, then a non-zero exit. A flight
+Ctrl-C, a lost link (nothing at all heard from any vehicle for ``link_timeout_s``: a booting autopilot that
+has no position yet still speaks) or any error → the ``on_exit`` action for every vehicle, then a non-zero
+exit; a vehicle far outside the scenario (a wrong ``origin:``) stops the launch before anything is armed,
+EXIT_CONFIG. A flight
 whose record (the telemetry the guidance flew on) broke a rule — two vehicles closer than d_safety, one inside
 an obstacle or outside the fence — ends with EXIT_RULE_BROKEN, the worst figures on the last line. Only the
 expected sysids are ever commanded.
@@ -20,6 +24,7 @@ import json
 import logging
 import math
 import signal
+import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -39,15 +44,15 @@ from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
 from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
-from ..mavlink.telemetry import LocalFrame, Telemetry
+from ..mavlink.telemetry import REFUSAL_TEXTS, LocalFrame, Telemetry
 from ..guidance.model import State
 from ..scenario import Scenario
 from ..study.simulate import Flight
-from .launch import Launch, MissionError
+from .launch import FrameError, Launch, MissionError
 from .ticks import HeldSetpoints, TickSchedule
 
 log = logging.getLogger(__name__)
-EXIT_OK, EXIT_FAILED, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 3, 130   # 2: a bad config (gcs.cli)
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 ACTIONS = ("hold", "rtl", "land")
 MIN_VEHICLES = 3                  # the smallest triangular mesh
 
@@ -64,7 +69,7 @@ class Options:
     compid: int = 190
     on_arrival: str = "hold"
     on_exit: str = "hold"
-    wait_s: float = 60.0              # for every expected heartbeat
+    wait_s: float = 120.0             # from the start, for every vehicle's heartbeat and usable position
     arm_timeout_s: float = 120.0      # each vehicle's launch (mode, arm, take-off) until it climbs
     climb_timeout_s: float = 120.0
     min_vehicles: int | None = None   # fewer can fly: the mission stops (None: MIN_VEHICLES, or all if fewer)
@@ -122,6 +127,9 @@ class Mission(Launch):
         self.unguided = set()                     # in the formation but out of their guided mode
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
+        self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
+        self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
+        self.identified_at = math.inf             # vehicle clock: a second source for a sysid has shown by then
         self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
         self.watchers = []                        # (condition, future): resolved from on_message
         self.record = Record()
@@ -177,11 +185,22 @@ class Mission(Launch):
             future.cancel()                       # a no-op once resolved; the watcher list drops it
 
     def _on_statustext(self, sysid, severity, text) -> None:
-        if severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] in ("wait", "launch"):
+        """The autopilot's own words: its refusals (PreArm, Arm, Preflight Fail) once each while they change
+        (in the launch, with the refused step: ``_on_refusal``), warnings, and what it says in the launch; the
+        chatter of a boot (INFO and below) only in the log."""
+        refusal = text.startswith(REFUSAL_TEXTS)
+        if refusal and self.phase[sysid] != "launch":
+            self._on_refusal(sysid, text, retrying=False)
+        elif not refusal and (severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] == "launch"):
             self.view.note(f"vehicle {sysid}: {text}")
+        else:
+            log.info("vehicle %d: %s", sysid, text)
 
-    def _on_refusal(self, sysid, text) -> None:
-        self.view.note(f"vehicle {sysid}: {text}; retrying")
+    def _on_refusal(self, sysid, text, retrying=True) -> None:
+        """A refusal, noted when it differs from the vehicle's last one (a booting autopilot repeats it)."""
+        if self.refusal_noted.get(sysid) != text:
+            self.refusal_noted[sysid] = text
+            self.view.note(f"vehicle {sysid}: {text}" + ("; retrying" if retrying else ""))
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
@@ -216,11 +235,9 @@ class Mission(Launch):
             self.flight_task.cancel()
 
     def _tick(self, now: float) -> None:
-        flying = [s for s in self.sysids if self.phase[s] not in ("wait", "streams", "hold", "left out")]
-        if flying:
-            newest = min(self.telemetry.vehicles[s].age_s(now) for s in self.sysids)
-            if newest > self.o.link_timeout_s:
-                raise MissionError(f"link lost: nothing heard from any vehicle for {newest:.1f} s")
+        heard = [self.telemetry.vehicles[s].heard_at for s in self.sysids if s not in self.left_out]
+        if self.autopilots and None not in heard and now - max(heard) > self.o.link_timeout_s:
+            raise MissionError(f"link lost: nothing heard from any vehicle for {now - max(heard):.1f} s")
         if any(p == "hold" for p in self.phase.values()):
             return                                # exit actions under way: no more setpoints
         if self.t0 is None:
@@ -414,7 +431,7 @@ class Mission(Launch):
             log_dir.mkdir(parents=True, exist_ok=True)
         self.links = Links(o.connect, o.sysid, o.compid, log_dir / "flight.tlog" if log_dir else None,
                            signing_key=o.signing_key, require_signed=o.require_signed, pin_sysids=self.sysids,
-                           quiet_s=o.stale_s, clock=self.clock.now)
+                           quiet_s=o.stale_s, clock=self.clock.now, open_timeout_s=o.wait_s / o.time_scale)
         origin = self.s.origin
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
                                    Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
@@ -434,6 +451,8 @@ class Mission(Launch):
             code = EXIT_INTERRUPTED if self.reason == "interrupted" else EXIT_FAILED
         except (MissionError, autopilots.RefusedError, LinkError) as e:
             self.reason, code = str(e), EXIT_FAILED
+        except FrameError as e:
+            self.reason, code = str(e), EXIT_CONFIG
         except Exception as e:
             log.exception("flight failed")
             self.reason, code = f"error: {e!r}", EXIT_FAILED
@@ -498,5 +517,12 @@ class Mission(Launch):
 
 
 def fly(o: Options, stream=None) -> int:
-    """Run one live flight to its end; the exit code."""
-    return asyncio.run(Mission(o, stream).run())
+    """Run one live flight to its end; the exit code. A link that cannot be opened (a ``tcp:`` peer that never
+    listened within --wait) is one line and EXIT_FAILED."""
+    try:
+        return asyncio.run(Mission(o, stream).run())
+    except LinkError as e:
+        print(f"gcs-swarm: exit {EXIT_FAILED}: {e}; nothing flown", file=stream or sys.stdout, flush=True)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED

@@ -31,22 +31,38 @@ MAX_MESSAGES_PER_READ = 2000
 MAX_DATAGRAM = 65535
 MAV_TYPE_GCS = 6
 NETWORK = ("udp", "tcp", "mcast")         # connection strings of network links (the rest: serial devices)
+TCP_RETRY_S = 0.5                         # between connection attempts to a tcp: peer not listening yet
+RECONNECT_RETRIES = 3                     # pymavlink's own, for a tcp: link that drops in flight
 
 
 class LinkError(RuntimeError):
     """A connection could not be opened."""
 
 
-def _open(url: str, sysid: int, compid: int):
+def _open(url: str, sysid: int, compid: int, timeout_s: float = 0.0):
+    """One pymavlink connection. A ``tcp:`` peer that does not listen yet (an autopilot still booting, a SITL
+    started after the bridge) is retried every TCP_RETRY_S for timeout_s (wall seconds), as QGroundControl and
+    MAVProxy keep trying; then LinkError."""
     device, baud = url, 57600
     if "," in url and not url.startswith(("udp", "tcp")):           # serial: /dev/ttyUSB0,57600
         device, _, rate = url.partition(",")
         baud = int(rate)
-    try:
-        return mavutil.mavlink_connection(device, baud=baud, source_system=sysid, source_component=compid,
-                                          autoreconnect=True, dialect="ardupilotmega")
-    except Exception as e:                                            # pymavlink raises many kinds
-        raise LinkError(f"cannot open {url!r}: {e}") from e
+    end, noted = time.monotonic() + timeout_s, False
+    while True:
+        try:
+            conn = mavutil.mavlink_connection(device, baud=baud, source_system=sysid, source_component=compid,
+                                              autoreconnect=True, dialect="ardupilotmega", retries=0)
+            conn.retries = RECONNECT_RETRIES         # a reconnect in flight tries as pymavlink's default does
+            return conn
+        except Exception as e:                                        # pymavlink raises many kinds
+            refused = url.startswith("tcp:") and isinstance(e, OSError)
+            if not refused or time.monotonic() >= end:
+                waited = f" (retried for {timeout_s:.0f} s)" if refused and timeout_s > 0 else ""
+                raise LinkError(f"cannot open {url!r}: {e}{waited}") from e
+            if not noted:
+                log.warning("%s: nothing listens yet (%s); retrying for up to %.0f s", url, e, timeout_s)
+                noted = True
+            time.sleep(min(TCP_RETRY_S, max(end - time.monotonic(), 0.0)))
 
 
 def forget_partial_frame(parser) -> bool:
@@ -97,16 +113,20 @@ class Links:
     ``send(sysid, msg)`` on the vehicle's link; ``broadcast(msg)`` (heartbeats) on every link."""
 
     def __init__(self, urls, sysid: int = 254, compid: int = 190, tlog_path=None, signing_key: bytes | None = None,
-                 require_signed: bool = False, pin_sysids=(), quiet_s: float = 1.5, clock=time.monotonic):
+                 require_signed: bool = False, pin_sysids=(), quiet_s: float = 1.5, clock=time.monotonic,
+                 open_timeout_s: float = 0.0):
         """pin_sysids: the vehicles pinned to their first source; quiet_s: how long (clock() seconds) their
-        old source must be silent before they may move."""
+        old source must be silent before they may move; open_timeout_s: how long (wall s) to keep trying
+        ``tcp:`` peers that do not listen yet, all links together."""
+        self._loop, self._readers, self.tlog = None, {}, None
         if not urls:
             raise LinkError("no --connect given")
         self.urls = list(urls)
         self.conns = []
+        end = time.monotonic() + open_timeout_s
         try:
             for url in self.urls:
-                self.conns.append(_open(url, sysid, compid))
+                self.conns.append(_open(url, sysid, compid, max(end - time.monotonic(), 0.0)))
         except LinkError:
             self.close()
             raise
@@ -129,8 +149,6 @@ class Links:
         self.route: dict[int, int] = {}          # sysid → index of the link it was last heard on
         self.bad_frames = 0
         self.last_heard_wall = [None] * len(self.conns)
-        self._readers = {}                       # link index → fd registered
-        self._loop = None
         self.on_message = None
 
     # --- the loop ---
@@ -240,6 +258,6 @@ class Links:
                 conn.close()
             except Exception:
                 pass
-        if getattr(self, "tlog", None):
+        if self.tlog:
             self.tlog.close()
             self.tlog = None

@@ -8,6 +8,10 @@ Its first source wins it back with any frame (also logged): a forger who took it
 while a simulator stalled, holds it only until it is heard again where it was first. Frames of a sysid not
 pinned yet pass (nothing to compare them with).
 
+Two sources both speaking for one sysid as its autopilot (an autopilot heartbeat from a second source while
+the pinned one is not quiet) are a conflict, kept in ``conflicts``: two aircraft with the same SYSID_THISMAV /
+MAV_SYS_ID, or a peer forging it. The mission arms no vehicle in conflict.
+
 Without signing this is what keeps a peer elsewhere on the network from speaking for a vehicle; a peer that
 shares the vehicle's source (its router, its radio link) is left to the plausibility gate and to signing.
 """
@@ -27,6 +31,7 @@ class Sources:
         self.first: dict[int, tuple] = {}              # sysid → the source it was first pinned to
         self.heard: dict[int, float] = {}              # sysid → when its pinned source last spoke
         self.foreign = Refusals("frame from a foreign source")
+        self.conflicts: dict[int, str] = {}           # sysid → the two sources heard, as text
 
     def accept(self, sysid: int, source: tuple, heartbeat: bool, now: float) -> bool:
         """Whether a frame from ``source`` may speak for ``sysid`` (heartbeat: from its autopilot, component 1)."""
@@ -49,6 +54,9 @@ class Sources:
                         self.name(pin), quiet)
             self.pinned[sysid], self.heard[sysid] = source, now
             return True
+        if heartbeat and sysid not in self.conflicts:
+            self.conflicts[sysid] = f"{self.name(pin)} and {self.name(source)}"
+            log.warning("vehicle %d: autopilot heartbeats from two sources: %s", sysid, self.conflicts[sysid])
         self.foreign.add(sysid, now, f"from {self.name(source)}, pinned to {self.name(pin)}")
         return False
 

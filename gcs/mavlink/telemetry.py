@@ -16,6 +16,12 @@ time of the last genuine sample, so the vehicle goes stale as if silent; it clea
 sample.
 ψ from the ground velocity when moving (atan2(vn, ve)), else from the compass heading (ψ = π/2 − hdg).
 
+Boot: an autopilot reports before it knows where it is (ArduPilot sends GLOBAL_POSITION_INT with lat = lon = 0
+until its GPS fix, then a position its EKF does not yet use). ``waiting_for`` says what a vehicle still lacks for
+a usable position: a fix (GPS_RAW_INT fix_type ≥ 3, where it reports one), an EKF using it
+(EKF_STATUS_REPORT's absolute horizontal position, not constant-position mode, where it reports one), a
+position at all. ``heard_at`` is the last message of any kind: the link is judged by it, not by positions.
+
 Link delay, as MAVROS and QGroundControl measure it: TIMESYNC requests (tc1 = 0, ts1 = our clock in ns)
 are answered by ArduPilot and PX4 with their own time (tc1, ns since boot) and our ts1. The best (shortest)
 round trip of the last ``TIMESYNC_WINDOW`` gives each vehicle's one-way delay (half of it) and the offset of
@@ -39,6 +45,10 @@ ALT_RANGE_M = (-1000.0, 20000.0)  # AMSL: anything outside is garbage
 UNKNOWN_HDG = 65535
 TIMESYNC_WINDOW = 8              # replies kept per vehicle (1 Hz requests: the last 8 s)
 TIMESYNC_MAX_RTT_S = 5.0
+GPS_FIX_3D = 3
+FAR_JUMP_M = 1000.0              # a refused position this far from the last: maybe another aircraft's
+EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE, EKF_UNINITIALIZED = 16, 128, 1024    # ESTIMATOR_STATUS_FLAGS
+REFUSAL_TEXTS = ("PreArm:", "Arm:", "Preflight Fail", "Arming denied")       # ArduPilot's and PX4's
 
 
 class LocalFrame:
@@ -70,6 +80,7 @@ class VehicleState:
     custom_mode: int | None = None
     system_status: int = 0
     heartbeat_at: float | None = None          # vehicle-clock seconds on the ground when last heard
+    heard_at: float | None = None              # the last message of any kind
     # GLOBAL_POSITION_INT
     position_m: np.ndarray | None = None        # ENU (2,)
     alt_rel_m: float = math.nan
@@ -80,11 +91,16 @@ class VehicleState:
     time_boot_s: float | None = None
     position_at: float | None = None            # ground clock when the last position arrived
     fix: plausibility.Fix | None = None         # the last position the gate accepted
+    # boot: GPS_RAW_INT, EKF_STATUS_REPORT (None: not reported)
+    gps_fix_type: int | None = None
+    ekf_flags: int | None = None
     # misc
     landed_state: int = 0
     status_text: str = ""
     status_at: float | None = None
+    refusal_text: str = ""                      # the last PreArm/Arm/Preflight Fail text: why it will not arm
     dropped: int = 0
+    far_jumps: int = 0                          # positions refused for lying more than FAR_JUMP_M away
     frozen: bool = False                        # values repeat while the timestamps advance
     sample: tuple | None = None                 # last raw (lat, lon, alt, vx, vy) for freeze detection
     counts: dict = field(default_factory=dict)
@@ -101,6 +117,17 @@ class VehicleState:
         """Since the last position arrived; never negative: the paced clock may have been held back since (a
         negative age predicted positions backwards, 40 m in one loaded run)."""
         return math.inf if self.position_at is None else max(now - self.position_at, 0.0)
+
+    def waiting_for(self) -> str | None:
+        """What the vehicle lacks for a usable position (None: it has one), in a ground station's words."""
+        if self.gps_fix_type is not None and self.gps_fix_type < GPS_FIX_3D:
+            return f"GPS fix (fix type {self.gps_fix_type})"
+        if self.position_m is None:
+            return "a position (it reports none, or lat = lon = 0)"
+        f = self.ekf_flags
+        if f is not None and (not f & EKF_POS_HORIZ_ABS or f & (EKF_CONST_POS_MODE | EKF_UNINITIALIZED)):
+            return f"its EKF to use GPS (EKF flags 0x{f:x})"
+        return None
 
     @property
     def delay_s(self) -> float | None:
@@ -143,6 +170,7 @@ class Telemetry:
             return None
         kind = msg.get_type()
         v.counts[kind] = v.counts.get(kind, 0) + 1
+        v.heard_at = now
         handler = getattr(self, "_" + kind.lower(), None)
         if handler is not None:
             try:
@@ -186,6 +214,8 @@ class Telemetry:
         why = plausibility.refusal(v.fix, fix, limits)
         if why is not None:
             self.implausible.add(v.sysid, now, why)
+            if v.fix is not None and math.hypot(fix.east_m - v.fix.east_m, fix.north_m - v.fix.north_m) > FAR_JUMP_M:
+                v.far_jumps += 1
             return
         v.fix = fix
         frozen = sample == v.sample and math.hypot(vn, ve) >= MOVING_M_S
@@ -218,12 +248,20 @@ class Telemetry:
             raise ValueError(f"{name} = {msg.param_value}")
         v.params[name.rstrip("\x00")] = float(msg.param_value)
 
+    def _gps_raw_int(self, v, msg, now):
+        v.gps_fix_type = int(msg.fix_type)
+
+    def _ekf_status_report(self, v, msg, now):
+        v.ekf_flags = int(msg.flags)
+
     def _extended_sys_state(self, v, msg, now):
         v.landed_state = msg.landed_state
 
     def _statustext(self, v, msg, now):
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
         v.status_text, v.status_at = text.rstrip("\x00"), now
+        if v.status_text.startswith(REFUSAL_TEXTS):
+            v.refusal_text = v.status_text
         if self.on_statustext:
             self.on_statustext(v.sysid, msg.severity, v.status_text)
 

@@ -45,7 +45,7 @@ from ..mavlink import autopilots
 from ..mavlink.clock import Clock
 from ..mavlink.plausibility import Limits
 from ..mavlink.telemetry import LocalFrame, Telemetry
-from ..scenario import Scenario
+from ..scenario import FAR_M, Scenario
 
 VEL_YAW_MASK = 2503            # the bridge's velocity + yaw setpoint (gcs.mavlink.autopilots.base)
 MAV_FRAME_LOCAL_NED = 1
@@ -54,7 +54,6 @@ SAME_HEADING_RAD = 1e-4        # float32 on the wire: ψ and V agree to ~1e-6; b
 SAME_SPEED_M_S = 1e-4
 CLOSING_PERIODS = 2.0          # the arrival tick comes within this many tick periods of the last setpoints
 SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
-FAR_M = 5000.0                 # positions farther than this beyond every scenario feature: another frame
 KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE")
 
 
@@ -263,13 +262,6 @@ class Replay:
 
 def check_frame(logged: Logged, s: Scenario, frame: LocalFrame, path) -> None:
     """LogError when some vehicle's positions lie far (FAR_M) outside the box of the scenario's features."""
-    o = s.obstacle_arrays
-    features = [np.asarray(s.target.position_m, float)[None], np.asarray(s.start.center_m, float)[None],
-                o.center_m - o.radius_m[:, None], o.center_m + o.radius_m[:, None]]
-    if s.geofence is not None:
-        features.append(np.asarray(s.geofence.polygon_m, float))
-    box = np.vstack(features)
-    lo, hi = box.min(axis=0) - FAR_M, box.max(axis=0) + FAR_M
     for sysid in logged.vehicles:
         lat_lon = np.array([(m.lat * 1e-7, m.lon * 1e-7) for m in logged.messages
                             if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == sysid
@@ -277,7 +269,7 @@ def check_frame(logged: Logged, s: Scenario, frame: LocalFrame, path) -> None:
         if not len(lat_lon):
             continue
         p = np.median(frame.enu(lat_lon[:, 0], lat_lon[:, 1]), axis=0)
-        if (p < lo).any() or (p > hi).any():
+        if s.beyond_features_m(p) > FAR_M:
             raise LogError(f"{path}: vehicle {sysid} flew about {np.linalg.norm(p) / 1000:.0f} km from the "
                            f"scenario's origin ({s.origin.lat_deg:.6f}, {s.origin.lon_deg:.6f}): not this "
                            f"scenario's frame (--config)")

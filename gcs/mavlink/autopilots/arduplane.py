@@ -48,6 +48,7 @@ class ArduPlane(Autopilot):
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
+    boot_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT)
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
     flight_params = ("GUIDED_P", "AIRSPEED_CRUISE", "TECS_CLMB_MAX")
