@@ -58,7 +58,7 @@ def run(n, seconds, tmp: Path, launch_timeout_s=180.0):
     stats = tmp / f"stats_{n}.json"
     bridge_out = open(tmp / f"bridge_{n}.out", "w+")
     sim = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--config", str(ROOT / "configs/scenario1.yaml"),
-                            "--vehicles", str(n), "--flavour", "arducopter", "--ready-after", "1",
+                            "--vehicles", str(n), "--flavour", "arducopter", "--boot-s", "1",
                             "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "1"],
                            cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, preexec_fn=pinned(1))
     bridge = None

@@ -50,7 +50,7 @@ def run(vehicles, seconds, streams, hz, flavour, flying=False):
     sock.settimeout(0.2)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--config", str(ROOT / "configs/scenario1.yaml"),
-                             "--vehicles", str(vehicles), "--flavour", flavour, "--ready-after", "0",
+                             "--vehicles", str(vehicles), "--flavour", flavour, "--boot-s", "0",
                              "--connect", f"udpout:127.0.0.1:{sock.getsockname()[1]}"],
                             stdout=subprocess.PIPE, env=env, preexec_fn=_pin(1))
     try:

@@ -18,7 +18,7 @@ SPEEDUP, N = 5, 5
 def test_formation_tick_follows_the_telemetry_burst(procs, tmp_path):
     port = free_port()
     sim, _ = start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], SPEEDUP,
-                       tmp_path / "truth.csv", vehicles=N, extra=("--ready-after", "1"))
+                       tmp_path / "truth.csv", vehicles=N, extra=("--boot-s", "1"))
     stats = tmp_path / "stats.json"
     bridge = start_bridge(procs, [f"udpout:127.0.0.1:{port}"], "free-leader", SPEEDUP, tmp_path / "run", vehicles=N,
                           extra=("--no-figure", "--stats", stats))

@@ -206,7 +206,7 @@ def sim_snapshot(sim):
 def run_sim_fuzz(n, seed=1, flavour="arducopter"):
     from vehicle_sim.simulator import Options, Simulator
     sim = Simulator(Options(str(SCENARIO1), vehicles=3, flavour=flavour, connect="udpin:127.0.0.1:0",
-                            ready_after_s=0.0))
+                            boot_s=0.0))
     link = sim.links[0]
     delivered = []
     for v in sim.vehicles:

@@ -250,13 +250,13 @@ def test_bad_input_never_crashes_it(sim):
     assert sim.heartbeat(2) is not None and sim.proc.poll() is None
 
 
-def test_prearm_checks_fail_until_position_is_ready():
-    s = Sim("arducopter", 1, "--ready-after", "1000")
+def test_arming_is_refused_with_the_firmwares_texts_until_booted():
+    s = Sim("arducopter", 1, boot_s=1000)
     try:
         assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == FAILED
-        assert s.recv("STATUSTEXT", 1, lambda m: m.text.startswith("PreArm:")) is not None
-        s.set_mode(1, GUIDED)
-        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == FAILED      # needs position
+        assert s.recv("STATUSTEXT", 1, lambda m: m.text.startswith("Arm: ")) is not None
+        s.set_mode(1, GUIDED)                     # disarmed, any mode is accepted (Copter::set_mode), as SITL does
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == ACCEPTED
         assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 2989) == ACCEPTED   # forced
     finally:
         assert s.close() == 0

@@ -154,13 +154,13 @@ def test_plane_parameters_are_its_own(sim):
 
 
 def test_takeoff_mode_is_accepted_before_a_position_estimate_but_arming_waits():
-    s = Sim("arduplane", 1, "--ready-after", "1000")
+    s = Sim("arduplane", 1, boot_s=1000)
     try:
         s.set_mode(1, TAKEOFF)
         assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == ACCEPTED
         assert s.heartbeat(1, lambda m: m.custom_mode == TAKEOFF) is not None
         assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == FAILED
-        s.set_mode(1, GUIDED)
-        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == FAILED      # needs position
+        s.set_mode(1, GUIDED)                     # disarmed, any mode is accepted, as SITL does
+        assert s.recv("COMMAND_ACK", 1, lambda m: m.command == 11).result == ACCEPTED
     finally:
         assert s.close() == 0

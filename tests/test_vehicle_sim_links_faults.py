@@ -89,7 +89,7 @@ def test_a_vehicle_falls_silent_at_the_given_time():
 
 
 def test_frozen_telemetry_repeats_old_values_while_the_vehicle_climbs():
-    s = Sim("arducopter", 1, "--freeze", "1@8", "--ready-after", "1")
+    s = Sim("arducopter", 1, "--freeze", "1@8", boot_s=1)
     try:
         s.stream(1, 33, 10)
         assert s.until_accepted(1, mavlink.MAV_CMD_DO_SET_MODE, 1, 4) == ACCEPTED

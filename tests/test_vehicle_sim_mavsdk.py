@@ -82,7 +82,7 @@ async def fly(port):
 @pytest.mark.slow
 def test_mavsdk_flies_the_offboard_sequence_against_the_px4_flavour():
     proc, ready = start_process(["--flavour", "px4", "--vehicles", 1, "--seed", 3, "--speedup", SPEEDUP,
-                                 "--ready-after", 2, "--listen", "udp", "--base-port", 0])
+                                 "--boot-s", 2, "--listen", "udp", "--base-port", 0])
     try:
         port = ready["links"][0][1][1]
         start, moved, held, disarmed = asyncio.run(fly(port))

@@ -54,7 +54,7 @@ def lands_and_disarms(sim, land_mode):
 
 def test_arducopter_reads_nan_as_ardupilot_does():
     guided, rtl, land = 4, 6, 9
-    sim = Sim("arducopter", 1, "--ready-after", 1)
+    sim = Sim("arducopter", 1, boot_s=1)
     try:
         streams_and_requests(sim, DENIED)                                    # (int32_t)NaN is undefined
         assert sim.until_accepted(1, MODE, *p(CUSTOM, guided)) == ACCEPTED   # once it has a position
@@ -84,7 +84,7 @@ def test_arducopter_reads_nan_as_ardupilot_does():
 
 def test_arduplane_reads_nan_as_ardupilot_does():
     takeoff_mode, guided, rtl = 13, 15, 11
-    sim = Sim("arduplane", 1, "--ready-after", 1, "--dynamics", "firmware")   # AIRSPEED_MIN 10 - MAX 30
+    sim = Sim("arduplane", 1, "--dynamics", "firmware", boot_s=1)   # AIRSPEED_MIN 10 - MAX 30
     try:
         streams_and_requests(sim, DENIED)
         assert sim.command(1, ARM, *p(NAN)) == UNSUPPORTED
@@ -116,7 +116,7 @@ def test_arduplane_reads_nan_as_ardupilot_does():
 
 def test_px4_reads_nan_as_px4_does():
     loiter, land = (4 << 16) | (3 << 24), (4 << 16) | (6 << 24)
-    sim = Sim("px4", 1, "--ready-after", 1)
+    sim = Sim("px4", 1, boot_s=1)
     try:
         streams_and_requests(sim, ACCEPTED)                                  # NaN interval: default rate
         arm_and_disarm_on_the_ground(sim)

@@ -76,7 +76,7 @@ def test_offboard_needs_proof_of_life_then_follows_velocity_and_fails_safe_on_lo
 
 
 def test_manual_modes_without_rc_and_arming_before_position_are_temporarily_rejected():
-    s = Sim("px4", 1, "--ready-after", "1000")
+    s = Sim("px4", 1, boot_s=1000)
     try:
         assert s.command(1, mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 1, 0) == TEMP_REJECTED     # MANUAL
         assert s.command(1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == TEMP_REJECTED

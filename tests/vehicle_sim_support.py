@@ -59,13 +59,15 @@ def stop_process(proc, timeout_s=10.0):
 class Sim:
     """A simulator with all vehicles on one udpout link to a pymavlink ``udpin`` client."""
 
-    def __init__(self, flavour, vehicles=3, *extra, speedup=SPEEDUP):
+    def __init__(self, flavour, vehicles=3, *extra, speedup=SPEEDUP, boot_s=0):
+        """boot_s: the firmware's boot shortened to this (--boot-s; 0: booted at once, for the tests of
+        everything after the boot; None: the firmware's own)."""
         self.client = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
         port = self.client.port.getsockname()[1]
         self.speedup = speedup
         self.proc, self.ready = start_process(["--flavour", flavour, "--vehicles", vehicles, "--seed", 0,
                                                "--speedup", speedup, "--connect", f"udpout:127.0.0.1:{port}",
-                                               *extra])
+                                               *(() if boot_s is None else ("--boot-s", boot_s)), *extra])
         self.mav = self.client.mav
         self.last_boot_ms = {}
         self.backlog = []          # messages that arrived while a command waited for its ACK

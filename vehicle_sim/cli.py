@@ -52,8 +52,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--base-port", type=int, default=5760, help="vehicle k listens on base + step·(k−1); 0 = free")
     p.add_argument("--port-step", type=int, default=10)
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
-    p.add_argument("--ready-after", type=float, default=5.0, metavar="S",
-                   help="simulated seconds until the position estimate is ready (pre-arm checks pass)")
+    p.add_argument("--boot-s", type=float, metavar="S",
+                   help="simulated seconds from power-on until arming is accepted, the firmware's boot (no GPS fix, "
+                        "lat = lon = 0, an EKF not yet using GPS, arming refused with its texts) scaled to it "
+                        "(default: the firmware's, as SITL boots: arducopter 41.5, arduplane 22.7, px4 12; "
+                        "0: at once)"),
     p.add_argument("--wind", type=float, nargs=2, default=(0.0, 0.0), metavar=("EAST_M_S", "NORTH_M_S"))
     p.add_argument("--gps-noise", type=float, default=0.0, metavar="SIGMA_M")
     p.add_argument("--loss", type=float, default=0.0, help="packet loss probability, each direction")
@@ -100,7 +103,7 @@ def main(argv=None) -> int:
         key = load_key(a.signing_key) if a.signing_key else None
         params = {**(load_parm(a.params) if a.params else {}), **dict(a.param)}
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
-                          a.port_step, a.speedup, ready_after_s=a.ready_after, wind_m_s=tuple(a.wind),
+                          a.port_step, a.speedup, boot_s=a.boot_s, wind_m_s=tuple(a.wind),
                           gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=params,
                           duration_s=a.duration, signing_key=key, dynamics=a.dynamics)
         sim = Simulator(options)

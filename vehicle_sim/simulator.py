@@ -12,6 +12,7 @@ import numpy as np
 from gcs import scenario as scenario_mod
 from gcs.mavlink import signing
 
+from .boot import Boot
 from .clock import SimClock
 from .faults import Channel, Faults
 from .flavours import FLAVOURS
@@ -39,7 +40,7 @@ class Options:
     port_step: int = 10
     speedup: float = 1.0
     dt_s: float = 0.05
-    ready_after_s: float = 5.0
+    boot_s: float | None = None           # until arming is accepted, the boot scaled to it; None: the firmware's
     wind_m_s: tuple = (0.0, 0.0)
     gps_noise_m: float = 0.0
     faults: Faults = field(default_factory=Faults)
@@ -68,8 +69,8 @@ class Simulator:
         self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s, loop)
         rngs = [np.random.default_rng([o.seed, k]) for k in range(2)]
         self.sensors = Sensors(self.swarm, sc.origin, cls.projection, o.gps_noise_m, rngs[0], start.position_m)
-        self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, o.ready_after_s, specs, o.params)
-                         for i in range(o.vehicles)]
+        self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, Boot(cls.boot_timeline, o.boot_s), specs,
+                             o.params) for i in range(o.vehicles)]
         unknown = sorted(set(o.params) - {s.name for s in specs})
         if unknown:
             log.warning("%s has no parameter %s: ignored", o.flavour, ", ".join(unknown))

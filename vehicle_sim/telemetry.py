@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT, ATTITUDE = 1, 2, 24, 30
 LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD = 32, 33, 74
-AUTOPILOT_VERSION, HOME_POSITION, EXTENDED_SYS_STATE = 148, 242, 245
+AUTOPILOT_VERSION, EKF_STATUS_REPORT, HOME_POSITION, EXTENDED_SYS_STATE = 148, 193, 242, 245
 GRAVITY_M_S2 = 9.80665
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -95,26 +95,34 @@ def build(v, msg_id: int, t_s: float, k: Kinematics):
     mav, boot_ms = v.mav, int(t_s * 1000) & 0xFFFFFFFF
     ground_m_s = math.hypot(k.vn_m_s, k.ve_m_s)
     alt_amsl_m = v.origin.alt_m + k.alt_rel_m
-    ready = v.position_ready(t_s)
+    boot = v.boot
+    fix = boot.fix(t_s)
     if msg_id == SYS_STATUS:
-        health = SENSORS if ready else SENSORS & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
-        health |= PREARM if ready else 0
+        health = SENSORS if fix else SENSORS & ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+        health |= PREARM if boot.armable(t_s) else 0
         return mav.sys_status_encode(SENSORS | PREARM, SENSORS | PREARM, health, 200, 12600, 1000, 90,
                                      0, 0, 0, 0, 0, 0)
     if msg_id == SYSTEM_TIME:
         return mav.system_time_encode(0, boot_ms)
     if msg_id == GPS_RAW_INT:
-        return mav.gps_raw_int_encode(int(t_s * 1e6), 3 if ready else 1, int(k.lat_deg * 1e7), int(k.lon_deg * 1e7),
+        if not fix:
+            return mav.gps_raw_int_encode(int(t_s * 1e6), 0, 0, 0, 0, 65535, 65535, 0, 0, 0)
+        return mav.gps_raw_int_encode(int(t_s * 1e6), 3, int(k.lat_deg * 1e7), int(k.lon_deg * 1e7),
                                       int(alt_amsl_m * 1000), 80, 120, int(ground_m_s * 100),
-                                      _cdeg(math.atan2(k.ve_m_s, k.vn_m_s)) if ground_m_s > 0.2 else 0,
-                                      12 if ready else 0)
+                                      _cdeg(math.atan2(k.ve_m_s, k.vn_m_s)) if ground_m_s > 0.2 else 0, 12)
     if msg_id == ATTITUDE:
         return mav.attitude_encode(boot_ms, k.roll_rad, 0.0, k.yaw_rad, 0.0, 0.0, k.yaw_rate_rad_s)
     if msg_id == LOCAL_POSITION_NED:
+        if not boot.position_ok(t_s):
+            return None
         return mav.local_position_ned_encode(boot_ms, k.north_m, k.east_m, -k.alt_rel_m, k.vn_m_s, k.ve_m_s,
                                              k.vd_m_s)
     if msg_id == GLOBAL_POSITION_INT:
-        return mav.global_position_int_encode(boot_ms, int(k.lat_deg * 1e7), int(k.lon_deg * 1e7),
+        known = boot.position(t_s)
+        if not (known or boot.timeline.unfixed_positions):
+            return None
+        lat_e7, lon_e7 = (int(k.lat_deg * 1e7), int(k.lon_deg * 1e7)) if known else (0, 0)
+        return mav.global_position_int_encode(boot_ms, lat_e7, lon_e7,
                                               int(alt_amsl_m * 1000), int(k.alt_rel_m * 1000),
                                               int(k.vn_m_s * 100), int(k.ve_m_s * 100), int(k.vd_m_s * 100),
                                               _cdeg(k.yaw_rad))
@@ -123,8 +131,11 @@ def build(v, msg_id: int, t_s: float, k: Kinematics):
                                   50 if v.armed else 0, alt_amsl_m, -k.vd_m_s)
     if msg_id == EXTENDED_SYS_STATE:
         return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, v.landed_state())
+    if msg_id == EKF_STATUS_REPORT:
+        flags = boot.ekf_flags(t_s)
+        return None if flags is None else mav.ekf_status_report_encode(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
     if msg_id == HOME_POSITION:
-        if not ready:
+        if not boot.home(t_s):
             return None
         h = v.home
         return mav.home_position_encode(int(h.lat_deg * 1e7), int(h.lon_deg * 1e7), int(h.alt_amsl_m * 1000),
@@ -147,4 +158,4 @@ def roll_for_turn(speed_m_s: float, turn_rate_rad_s: float) -> float:
 
 
 SENDABLE = {SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD,
-            EXTENDED_SYS_STATE, HOME_POSITION, AUTOPILOT_VERSION}
+            EXTENDED_SYS_STATE, HOME_POSITION, AUTOPILOT_VERSION, EKF_STATUS_REPORT}

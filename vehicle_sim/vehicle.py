@@ -17,6 +17,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import telemetry
+from .boot import Boot
 from .params import Params
 from .setpoints import Pose
 
@@ -27,6 +28,7 @@ ACCEPTED, TEMP_REJECTED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESUL
 UNSUPPORTED, FAILED = mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED
 FORCE_ARM, FORCE_DISARM = 2989, 21196
 INT32_MAX = 2**31 - 1
+PREARM_PERIOD_S = 30.0               # ArduPilot repeats its failing pre-arm check while disarmed
 CRITICAL, WARNING, INFO = mavlink.MAV_SEVERITY_CRITICAL, mavlink.MAV_SEVERITY_WARNING, mavlink.MAV_SEVERITY_INFO
 
 
@@ -98,7 +100,8 @@ class Vehicle:
     default_stream_hz: dict = {}
     stream_groups: dict = {}
     set_mode_ack_command = mavlink.MAVLINK_MSG_ID_SET_MODE
-    prearm_text = "PreArm: Need Position Estimate"
+    boot_timeline = None                 # vehicle_sim.boot.Timeline: how the firmware boots
+    announces_home = False               # HOME_POSITION sent by itself once home is set (ArduPilot)
     auto_disarm_param = None             # seconds on the ground armed without taking off
     arm_failed_result = FAILED
     unused_interval_us = None            # SET_MESSAGE_INTERVAL with param2 NaN: None = DENIED
@@ -106,13 +109,14 @@ class Vehicle:
     loop_class = None                    # the inner loop (``vehicle_sim.inner_loops``) of the firmware
     loop_params: tuple = ()              # the parameters only that inner loop reads (``loop_settings``)
 
-    def __init__(self, index, sysid, swarm, sensors, origin, ready_after_s, param_specs, params_overrides=None):
+    def __init__(self, index, sysid, swarm, sensors, origin, boot: Boot, param_specs, params_overrides=None):
         self.i, self.swarm, self.sensors, self.origin = index, swarm, sensors, origin
         self.params = Params(param_specs, self.bytewise_params,
                              {**(params_overrides or {}), self.sysid_param: sysid})
         self.link = None
         self.mav = mavlink.MAVLink(_LinkWriter(self), srcSystem=sysid, srcComponent=1)
-        self.ready_after_s = ready_after_s
+        self.boot = boot
+        self.home_sent = False
         self.streams = telemetry.Streams(self.default_stream_hz, self.stream_groups)
         self.mode = self.modes[self.boot_mode] if self.modes else 0
         self.armed = False
@@ -123,7 +127,7 @@ class Vehicle:
         self.frozen = None                   # Kinematics held since the freeze
         self.last_gcs_heartbeat_s = None
         self.next_heartbeat_s = 0.0
-        self.next_prearm_text_s = 1.0
+        self.next_prearm_text_s = PREARM_PERIOD_S     # AP_Arming reports its first failing check 30 s after boot
         self.was_airborne = False
         self.home = self._home_here()
         self.configure_loop()
@@ -141,8 +145,13 @@ class Vehicle:
     def mode_name(self) -> str:
         return next((k for k, v in self.modes.items() if v == self.mode), str(self.mode))
 
-    def position_ready(self, t_s: float) -> bool:
-        return t_s >= self.ready_after_s
+    def position_ok(self, t_s: float) -> bool:
+        """The EKF has an absolute position (modes that need one may be entered)."""
+        return self.boot.position_ok(t_s)
+
+    def prearm_text(self, refusal: str) -> str:
+        """The periodic pre-arm report of an arming refusal (ArduPilot: "Arm: X" → "PreArm: X")."""
+        return refusal
 
     def landed_state(self) -> int:
         if not self.airborne:
@@ -233,9 +242,14 @@ class Vehicle:
 
     # --- per tick ---
     def update(self, t_s: float) -> None:
-        if not self.armed and not self.position_ready(t_s) and t_s >= self.next_prearm_text_s:
-            self.statustext(self.prearm_text, CRITICAL)
-            self.next_prearm_text_s = t_s + 30.0
+        for text in self.boot.texts_due(t_s):
+            self.statustext(text)
+        refusals = self.boot.refusals(t_s)
+        if not self.armed and refusals and self.boot.streams(t_s) and t_s >= self.next_prearm_text_s:
+            self.statustext(self.prearm_text(refusals[0]), CRITICAL)
+            self.next_prearm_text_s = t_s + PREARM_PERIOD_S
+        if not self.home_sent and self.announces_home and self.boot.home(t_s):
+            self.home_sent = self.send_message(telemetry.HOME_POSITION, t_s)
         airborne = self.airborne
         if self.was_airborne and not airborne:
             self.grounded_since_s = t_s
@@ -269,6 +283,8 @@ class Vehicle:
             self.next_heartbeat_s = max(self.next_heartbeat_s + 1.0, t_s)
             self.mav.heartbeat_send(self.mav_type, self.autopilot, self.base_mode(), self.mode,
                                     self.system_status())
+        if not self.boot.streams(t_s):
+            return
         for msg_id in self.streams.due(t_s):
             self.send_message(msg_id, t_s)
 
@@ -428,8 +444,10 @@ class Vehicle:
         if self.armed:
             return ACCEPTED
         if not force:
-            if not self.position_ready(t_s):
-                self.statustext(self.prearm_text, CRITICAL)
+            refusals = self.boot.refusals(t_s)
+            for text in refusals:
+                self.statustext(text, CRITICAL)
+            if refusals:
                 return self.arm_failed_result
             if not self.mode_allows_arming():
                 self.statustext(self.mode_not_armable_text, CRITICAL)

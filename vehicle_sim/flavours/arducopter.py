@@ -5,6 +5,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from ..boot import Timeline
 from ..inner_loops import GRAVITY_M_S2, VelocitySlew
 from ..params import INT8, INT16, INT32, Spec
 from ..vehicle import ACCEPTED, DENIED, FAILED, CRITICAL
@@ -20,6 +21,17 @@ log = logging.getLogger(__name__)
 
 class ArduCopter(Multirotor, ArduPilot):
     name = "arducopter"
+    # ArduCopter SITL from power-on (arducopter_boot.tlog): lat = lon = 0 until the GPS fix at 9 s, home at
+    # 19 s, the EKF using GPS at 40.8 s, arming accepted at 41.5 s
+    boot_timeline = Timeline(
+        armable_s=41.51, streams_s=1.54, position_s=9.04, fix_s=9.04, home_s=19.03, position_ok_s=40.80,
+        ekf=((2.55, 0x400), (4.54, 0x0), (5.05, 0xa7), (40.80, 0x33f)),
+        texts=((0.93, "Barometer 1 calibration complete"), (1.45, "ArduPilot Ready"), (1.45, "AHRS: DCM active"),
+               (3.45, "EKF3 IMU0 initialised"), (3.46, "AHRS: EKF3 active"),
+               (4.81, "EKF3 IMU0 tilt alignment complete"), (4.90, "EKF3 IMU0 MAG0 initial yaw alignment complete"),
+               (8.83, "GPS 1: detected u-blox"), (19.03, "EKF3 IMU0 origin set"), (40.62, "EKF3 IMU0 is using GPS")),
+        refusals=((5.05, ("Arm: Need Alt Estimate", "Arm: EKF attitude is bad", "Arm: AHRS: waiting for home")),
+                  (19.03, ("Arm: AHRS: waiting for home",)), (41.51, ("Arm: Need Position Estimate",))))
     mav_type = mavlink.MAV_TYPE_QUADROTOR
     firmware_version = (4, 6, 2)
     modes = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
@@ -76,7 +88,7 @@ class ArduCopter(Multirotor, ArduPilot):
 
     def set_mode(self, custom_mode, t_s):
         name = next((k for k, v in self.modes.items() if v == custom_mode), None)
-        if name in NEEDS_POSITION and not self.position_ready(t_s):
+        if name in NEEDS_POSITION and self.armed and not self.position_ok(t_s):   # disarmed: any mode (set_mode)
             self.statustext("Mode change failed: requires position", CRITICAL)
             return FAILED
         return super().set_mode(custom_mode, t_s)

@@ -12,7 +12,7 @@ STREAM_GROUPS = {
     mavlink.MAV_DATA_STREAM_POSITION: (tm.GLOBAL_POSITION_INT, tm.LOCAL_POSITION_NED),
     mavlink.MAV_DATA_STREAM_EXTRA1: (tm.ATTITUDE,),
     mavlink.MAV_DATA_STREAM_EXTRA2: (tm.VFR_HUD,),
-    mavlink.MAV_DATA_STREAM_EXTRA3: (tm.SYSTEM_TIME, tm.EXTENDED_SYS_STATE),
+    mavlink.MAV_DATA_STREAM_EXTRA3: (tm.SYSTEM_TIME, tm.EXTENDED_SYS_STATE, tm.EKF_STATUS_REPORT),
 }
 GUIDED_FLAG = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
 STABILIZE_FLAG = mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -24,11 +24,15 @@ class ArduPilot(Vehicle):
     stream_groups = STREAM_GROUPS
     set_mode_ack_command = mavlink.MAVLINK_MSG_ID_SET_MODE     # ArduPilot ACKs SET_MODE with id 11
     guided_modes = ()                                           # modes with GUIDED_ENABLED in base_mode
+    announces_home = True
     COMMANDS = {**Vehicle.COMMANDS, mavlink.MAV_CMD_DO_REPOSITION: "cmd_do_reposition"}
 
     def base_mode(self) -> int:
         flags = super().base_mode() | STABILIZE_FLAG
         return flags | (GUIDED_FLAG if self.mode_name in self.guided_modes else 0)
+
+    def prearm_text(self, refusal):
+        return "PreArm: " + refusal.removeprefix("Arm: ")
 
     def on_request_data_stream(self, msg, t_s):
         hz = msg.req_message_rate if msg.start_stop else 0

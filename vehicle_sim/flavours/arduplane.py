@@ -11,6 +11,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import setpoints
+from ..boot import Timeline
 from ..inner_loops import BankAndTecs
 from ..params import INT8, INT16, Spec
 from ..vehicle import ACCEPTED, CRITICAL, DENIED, FAILED
@@ -24,6 +25,17 @@ AMSL_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
 
 class ArduPlane(ArduPilot):
     name = "arduplane"
+    # ArduPlane SITL from power-on (arduplane_boot.tlog): a position from 2.8 s, the GPS fix at 8.3 s, home at
+    # 9.1 s, the EKF using GPS at 19.5 s, arming accepted at 22.7 s
+    boot_timeline = Timeline(
+        armable_s=22.65, streams_s=0.77, position_s=2.77, fix_s=8.27, home_s=9.13, position_ok_s=19.53,
+        ekf=((1.77, 0x400), (10.53, 0x0), (11.27, 0xa7), (19.53, 0x33f)),
+        texts=((0.75, "ArduPilot Ready"), (0.75, "AHRS: DCM active"), (2.43, "Airspeed 1 calibrated"),
+               (8.09, "GPS 1: detected u-blox"), (9.29, "EKF3 IMU0 initialised"),
+               (11.17, "EKF3 IMU0 tilt alignment complete"), (18.49, "EKF3 IMU0 origin set"),
+               (19.51, "EKF3 IMU0 is using GPS")),
+        refusals=((9.13, ("Arm: Accels inconsistent", "Arm: AHRS: waiting for home")),
+                  (22.65, ("Arm: Gyros inconsistent",))))
     mav_type = mavlink.MAV_TYPE_FIXED_WING
     firmware_version = (4, 6, 2)
     modes = {"MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5, "FBWB": 6,
@@ -92,7 +104,7 @@ class ArduPlane(ArduPilot):
 
     def set_mode(self, custom_mode, t_s):
         name = next((k for k, v in self.modes.items() if v == custom_mode), None)
-        if name in NEEDS_POSITION and not self.position_ready(t_s):
+        if name in NEEDS_POSITION and self.armed and not self.position_ok(t_s):   # disarmed: any mode (set_mode)
             self.statustext("Mode change failed: requires position", CRITICAL)
             return FAILED
         if name != "GUIDED":

@@ -6,6 +6,7 @@ import math
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import telemetry as tm
+from ..boot import Timeline
 from ..inner_loops import VelocitySlew
 from ..params import INT32, Spec
 from ..vehicle import ACCEPTED, CRITICAL, FORCE_DISARM, TEMP_REJECTED, Vehicle
@@ -39,7 +40,12 @@ class PX4(Multirotor, Vehicle):
                          tm.GLOBAL_POSITION_INT: 5.0, tm.LOCAL_POSITION_NED: 1.0, tm.ATTITUDE: 10.0,
                          tm.VFR_HUD: 4.0, tm.SYSTEM_TIME: 1.0, tm.HOME_POSITION: 0.5}
     set_mode_ack_command = mavlink.MAV_CMD_DO_SET_MODE
-    prearm_text = "Preflight Fail: No valid position estimate"
+    # not measured (no PX4 SITL here): a GPS fix after 5 s, GLOBAL_POSITION_INT only once the estimator has a
+    # global position, arming accepted at 12 s (docs/vehicle_sim.md)
+    boot_timeline = Timeline(
+        armable_s=12.0, streams_s=0.0, position_s=8.0, fix_s=5.0, home_s=8.0, position_ok_s=8.0,
+        texts=((12.0, "Ready for takeoff!"),), unfixed_positions=False,
+        refusals=((12.0, ("Preflight Fail: No valid position estimate",)),))
     mode_not_armable_text = "Arming denied: mode not armable"
     disarm_refused_text = "Disarming denied: not landed"
     arm_failed_result = TEMP_REJECTED
@@ -125,7 +131,7 @@ class PX4(Multirotor, Vehicle):
         if name in MANUAL_INPUT or name == "AUTO.MISSION":
             self.statustext(f"Switching to {name} is currently not available", CRITICAL)
             return TEMP_REJECTED
-        if not self.position_ready(t_s) or (name == "OFFBOARD" and not self.offboard_signal(t_s)):
+        if not self.position_ok(t_s) or (name == "OFFBOARD" and not self.offboard_signal(t_s)):
             self.statustext(f"Switching to {name} is currently not available", CRITICAL)
             return TEMP_REJECTED
         return super().set_mode(custom_mode, t_s)
