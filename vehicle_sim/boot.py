@@ -5,8 +5,10 @@ power-on, tests/data/ardupilot-sitl/*_boot.tlog; docs/vehicle_sim.md): when tele
 reported position stops being lat = lon = 0, the GPS fix, home, each EKF_STATUS_REPORT flags value, the boot's
 STATUSTEXTs, and the texts an arming attempt is refused with until arming is accepted. ``Boot`` scales a
 timeline so that arming is accepted at ``boot_s`` (``--boot-s``; 0: everything at once, the instant boot of
-a simulator that has nothing to boot).
+a simulator that has nothing to boot). A vehicle without GPS (``fix`` False: no sky, a dead receiver) stays
+where its boot is just before the fix, reporting and refusing as it does there.
 """
+import math
 from typing import NamedTuple
 
 
@@ -26,13 +28,17 @@ class Timeline(NamedTuple):
 class Boot:
     """A timeline scaled so that arming is accepted at boot_s (None: the firmware's own duration)."""
 
-    def __init__(self, timeline: Timeline, boot_s: float | None = None):
+    def __init__(self, timeline: Timeline, boot_s: float | None = None, fix: bool = True):
         if boot_s is not None and not boot_s >= 0:
             raise ValueError(f"--boot-s must be >= 0, not {boot_s}")
         self.timeline = timeline
         self.scale = 1.0 if boot_s is None else boot_s / timeline.armable_s
         self.texts = sorted((self.at(t), text) for t, text in timeline.texts) if self.scale > 0 else []
         self.next_text = 0
+        self.gps_lost_s = math.inf if fix else self.at(timeline.fix_s)     # where the boot stops without a fix
+
+    def _clamped(self, t_s: float) -> float:
+        return t_s if t_s < self.gps_lost_s else math.nextafter(self.gps_lost_s, -math.inf)
 
     def at(self, t_s: float) -> float:
         """A time of the firmware's boot on this one's clock."""
@@ -46,23 +52,23 @@ class Boot:
         return t_s >= self.at(self.timeline.streams_s)
 
     def position(self, t_s) -> bool:
-        return t_s >= self.at(self.timeline.position_s)
+        return self._clamped(t_s) >= self.at(self.timeline.position_s)
 
     def fix(self, t_s) -> bool:
-        return t_s >= self.at(self.timeline.fix_s)
+        return self._clamped(t_s) >= self.at(self.timeline.fix_s)
 
     def home(self, t_s) -> bool:
-        return t_s >= self.at(self.timeline.home_s)
+        return self._clamped(t_s) >= self.at(self.timeline.home_s)
 
     def position_ok(self, t_s) -> bool:
-        return t_s >= self.at(self.timeline.position_ok_s)
+        return self._clamped(t_s) >= self.at(self.timeline.position_ok_s)
 
     def armable(self, t_s) -> bool:
-        return t_s >= self.boot_s
+        return self._clamped(t_s) >= self.boot_s
 
     def ekf_flags(self, t_s) -> int | None:
         """EKF_STATUS_REPORT's flags now; None before its first report (or for a firmware that sends none)."""
-        flags = None
+        flags, t_s = None, self._clamped(t_s)
         for start_s, value in self.timeline.ekf:
             if t_s >= self.at(start_s):
                 flags = value
@@ -72,6 +78,7 @@ class Boot:
         """The texts an arming attempt now is refused with; () once armable."""
         if self.armable(t_s):
             return ()
+        t_s = self._clamped(t_s)
         return next((texts for until_s, texts in self.timeline.refusals if t_s < self.at(until_s)),
                     self.timeline.refusals[-1][1] if self.timeline.refusals else ("PreArm: not ready",))
 

@@ -70,6 +70,8 @@ def parser() -> argparse.ArgumentParser:
                    help="the vehicle's reported position jumps --gps-glitch-m away at S and back at E "
                         f"(default S + {GLITCH_S:g} s)")
     p.add_argument("--gps-glitch-m", type=float, default=200.0, metavar="M")
+    p.add_argument("--no-fix", type=int, action="append", default=[], metavar="SYSID",
+                   help="the vehicle never gets a GPS fix: its boot stops short of it (no position, arming refused)")
     p.add_argument("--faults-from-arming", action="store_true",
                    help="--silent/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
     p.add_argument("--params", metavar="FILE.parm",
@@ -99,7 +101,7 @@ def main(argv=None) -> int:
         glitch = {sysid: (start, start + GLITCH_S if end == float("inf") else end) for sysid, start, end in a.gps_glitch}
         faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
                         silent_until_s=silent_until, glitch_s=glitch, glitch_m=a.gps_glitch_m,
-                        from_arming=a.faults_from_arming)
+                        from_arming=a.faults_from_arming, no_fix=frozenset(a.no_fix))
         key = load_key(a.signing_key) if a.signing_key else None
         params = {**(load_parm(a.params) if a.params else {}), **dict(a.param)}
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,

@@ -1,5 +1,6 @@
 """Faults, deterministic from the seed: packet loss and delay per direction, vehicles that fall silent,
-vehicles whose telemetry freezes, GPS glitches (the reported position jumps away, then back). Times are simulated seconds: of boot, or, with ``from_arming``, since each
+vehicles whose telemetry freezes, GPS glitches (the reported position jumps away, then back), vehicles that never
+get a GPS fix (their boot stops short of it). Times are simulated seconds: of boot, or, with ``from_arming``, since each
 vehicle first armed (so a fault lands at the same point of a mission however long the ground station took
 to start)."""
 from collections import deque
@@ -21,6 +22,7 @@ class Faults:
     glitch_s: dict = field(default_factory=dict)      # sysid → (start, end) of a GPS glitch
     glitch_m: float = 200.0                # how far the glitched position jumps (seeded direction)
     from_arming: bool = False              # the times above count from each vehicle's first arming
+    no_fix: frozenset = frozenset()        # sysids that never get a GPS fix
 
     def __post_init__(self):
         if not 0.0 <= self.loss <= 1.0:

@@ -69,8 +69,8 @@ class Simulator:
         self.swarm = Swarm(airframe, start.position_m, start.heading_rad, o.wind_m_s, loop)
         rngs = [np.random.default_rng([o.seed, k]) for k in range(2)]
         self.sensors = Sensors(self.swarm, sc.origin, cls.projection, o.gps_noise_m, rngs[0], start.position_m)
-        self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, Boot(cls.boot_timeline, o.boot_s), specs,
-                             o.params) for i in range(o.vehicles)]
+        self.vehicles = [cls(i, i + 1, self.swarm, self.sensors, sc.origin, Boot(cls.boot_timeline, o.boot_s,
+                                  fix=i + 1 not in o.faults.no_fix), specs, o.params) for i in range(o.vehicles)]
         unknown = sorted(set(o.params) - {s.name for s in specs})
         if unknown:
             log.warning("%s has no parameter %s: ignored", o.flavour, ", ".join(unknown))
