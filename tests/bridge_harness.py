@@ -25,6 +25,26 @@ def free_port(kind=socket.SOCK_DGRAM) -> int:
         return s.getsockname()[1]
 
 
+def free_tcp_ports(n: int) -> int:
+    """A port p with p, p + 1, … p + n − 1 all free for TCP on loopback now (vehicle_sim --listen tcp
+    --base-port p --port-step 1)."""
+    for _ in range(50):
+        base = free_port(socket.SOCK_STREAM)
+        socks = []
+        try:
+            for k in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise AssertionError(f"no {n} consecutive free TCP ports")
+
+
 class Processes:
     """Every process a test starts; ``stop_all`` ends them by PID (SIGTERM, then SIGKILL)."""
 
@@ -277,32 +297,44 @@ def setpoint_faults(tlog, scenario, bridge_sysid=254):
 
 def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader", vehicles=5, speedup=20, seed=0,
                 arrival_ids=None, during=None, killed=False, timeout_s=150, config=SCENARIO1, sim_link=None,
-                bridge_url=None, flavour="arducopter", from_arming=True):
+                bridge_url=None, flavour="arducopter", from_arming=True, bridge_urls=None, bridge_first_s=None):
     """One flight with faults: ``sim_extra`` to vehicle_sim (--loss, --silent …; their times count from each
     vehicle's first arming, or with ``from_arming`` False from boot: a link faulty from the first packet),
     ``bridge_extra`` to gcs-swarm; ``sim_link`` (vehicle_sim's link arguments) and
-    ``bridge_url`` (the bridge's --connect) replace the default: the simulator bound, the bridge sending to it;
+    ``bridge_url`` (the bridge's --connect; ``bridge_urls``: several, the k-th to vehicle k) replace the default:
+    the simulator bound, the bridge sending to it; ``bridge_first_s``: the bridge starts this long (vehicle s)
+    before the simulator, as a ground station powered before its aircraft;
     ``during(sim, bridge, url, start)`` may act mid-flight and return the bridge process to wait for (a
     restarted one); ``killed``: it killed the bridge (see ``judge``'s unguided_from); ``config`` the scenario
     file both processes read. Judged over the whole flight from truth.csv; the setpoints from flight.tlog."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     port = free_port()
-    sim, _ = start_sim(procs, flavour, sim_link or ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
-                       vehicles=vehicles, seed=seed, config=config,
-                       extra=(*(["--faults-from-arming"] if from_arming else []), *sim_extra))
-    url = bridge_url or f"udpout:127.0.0.1:{port}"
+    urls = bridge_urls or [bridge_url or f"udpout:127.0.0.1:{port}"]
 
     def start(name="gcs_swarm", log_dir=run):
-        return start_bridge(procs, [url], scheme, speedup, log_dir, vehicles=vehicles,
+        return start_bridge(procs, urls, scheme, speedup, log_dir, vehicles=vehicles,
                             extra=("--no-figure", "--seed", seed, *bridge_extra), config=config)
 
-    bridge = start()
+    def simulator():
+        return start_sim(procs, flavour, sim_link or ["--connect", f"udpin:127.0.0.1:{port}"], speedup, truth,
+                         vehicles=vehicles, seed=seed, config=config,
+                         extra=(*(["--faults-from-arming"] if from_arming else []), *sim_extra))[0]
+
+    if bridge_first_s is not None:
+        bridge = start()
+        time.sleep(bridge_first_s / speedup)
+        sim = simulator()
+    else:
+        sim = simulator()
+        bridge = start()
     if during is not None:
-        bridge = during(sim, bridge, url, start)
+        bridge = during(sim, bridge, urls[0], start)
     code = wait_exit(bridge, timeout_s)
     log = bridge.log_path.read_text()
-    modes = vehicle_modes(url, list(range(1, vehicles + 1)), timeout_s=5.0)
+    modes = {}
+    for k, url in enumerate(urls):
+        modes.update(vehicle_modes(url, [k + 1] if len(urls) > 1 else list(range(1, vehicles + 1)), timeout_s=5.0))
     sim.terminate()                              # flushes and closes truth.csv
     wait_exit(sim, 20)
     s = scenario.load(config)

@@ -17,7 +17,9 @@ METRES_PER_DEG = 111_320.0
 
 class SpoofingRelay:
     """Forwards vehicle_sim ↔ bridge datagrams, learning each vehicle's last GLOBAL_POSITION_INT, and forges
-    one for each vehicle in turn at ``rate``/s while the watched bridge runs: 700–1,100 m from the last real
+    one for each vehicle in turn at ``rate``/s while the watched bridge flies its formation (a forger from
+    before the arming is a second source: the bridge arms none of the vehicles it claims,
+    tests/test_bridge_boot.py): 700–1,100 m from the last real
     one in a random direction, 1–90 ms after it, with its altitude and velocity. ``foreign``: the forgeries,
     with forged autopilot heartbeats among them, leave from another socket than the relayed traffic.
 
@@ -43,6 +45,7 @@ class SpoofingRelay:
         self.forged_at, self.bridge_heard_at = [], 0.0  # when each forgery left; the bridge last spoke
         self.answered = 0                               # datagrams the bridge sent to the forger's socket
         self.drift_m_s, self.drifted, self.rewrite, self.drift_from = drift_m_s, set(drifted), rewrite, None
+        self.formation_seen, self.next_look = False, 0.0
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -70,7 +73,7 @@ class SpoofingRelay:
         socks, due, k = list({self.sim_side, self.bridge_side, self.forge_side}), time.monotonic(), 0
         while not self.stop.is_set():
             forging = (bool(self.last) and not self.rewrite and self.bridge_proc is not None
-                       and self.bridge_proc.poll() is None)
+                       and self.bridge_proc.poll() is None and self._formation())
             ready, _, _ = select.select(socks, [], [], max(0.0, due - time.monotonic()) if forging else 0.05)
             for sock in ready:
                 self._drain(sock)
@@ -78,6 +81,13 @@ class SpoofingRelay:
                 self._forge(k)
                 k += 1
                 due = max(due + 1.0 / self.rate, time.monotonic() - 1.0)
+
+    def _formation(self) -> bool:
+        """Whether the watched bridge's log says its formation started (looked at twice a second)."""
+        if not self.formation_seen and time.monotonic() >= self.next_look:
+            self.next_look = time.monotonic() + 0.5
+            self.formation_seen = "formation phase" in self.bridge_proc.log_path.read_text()
+        return self.formation_seen
 
     def _drain(self, sock):
         while True:

@@ -63,9 +63,10 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
 @pytest.mark.slow
 def test_a_vehicle_never_heard_is_left_out_and_the_others_fly_the_mission(procs, tmp_path):
     """Vehicle 4 is silent from boot (seed 0 puts it at the back of the start, so that nobody flies over it
-    on the ground: the truth is 2-D): after --wait the formation flies without it."""
+    on the ground: the truth is 2-D): after --wait (which covers the others' boot, 41.5 s) the formation flies
+    without it."""
     r = fly_faulted(procs, tmp_path, sim_extra=["--loss", "0.1", "--silent", "4@0"],
-                    bridge_extra=["--wait", "5", *LINK_TIMEOUT], from_arming=False, config=SHORT, vehicles=N, seed=0, arrival_ids={1, 2, 3, 5}, timeout_s=120)
+                    bridge_extra=["--wait", "60", *LINK_TIMEOUT], from_arming=False, config=SHORT, vehicles=N, seed=0, arrival_ids={1, 2, 3, 5}, timeout_s=120)
     assert_safe_and_complete(r, min_setpoints=300)
     assert r["bridge"]["bridge"]["sysids"] == [1, 2, 3, 5] and "4" in r["bridge"]["bridge"]["left_out"]
     assert r["modes"] == {i: HOLD["arducopter"] for i in (1, 2, 3, 5)}

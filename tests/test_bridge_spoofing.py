@@ -1,5 +1,6 @@
 """Telemetry the bridge can trust without a key (no signing anywhere): a hostile peer forges GLOBAL_POSITION_INT
-for every vehicle at ~300 datagrams/s, 700–1,100 m from where each really is, during a whole flight, while a
+for every vehicle at ~300 datagrams/s, 700–1,100 m from where each really is, from the formation's start to the end
+(before the arming a forger is a second source, and nothing it claims is armed: test_bridge_boot), while a
 real GPS glitch (vehicle_sim --gps-glitch) throws one vehicle's reported position 200 m. The forger sits on the
 path, as a router would (``SpoofingRelay``), so it knows every vehicle's latest position and clock and stamps its
 forgeries just after them. Two flights: forgeries from another address than the vehicles' (source pinning drops
