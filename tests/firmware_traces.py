@@ -63,7 +63,8 @@ def plane_envelope():
 
 def _record(s, t_s, out):
     v = s.ground_velocity_m_s()[0]
-    out.append((t_s, v[1], v[0], float(s.speed_m_s[0]), (90.0 - math.degrees(s.heading_rad[0])) % 360.0))
+    out.append((t_s, v[1], v[0], float(np.hypot(*v)), (90.0 - math.degrees(s.heading_rad[0])) % 360.0,
+                float(s.speed_m_s[0]) / s.loop.eas2tas))                 # the airspeed it reports (VFR_HUD)
 
 
 def _fly(s, t_s, until_s, out):
@@ -81,7 +82,7 @@ def _as_trace(out, phases, times):
     for name, start, end in times:
         phase[(a[:, 0] >= start) & (a[:, 0] < end)] = name
     return {"t_s": a[:, 0], "phase": phase.astype(str), "vn": a[:, 1], "ve": a[:, 2], "speed": a[:, 3],
-            "course_deg": a[:, 4], "airspeed": a[:, 3]}
+            "course_deg": a[:, 4], "airspeed": a[:, 5]}
 
 
 def replay_copter(flavour="arducopter", overrides=None, trace=None):

@@ -13,9 +13,9 @@ from gcs import scenario
 from gcs.guidance import safety
 from gcs.guidance.envelope import Envelope
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4
-from gcs.mavlink.autopilots.arduplane import TURN_EFFICIENCY
+from gcs.mavlink.autopilots.arduplane import BANK_LAG_S, TURN_EFFICIENCY
 from gcs.mavlink.clock import Clock
-from gcs.mavlink.telemetry import VehicleState
+from gcs.mavlink.telemetry import LocalFrame, Telemetry, VehicleState
 
 from bridge_harness import ROOT, SCENARIO1
 
@@ -45,7 +45,36 @@ def test_arduplane_envelope_never_below_airspeed_min_and_reads_the_old_roll_limi
     assert (new.speed_min_m_s, new.speed_max_m_s) == (10, 30)
     assert new.lateral_accel_max_m_s2 == pytest.approx(TURN_EFFICIENCY * G * math.tan(math.radians(65)))
     assert new.longitudinal_accel_max_m_s2 == pytest.approx(0.5 * G * 2.0 / 30)
-    assert new.response_lag_s == 0.5                                         # RLL2SRV_TCONST
+    assert new.response_lag_s == BANK_LAG_S                                  # not RLL2SRV_TCONST's 0.5 s
+    assert ArduPlane.envelope(10, 30, 65.0, 2.0, 0.8).response_lag_s == 0.8  # unless it says longer
+
+
+def test_arduplane_flies_ground_speeds_as_the_airspeeds_that_give_them():
+    """A plane flies EAS2TAS times the airspeed it is asked and reports: measured in its climb from VFR_HUD
+    (less the WIND), its speed band and every speed asked are turned into ground speeds and back."""
+    state = VehicleState(1, position_m=np.zeros(2), velocity_ne_m_s=(0.0, 21.0), params={"AIRSPEED_MIN": 10})
+    telemetry = Telemetry([1], LocalFrame(0.0, 0.0))
+    telemetry.vehicles[1] = state
+    plane = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def heard(msg, t):
+        msg.pack(plane)
+        telemetry.handle(msg, t)
+    heard(plane.wind_encode(270.0, 1.0, 0.0), 0.0)                        # from the west: the air moves east
+    for k in range(20):
+        heard(plane.vfr_hud_encode(20.0 / 1.06, 21.0, 90, 50, 600.0, 0.0), 0.1 * k)
+    assert state.eas2tas == pytest.approx(1.06, abs=0.005)                  # (21 − 1) m/s true at 18.87 EAS
+    p = scenario.load(SCENARIO1).parameters.within(Envelope(10, 30, math.radians(60), 3.0, 0.3))
+
+    async def send():
+        ap = ArduPlane(1, state, None, _Fired(), Clock(1.0), p)
+        flown = ap.flown(ArduPlane.envelope(10, 30, 65.0, 2.0, 0.25))
+        ap.send_setpoint(0.0, 10.6, 50.0)
+        return ap, flown
+    ap, flown = asyncio.run(send())
+    assert (flown.speed_min_m_s, flown.speed_max_m_s) == pytest.approx((10.6, 31.8), abs=0.1)
+    speed = next(c for c in ap.commands.commands if c.command == mavlink.MAV_CMD_GUIDED_CHANGE_SPEED)
+    assert speed.params[1] == pytest.approx(10.0, abs=0.05)              # 10.6 m/s over the ground: 10 EAS
 
 
 def test_params_within_an_envelope_round_trip_and_tighten():
@@ -144,6 +173,7 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
     sim.take_off(0, 50.0, 15.0)
     state = VehicleState(1, params={"GUIDED_P": 5000.0})          # ArduPlane's default: 50° of bank per rad
     ap = ArduPlane(1, state, None, _Fired(), Clock(1.0), p)
+    ap.eas2tas = sim.loop.eas2tas                                # as measured in its climb (ArduPlane.flown)
     ours = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, 15.0))
     delay = model.Delay(ours, env.response_lag_s)
 
@@ -155,7 +185,7 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
         u, _ = tracking.commands(ahead.heading_rad, ahead.speed_m_s, psi_sp, 15.0, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
                                  turn_rate_max_rad_s=env.turn_rate_max_rad_s)
         course, accel = ap.turn_command(psi_sp, 15.0, float(u[0])) if steer else ap.course_command(psi_sp, 15.0)
-        sim.fly_velocity(0, course, 15.0, accel)
+        sim.fly_velocity(0, course, 15.0 / ap.eas2tas, accel)      # the airspeed the bridge asks for
         delay.give(t, np.full(1, psi_sp), np.full(1, 15.0))
         if fly_model:
             psi, v = delay.in_effect(t)

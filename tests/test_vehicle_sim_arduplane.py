@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from vehicle_sim.inner_loops import EAS2TAS
 from vehicle_sim_support import Sim, mavlink, speed_m_s
 
 ACCEPTED, FAILED, DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_DENIED
@@ -13,6 +14,11 @@ MANUAL, RTL, LOITER, TAKEOFF, GUIDED = 0, 11, 12, 13, 15
 SPEED_MIN_M_S = 10.0         # ArduPlane's AIRSPEED_MIN default
 N = 4
 EARTH_M_PER_RAD = 6378137.0
+
+
+def airspeed_m_s(gpi):
+    """The equivalent airspeed a report's ground speed is, in still air (vehicle_sim.inner_loops.EAS2TAS)."""
+    return speed_m_s(gpi) / EAS2TAS
 
 
 @pytest.fixture(scope="module")
@@ -91,11 +97,11 @@ def test_guided_heading_and_speed_are_followed_and_hold_without_resend(sim):
     launch(sim, 2)
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 90, 5, is_int=True) == ACCEPTED
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 15) == ACCEPTED
-    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(speed_m_s(m) - 15) < 0.5,
+    east = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: abs(course_deg(m) - 90) < 5 and abs(airspeed_m_s(m) - 15) < 0.5,
                     sim_s=40)
     assert east is not None
     later = sim.recv("GLOBAL_POSITION_INT", 2, lambda m: m.time_boot_ms > east.time_boot_ms + 10000)
-    assert abs(course_deg(later) - 90) < 2 and speed_m_s(later) == pytest.approx(15, abs=0.3)
+    assert abs(course_deg(later) - 90) < 2 and airspeed_m_s(later) == pytest.approx(15, abs=0.3)
 
 
 def test_guided_speed_slews_at_the_acceleration_asked(sim):
@@ -104,12 +110,12 @@ def test_guided_speed_slews_at_the_acceleration_asked(sim):
     if sim.heartbeat(1).custom_mode != GUIDED:
         launch(sim, 1)
     assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 15) == ACCEPTED
-    start = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(speed_m_s(m) - 15) < 0.3, sim_s=60)
+    start = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(airspeed_m_s(m) - 15) < 0.3, sim_s=60)
     assert start is not None
     assert sim.command(1, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 25, 0.5) == ACCEPTED
     later = sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.time_boot_ms > start.time_boot_ms + 8000)
-    assert 16.0 < speed_m_s(later) < 19.5, speed_m_s(later)          # 0.5 m/s² for 8 s, the airspeed lagging
-    assert sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(speed_m_s(m) - 25) < 0.5, sim_s=60) is not None
+    assert 16.0 < airspeed_m_s(later) < 19.5, airspeed_m_s(later)          # 0.5 m/s² for 8 s, the airspeed lagging
+    assert sim.recv("GLOBAL_POSITION_INT", 1, lambda m: abs(airspeed_m_s(m) - 25) < 0.5, sim_s=60) is not None
 
 
 def test_guided_commands_reject_like_arduplane(sim):
@@ -138,11 +144,11 @@ def test_a_plane_never_flies_below_its_minimum_speed(sim):
         launch(sim, 2)
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, SPEED_MIN_M_S) == ACCEPTED
     assert sim.command(2, mavlink.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 270) == ACCEPTED
-    speeds = [speed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(100)]
+    speeds = [airspeed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(100)]
     assert min(speeds) >= SPEED_MIN_M_S - 0.05
     sim.set_mode(2, RTL)
     assert sim.heartbeat(2, lambda m: m.custom_mode == RTL)
-    speeds = [speed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(50)]
+    speeds = [airspeed_m_s(sim.recv("GLOBAL_POSITION_INT", 2)) for _ in range(50)]
     assert min(speeds) >= SPEED_MIN_M_S - 0.05
 
 

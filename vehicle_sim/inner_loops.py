@@ -21,7 +21,17 @@ from gcs.guidance.angles import wrap_pi
 GRAVITY_M_S2 = 9.80665
 HOVER_SPEED_M_S = 0.5       # below this a copter's velocity has no meaningful course (turn rate shown as 0)
 TURN_PER_BANK = 0.7         # SITL's plane turns at 70 % of the coordinated rate g·tanφ/V (fitted to the trace)
-AIRSPEED_LAG_S = 2.0        # airspeed follows TECS's speed demand with this time constant (fitted to the trace)
+AIRSPEED_LAG_S = 0.5
+# The bank follows its demand with this lag, whatever RLL2SRV_TCONST says (SITL's 0.25 s): 0.6 s fits SITL's best
+# when the turn changes of a whole swarm flight (shared flights/arduplane-fixed-wing-free-leader) are replayed
+# through this loop open-loop; 0.25 s leaves SITL 2-4° further into the old turn 0.5 s on. The step trace,
+# from wings level, cannot tell the two apart.
+BANK_LAG_S = 0.6
+THRUST_ACCEL_M_S2 = 0.7     # SITL's plane speeds up no faster (its thrust), whatever TECS asks
+# Airspeeds (commanded, AIRSPEED_*, VFR_HUD) are equivalent airspeeds; the plane flies the true one, EAS2TAS
+# times faster: SITL's planes flew 1.063-1.065 × their reported airspeed over the ground in 0.4-0.5 m/s of wind
+# (its field at 584 m AMSL, every scenario's origin).
+EAS2TAS = 1.064
 
 
 def _unlimited(n):
@@ -34,6 +44,7 @@ class PaperLoop:
     within ±ψ̇_max (Eq. 1)."""
 
     reads_params = False                  # the paper's vehicle has no firmware parameters
+    eas2tas = 1.0                         # its airspeed is its speed
 
     def __init__(self, airframe):
         self.airframe = airframe
@@ -73,6 +84,7 @@ class VelocitySlew:
     """
 
     reads_params = True
+    eas2tas = 1.0
 
     def __init__(self, n, speed_max_m_s, accel_max_m_s2, jerk_max_m_s3, velocity_lag_s):
         self.speed_max_m_s = np.full(n, float(speed_max_m_s))
@@ -114,28 +126,31 @@ class BankAndTecs:
     a_lat is the GUIDED_CHANGE_HEADING's acceleration limit (``swarm.turn_accel_m_s2``; NaN: navigating, where
     L1 asks a = 4πζV/T·sin η, η within ±90°, within ±ROLL_LIMIT); the bank follows φ_d with the roll time
     constant, and the course turns at ψ̇ = TURN_PER_BANK·g·tanφ/V.
+    The bank follows φ_d with BANK_LAG_S.
     Airspeed: TECS's demand moves toward the command at most 0.5·g·TECS_CLMB_MAX/V faster and
     0.5·g·TECS_SINK_MIN/V slower per second (AP_TECS::_update_speed_demand), within
-    [AIRSPEED_MIN, AIRSPEED_MAX]; the airspeed follows it with AIRSPEED_LAG_S.
+    [AIRSPEED_MIN, AIRSPEED_MAX]; the airspeed follows it with AIRSPEED_LAG_S. Those are equivalent airspeeds:
+    V, the true airspeed, is EAS2TAS times each.
     """
 
     reads_params = True
+    eas2tas = EAS2TAS
 
-    def __init__(self, n, speed_min_m_s, speed_max_m_s, roll_limit_rad, heading_p, roll_tau_s, l1_period_s,
+    def __init__(self, n, speed_min_m_s, speed_max_m_s, roll_limit_rad, heading_p, l1_period_s,
                  l1_damping, climb_max_m_s, sink_min_m_s):
         self.speed_min_m_s, self.speed_max_m_s = np.full(n, float(speed_min_m_s)), np.full(n, float(speed_max_m_s))
         self.roll_limit_rad, self.heading_p = np.full(n, float(roll_limit_rad)), np.full(n, float(heading_p))
-        self.roll_tau_s, self.l1_period_s = np.full(n, float(roll_tau_s)), np.full(n, float(l1_period_s))
+        self.l1_period_s = np.full(n, float(l1_period_s))
         self.l1_damping = np.full(n, float(l1_damping))
         self.climb_max_m_s, self.sink_min_m_s = np.full(n, float(climb_max_m_s)), np.full(n, float(sink_min_m_s))
         self.bank_rad = np.zeros(n)
         self.speed_demand_m_s = np.zeros(n)
         self.flying = np.zeros(n, dtype=bool)
 
-    def configure(self, i, speed_min_m_s, speed_max_m_s, roll_limit_rad, heading_p, roll_tau_s, l1_period_s,
+    def configure(self, i, speed_min_m_s, speed_max_m_s, roll_limit_rad, heading_p, l1_period_s,
                   l1_damping, climb_max_m_s, sink_min_m_s):
         self.speed_min_m_s[i], self.speed_max_m_s[i] = speed_min_m_s, speed_max_m_s
-        self.roll_limit_rad[i], self.heading_p[i], self.roll_tau_s[i] = roll_limit_rad, heading_p, roll_tau_s
+        self.roll_limit_rad[i], self.heading_p[i] = roll_limit_rad, heading_p
         self.l1_period_s[i], self.l1_damping[i] = l1_period_s, l1_damping
         self.climb_max_m_s[i], self.sink_min_m_s[i] = climb_max_m_s, sink_min_m_s
 
@@ -156,15 +171,16 @@ class BankAndTecs:
             l1_accel = np.where(orbit, self._loiter_accel(swarm, v), l1_accel)
         demand = np.where(guided, np.clip(self.heading_p * eta, -guided_limit, guided_limit),
                           np.clip(np.arctan(l1_accel / GRAVITY_M_S2), -self.roll_limit_rad, self.roll_limit_rad))
-        self.bank_rad = self.bank_rad + (demand - self.bank_rad) * np.minimum(1.0, dt_s / self.roll_tau_s)
+        self.bank_rad = self.bank_rad + (demand - self.bank_rad) * min(1.0, dt_s / BANK_LAG_S)
         u_psi = np.where(air, TURN_PER_BANK * GRAVITY_M_S2 * np.tan(self.bank_rad) / v, 0.0)
-        command = np.clip(speed_m_s, self.speed_min_m_s, self.speed_max_m_s)
-        faster, slower = 0.5 * GRAVITY_M_S2 * self.climb_max_m_s / v, 0.5 * GRAVITY_M_S2 * self.sink_min_m_s / v
+        lo, hi = self.speed_min_m_s * EAS2TAS, self.speed_max_m_s * EAS2TAS
+        command = np.clip(speed_m_s * EAS2TAS, lo, hi)
+        faster = np.minimum(0.5 * GRAVITY_M_S2 * self.climb_max_m_s / v, THRUST_ACCEL_M_S2)
+        slower = 0.5 * GRAVITY_M_S2 * self.sink_min_m_s / v
         self.speed_demand_m_s = np.where(air, self.speed_demand_m_s + np.clip(
             command - self.speed_demand_m_s, -slower * dt_s, faster * dt_s), self.speed_demand_m_s)
         u_v = (self.speed_demand_m_s - swarm.speed_m_s) / AIRSPEED_LAG_S
-        speed_min = np.where(air, self.speed_min_m_s, 0.0)
-        return u_psi, u_v, model.Envelope(speed_min, self.speed_max_m_s, _unlimited(swarm.n))
+        return u_psi, u_v, model.Envelope(np.where(air, lo, 0.0), hi, _unlimited(swarm.n))
 
     def _l1_accel(self, v, eta):
         """L1's lateral acceleration a = 4πζV/T·sin η (m/s², + to the left), η within ±90°."""

@@ -53,4 +53,4 @@ class Sensors:
         return Kinematics(float(self.lat[i]), float(self.lon[i]), float(s.alt_m[i]), float(self.local[i, 1]),
                           float(self.local[i, 0]), float(self.velocity[i, 1]), float(self.velocity[i, 0]),
                           -float(s.climb_m_s[i]), yaw, roll_for_turn(speed, float(s.turn_rate_rad_s[i])),
-                          -float(s.turn_rate_rad_s[i]), speed)
+                          -float(s.turn_rate_rad_s[i]), speed / s.loop.eas2tas)

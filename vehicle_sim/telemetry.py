@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT, ATTITUDE = 1, 2, 24, 30
 LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD = 32, 33, 74
-AUTOPILOT_VERSION, EKF_STATUS_REPORT, HOME_POSITION, EXTENDED_SYS_STATE = 148, 193, 242, 245
+AUTOPILOT_VERSION, WIND, EKF_STATUS_REPORT, HOME_POSITION, EXTENDED_SYS_STATE = 148, 168, 193, 242, 245
 GRAVITY_M_S2 = 9.80665
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -131,6 +131,9 @@ def build(v, msg_id: int, t_s: float, k: Kinematics):
                                   50 if v.armed else 0, alt_amsl_m, -k.vd_m_s)
     if msg_id == EXTENDED_SYS_STATE:
         return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, v.landed_state())
+    if msg_id == WIND:                    # ArduPilot's: where it comes from (deg), its speed
+        east, north = v.swarm.wind_m_s
+        return mav.wind_encode(math.degrees(math.atan2(-east, -north)) % 360.0, math.hypot(east, north), 0.0)
     if msg_id == EKF_STATUS_REPORT:
         flags = boot.ekf_flags(t_s)
         return None if flags is None else mav.ekf_status_report_encode(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
@@ -158,4 +161,4 @@ def roll_for_turn(speed_m_s: float, turn_rate_rad_s: float) -> float:
 
 
 SENDABLE = {SYS_STATUS, SYSTEM_TIME, GPS_RAW_INT, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD,
-            EXTENDED_SYS_STATE, HOME_POSITION, AUTOPILOT_VERSION, EKF_STATUS_REPORT}
+            EXTENDED_SYS_STATE, HOME_POSITION, AUTOPILOT_VERSION, EKF_STATUS_REPORT, WIND}

@@ -86,6 +86,8 @@ class Launch:
             await ap.launch(alt, self.o.arm_timeout_s, self._on_refusal)
         self.phase[s] = "climb"
         await self.when(lambda: ap.climbed(alt), self.o.climb_timeout_s, f"vehicle {s} to climb to {alt:.0f} m")
+        if self.vehicle_envelopes.get(s) is not None:
+            self.vehicle_envelopes[s] = ap.flown(self.vehicle_envelopes[s])
         if ap.streams_before_guided:
             self.phase[s] = "ready"
             await ap.enter_guided(self.o.arm_timeout_s, self._on_refusal)

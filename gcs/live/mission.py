@@ -335,9 +335,9 @@ class Mission(Launch):
         known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
         hovers = self.s.parameters.hovers and all(ap.hovers for s, ap in self.autopilots.items()
                                                   if s not in self.left_out)
-        if (frozenset(known), hovers) == self.envelopes_flown:
+        if (tuple(sorted(known.items())), hovers) == self.envelopes_flown:
             return
-        self.envelopes_flown = (frozenset(known), hovers)
+        self.envelopes_flown = (tuple(sorted(known.items())), hovers)
         envelope = replace(self.s.parameters, hovers=hovers).envelope
         for s, e in known.items():
             try:

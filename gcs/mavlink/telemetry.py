@@ -46,6 +46,7 @@ UNKNOWN_HDG = 65535
 TIMESYNC_WINDOW = 8              # replies kept per vehicle (1 Hz requests: the last 8 s)
 TIMESYNC_MAX_RTT_S = 5.0
 GPS_FIX_3D = 3
+AIRSPEED_ESTIMATE_M_S, EAS2TAS_GAIN = 5.0, 0.1   # a plane's EAS2TAS from VFR_HUD: in the air, averaged
 FAR_JUMP_M = 1000.0              # a refused position this far from the last: maybe another aircraft's
 EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE, EKF_UNINITIALIZED = 16, 128, 1024    # ESTIMATOR_STATUS_FLAGS
 REFUSAL_TEXTS = ("PreArm:", "Arm:", "Preflight Fail", "Arming denied")       # ArduPilot's and PX4's
@@ -91,6 +92,10 @@ class VehicleState:
     time_boot_s: float | None = None
     position_at: float | None = None            # ground clock when the last position arrived
     fix: plausibility.Fix | None = None         # the last position the gate accepted
+    # a plane's true / equivalent airspeed (VFR_HUD airspeed, WIND), averaged in the air
+    eas2tas: float = 1.0
+    eas2tas_samples: int = 0
+    wind_ne_m_s: tuple = (0.0, 0.0)
     # boot: GPS_RAW_INT, EKF_STATUS_REPORT (None: not reported)
     gps_fix_type: int | None = None
     ekf_flags: int | None = None
@@ -253,6 +258,21 @@ class Telemetry:
 
     def _ekf_status_report(self, v, msg, now):
         v.ekf_flags = int(msg.flags)
+
+    def _wind(self, v, msg, now):
+        """WIND: the direction it comes from (deg) and its speed: the air's velocity is the opposite way."""
+        toward = math.radians(msg.direction)
+        v.wind_ne_m_s = (-msg.speed * math.cos(toward), -msg.speed * math.sin(toward))
+
+    def _vfr_hud(self, v, msg, now):
+        """In the air (above AIRSPEED_ESTIMATE_M_S), the ratio of the true airspeed (ground velocity less the wind)
+        to the equivalent one reported, averaged (EAS2TAS_GAIN)."""
+        if not msg.airspeed > AIRSPEED_ESTIMATE_M_S or v.position_m is None:
+            return
+        true = math.hypot(v.velocity_ne_m_s[0] - v.wind_ne_m_s[0], v.velocity_ne_m_s[1] - v.wind_ne_m_s[1])
+        gain = max(EAS2TAS_GAIN, 1.0 / (v.eas2tas_samples + 1))
+        v.eas2tas += gain * (true / msg.airspeed - v.eas2tas)
+        v.eas2tas_samples += 1
 
     def _extended_sys_state(self, v, msg, now):
         v.landed_state = msg.landed_state

@@ -2,8 +2,9 @@
 
 A plane never flies below AIRSPEED_MIN once in the air; with no RC the manual modes fly straight and level.
 Course and airspeed are answered as ArduPlane does (``inner_loops.BankAndTecs``): bank-limited turns
-(GUIDED heading PID GUIDED_P, ROLL_LIMIT_DEG, RLL2SRV_TCONST; L1 with NAVL1_PERIOD/NAVL1_DAMPING when
-navigating), TECS's airspeed demand (TECS_CLMB_MAX, TECS_SINK_MIN) within AIRSPEED_MIN..AIRSPEED_MAX.
+(GUIDED heading PID GUIDED_P, ROLL_LIMIT_DEG, the bank lag SITL's flights show, not RLL2SRV_TCONST's; L1 with
+NAVL1_PERIOD/NAVL1_DAMPING when navigating), TECS's airspeed demand (TECS_CLMB_MAX, TECS_SINK_MIN) within
+AIRSPEED_MIN..AIRSPEED_MAX, equivalent airspeeds, the true one EAS2TAS faster.
 """
 import math
 
@@ -55,8 +56,7 @@ class ArduPlane(ArduPilot):
     takeoff_start_m = takeoff_course_rad = None      # where and on which course TAKEOFF launched it
 
     loop_class = BankAndTecs
-    loop_params = ("ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING", "GUIDED_P", "RLL2SRV_TCONST", "TECS_CLMB_MAX",
-                   "TECS_SINK_MIN")
+    loop_params = ("ROLL_LIMIT_DEG", "NAVL1_PERIOD", "NAVL1_DAMPING", "GUIDED_P", "TECS_CLMB_MAX", "TECS_SINK_MIN")
 
     @classmethod
     def paper_param_specs(cls, specs, scenario_params):
@@ -76,7 +76,7 @@ class ArduPlane(ArduPilot):
                 Spec("AIRSPEED_MAX", 30, INT16, 5, 100), Spec("AIRSPEED_CRUISE", 22.0, minimum=5, maximum=100),
                 Spec("ROLL_LIMIT_DEG", 65.0, minimum=0, maximum=90), Spec("NAVL1_PERIOD", 15.0, minimum=1, maximum=60),
                 Spec("NAVL1_DAMPING", 0.75, minimum=0.6, maximum=1.0), Spec("GUIDED_P", 5000.0, minimum=0),
-                Spec("RLL2SRV_TCONST", 0.5, minimum=0.4, maximum=1.0),
+                Spec("RLL2SRV_TCONST", 0.25, minimum=0.1, maximum=1.0),      # SITL's; the bank lags more
                 Spec("TECS_CLMB_MAX", 5.0, minimum=0.1, maximum=20),
                 Spec("TECS_SINK_MIN", 2.0, minimum=0.1, maximum=10),
                 Spec("TKOFF_ALT", 50, INT16, 0, 1000), Spec("TKOFF_DIST", 200, INT16, 0, 500),
@@ -89,7 +89,7 @@ class ArduPlane(ArduPilot):
         return dict(speed_min_m_s=params["AIRSPEED_MIN"], speed_max_m_s=max(params["AIRSPEED_MAX"],
                                                                             params["AIRSPEED_MIN"]),
                     roll_limit_rad=math.radians(params["ROLL_LIMIT_DEG"]),
-                    heading_p=math.radians(params["GUIDED_P"] / 100.0), roll_tau_s=params["RLL2SRV_TCONST"],
+                    heading_p=math.radians(params["GUIDED_P"] / 100.0),
                     l1_period_s=params["NAVL1_PERIOD"], l1_damping=params["NAVL1_DAMPING"],
                     climb_max_m_s=params["TECS_CLMB_MAX"], sink_min_m_s=params["TECS_SINK_MIN"])
 

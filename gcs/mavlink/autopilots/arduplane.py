@@ -25,6 +25,11 @@ HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S, TURN_ACCEL_DEADBAND_M_S2 = 1.0, 0.1, 0
 # steady 13.2-13.3 °/s (../shared/data/ardupilot-sitl). The bridge plans with what is flown and asks for that
 # much more.
 TURN_EFFICIENCY = 0.7
+# SITL's planes' bank follows its demand ~0.6 s late when a swarm flight's turn changes are replayed through
+# vehicle_sim's plane open-loop, though RLL2SRV_TCONST says 0.25 s (0.25 s leaves SITL 2-4° further into the
+# old turn 0.5 s on): the response lag is at least this.
+BANK_LAG_S = 0.6
+EAS2TAS_SAMPLES = 5                      # VFR_HUD reports heard in the air before the plane's EAS2TAS is trusted
 MIN_HEADING_ACCEL_M_S2 = 0.05            # ArduPlane floors param3 here
 LEAD_MIN_RAD, LEAD_MAX_RAD = math.radians(5.0), 0.5 * math.pi
 TECS_CLMB_MAX_DEFAULT_M_S = 5.0
@@ -48,7 +53,9 @@ class ArduPlane(Autopilot):
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
-    boot_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT)
+    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+                    mavlink.MAVLINK_MSG_ID_VFR_HUD, mavlink.MAVLINK_MSG_ID_WIND)      # its EAS2TAS
+    eas2tas = 1.0                          # true / equivalent airspeed, fixed once airborne (``flown``)
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
     flight_params = ("GUIDED_P", "AIRSPEED_CRUISE", "TECS_CLMB_MAX")
@@ -58,13 +65,25 @@ class ArduPlane(Autopilot):
         """Airspeed within AIRSPEED_MIN..AIRSPEED_MAX (a plane never flies slower); the turn the roll limit
         allows, as flown (TURN_EFFICIENCY · g·tanφ); speed changes no faster than TECS slows the plane at
         AIRSPEED_MAX (0.5·g·TECS_SINK_MIN/V, AP_TECS::_update_speed_demand), the slowest of its rates. Its
-        response lag: the bank follows its demand with RLL2SRV_TCONST (vehicle_sim's answers to heading and
-        speed steps match Eq. 1 delayed by 0.25–0.5 s best, docs/bridge.md)."""
+        response lag: the bank follows its demand with RLL2SRV_TCONST, and no sooner than BANK_LAG_S. The
+        speeds are equivalent airspeeds, as the parameters say; ``flown`` turns them into ground speeds."""
         roll_deg = roll_limit / 100.0 if roll_limit > 90.0 else roll_limit      # LIM_ROLL_CD is centidegrees
         speed_max = max(airspeed_max_m_s, airspeed_min_m_s)
         return Envelope(airspeed_min_m_s, speed_max, math.inf,
                         TURN_EFFICIENCY * GRAVITY_M_S2 * math.tan(math.radians(roll_deg)),
-                        0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max, roll_tconst_s)
+                        0.5 * GRAVITY_M_S2 * sink_min_m_s / speed_max, max(roll_tconst_s, BANK_LAG_S))
+
+    def flown(self, envelope):
+        """A plane flies its true airspeed, EAS2TAS times the equivalent one it is asked and reports (SITL's
+        field: 1.064): the guidance's speed band is AIRSPEED_MIN..MAX that much faster over the ground, and each
+        speed asked is divided by it (``_send``). EAS2TAS as measured in the climb (``VehicleState.eas2tas``;
+        1 when it was not heard), then fixed for the flight."""
+        if self.state.eas2tas_samples >= EAS2TAS_SAMPLES:
+            self.eas2tas = self.state.eas2tas
+        k = self.eas2tas
+        return Envelope(envelope.speed_min_m_s * k, envelope.speed_max_m_s * k, envelope.turn_rate_max_rad_s,
+                        envelope.lateral_accel_max_m_s2, envelope.longitudinal_accel_max_m_s2,
+                        envelope.response_lag_s)
 
     def launch_step(self, alt_m):
         armed, mode = self.believed()
@@ -117,7 +136,7 @@ class ArduPlane(Autopilot):
         if (self.sent_speed_m_s is None or now - self.speed_sent_at >= RESEND_S
                 or abs(speed_m_s - self.sent_speed_m_s) > SPEED_DEADBAND_M_S):
             accel = self.limits.envelope.longitudinal_accel_max_m_s2      # the guidance's a_lon, both ways
-            self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, speed_m_s,
+            self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, speed_m_s / self.eas2tas,
                                             accel if math.isfinite(accel) else 0.0, as_int=True))
             self.sent_speed_m_s, self.speed_sent_at = speed_m_s, now
         if self.sent_alt_m != alt_m:

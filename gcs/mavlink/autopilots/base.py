@@ -48,7 +48,7 @@ class Autopilot:
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
     flight_params: tuple = ()              # read with them: what its setpoints and take-off are shaped by
-    boot_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,)   # at 1 Hz: its GPS fix (telemetry.waiting_for)
+    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,)   # at 1 Hz: its GPS fix (telemetry.waiting_for), …
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -161,10 +161,11 @@ class Autopilot:
 
     # --- telemetry ---
     async def request_streams(self, rate_hz: float) -> None:
-        """SET_MESSAGE_INTERVAL for what the guidance needs (and ``boot_streams``, what tells a usable position);
+        """SET_MESSAGE_INTERVAL for what the guidance needs (and ``slow_streams``: what tells a usable position, and
+        what the flavour reads besides);
         REQUEST_DATA_STREAM if that is refused."""
         wanted = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: rate_hz, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, **{m: 1.0 for m in self.boot_streams}}
+                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, **{m: 1.0 for m in self.slow_streams}}
         results = [await self.commands.send(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id,
                                                          1e6 / hz))
                    for msg_id, hz in wanted.items()]
@@ -248,6 +249,10 @@ class Autopilot:
             await self.exit_action("hold")
         elif self.believed()[0]:
             await self.commands.send(self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+
+    def flown(self, envelope: Envelope) -> Envelope:
+        """The envelope in the guidance's terms (speeds over the ground), once airborne: as the parameters say."""
+        return envelope
 
     def climbed(self, alt_m: float) -> bool:
         return self.state.alt_rel_m >= 0.9 * alt_m
