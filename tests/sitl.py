@@ -95,7 +95,8 @@ class Sitl:
 
     def record(self, path: Path) -> None:
         """The recorder: each instance's SERIAL1, GLOBAL_POSITION_INT at 10 Hz, every vehicle's last position in
-        the scenario's ENU frame written each TRUTH_PERIOD_S of vehicle 1's clock (t,id,x,y,psi,v)."""
+        the scenario's ENU frame written each TRUTH_PERIOD_S of vehicle 1's clock (t,id,x,y,psi,v), once every
+        vehicle has a GPS fix (ArduPlane reports a position 16,000 km away before it)."""
         self.recorder = threading.Thread(target=self._record, args=(path,), daemon=True)
         self.recorder.start()
 
@@ -104,19 +105,22 @@ class Sitl:
         o = self.scenario.origin
         frame = LocalFrame(o.lat_deg, o.lon_deg, "ardupilot")
         conns = [self._connect(self.base + PORT_STEP * i + 2) for i in range(self.n)]
-        last, asked, next_row = {}, 0.0, None
+        last, fixed, asked, next_row = {}, set(), 0.0, None
         with open(path, "w") as out:
             out.write("t,id,x,y,psi,v\n")
             while not self.stopping.is_set():
                 if time.monotonic() >= asked:          # until the streams run: SITL starts with them off
                     for i, c in enumerate(conns):
-                        c.mav.command_long_send(i + 1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e5,
-                                                0, 0, 0, 0, 0)
+                        for msg_id, interval_us in ((mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e5),
+                                                    (mavutil.mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, 1e6)):
+                            c.mav.command_long_send(i + 1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                    msg_id, interval_us, 0, 0, 0, 0, 0)
                     asked = time.monotonic() + (30.0 if len(last) == self.n else 1.0)
                 for c in conns:
-                    while (m := c.recv_match(type="GLOBAL_POSITION_INT", blocking=False)) is not None:
-                        if m.lat or m.lon:
+                    while (m := c.recv_match(type=["GLOBAL_POSITION_INT", "GPS_RAW_INT"], blocking=False)):
+                        if m.get_type() == "GPS_RAW_INT" and m.fix_type >= 3:
+                            fixed.add(m.get_srcSystem())
+                        elif m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() in fixed:
                             last[m.get_srcSystem()] = m
                 if len(last) < self.n:
                     time.sleep(0.01)
@@ -157,3 +161,33 @@ class Sitl:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
+
+
+def fly(procs, tmp: Path, flavour, config, n, scheme="free-leader", seed=0, speedup=5, bridge_first_s=0.0,
+        timeout_s=900):
+    """One whole flight of the bridge against n SITL instances, started together with it (or bridge_first_s of
+    vehicle time after it), judged from the recorder: ``bridge_harness.judge``'s figures, with the bridge's exit
+    code and log."""
+    from bridge_harness import judge, start_bridge, wait_exit
+    from gcs import scenario
+    s = scenario.load(config)
+    run, truth, base = tmp / "run", tmp / "truth.csv", free_base_port(n)
+
+    def bridge():
+        return start_bridge(procs, urls(base, n), scheme, speedup, run, vehicles=n, config=config,
+                            extra=("--wait", "300", "--no-figure", "--seed", seed))
+    sitl = None
+    try:
+        if bridge_first_s:
+            gcs = bridge()
+            time.sleep(bridge_first_s / speedup)
+            sitl = Sitl(flavour, s, n, seed, speedup, tmp, base)
+        else:
+            sitl = Sitl(flavour, s, n, seed, speedup, tmp, base)
+            gcs = bridge()
+        sitl.record(truth)
+        code = wait_exit(gcs, timeout_s)
+    finally:
+        if sitl is not None:
+            sitl.stop()
+    return {**judge(truth, run, s), "code": code, "log": gcs.log_path.read_text(), "scenario": s, "truth": truth}

@@ -6,14 +6,11 @@ above d_safety (planes: up to arrival, after which they circle their LOITER poin
 
 Skipped where SITL is not installed (CI has none): tests/sitl.py says where it is looked for; the README
 ("Flying ArduPilot SITL") how to build it."""
-import time
-
 import pytest
 
-from bridge_harness import ROOT, judge, start_bridge, wait_exit
-from sitl import Sitl, free_base_port, sitl_binary, urls
+from bridge_harness import ROOT
+from sitl import fly, sitl_binary
 
-SPEEDUP = 5
 CASES = {"arducopter": (ROOT / "configs" / "scenario1.yaml", 5), "arduplane": (ROOT / "configs" / "fixed-wing.yaml", 3)}
 
 
@@ -24,33 +21,11 @@ def test_the_bridge_flies_sitl_from_power_on(procs, tmp_path, flavour, bridge_fi
     binary, why = sitl_binary(flavour)
     if binary is None:
         pytest.skip(why)
-    from gcs import scenario
     config, n = CASES[flavour]
-    s = scenario.load(config)
-    run, truth, base = tmp_path / "run", tmp_path / "truth.csv", free_base_port(n)
-
-    def bridge():
-        return start_bridge(procs, urls(base, n), "free-leader", SPEEDUP, run, vehicles=n, config=config,
-                            extra=("--wait", "300", "--no-figure"))
-    sitl = None
-    try:
-        if bridge_first_s:
-            gcs = bridge()
-            time.sleep(bridge_first_s / SPEEDUP)
-            sitl = Sitl(flavour, s, n, 0, SPEEDUP, tmp_path, base)
-        else:
-            sitl = Sitl(flavour, s, n, 0, SPEEDUP, tmp_path, base)
-            gcs = bridge()
-        sitl.record(truth)
-        code = wait_exit(gcs, 900)
-    finally:
-        if sitl is not None:
-            sitl.stop()
-    log = gcs.log_path.read_text()
-    live = judge(truth, run, s)
-    print({k: live[k] for k in ("t_arrival", "d_min", "d_min_whole", "clearance", "d_mean")})
-    assert code == 0, log[-3000:]
-    assert "Traceback" not in log
-    assert live["t_arrival"] is not None
-    assert live["d_min" if flavour == "arduplane" else "d_min_whole"] > s.parameters.d_safety_m, live
-    assert live["clearance"] > 0.0, live
+    r = fly(procs, tmp_path, flavour, config, n, bridge_first_s=bridge_first_s)
+    print({k: r[k] for k in ("code", "t_arrival", "d_min", "d_min_whole", "clearance", "d_mean")})
+    assert r["code"] == 0, r["log"][-3000:]
+    assert "Traceback" not in r["log"]
+    assert r["t_arrival"] is not None
+    assert r["d_min" if flavour == "arduplane" else "d_min_whole"] > r["scenario"].parameters.d_safety_m, r
+    assert r["clearance"] > 0.0, r

@@ -20,7 +20,10 @@ Boot: an autopilot reports before it knows where it is (ArduPilot sends GLOBAL_P
 until its GPS fix, then a position its EKF does not yet use). ``waiting_for`` says what a vehicle still lacks for
 a usable position: a fix (GPS_RAW_INT fix_type ≥ 3, where it reports one), an EKF using it
 (EKF_STATUS_REPORT's absolute horizontal position, not constant-position mode, where it reports one), a
-position at all. ``heard_at`` is the last message of any kind: the link is judged by it, not by positions.
+position at all. On the ground a position while GPS_RAW_INT says there is no fix is none (ArduPlane SITL
+reports one from 2.8 s, 16,000 km from its field, until its fix at 8.3 s), and the first fix starts the
+plausibility gate afresh. ``heard_at`` is the last message of any kind: the link is judged by it, not by
+positions.
 
 Link delay, as MAVROS and QGroundControl measure it: TIMESYNC requests (tc1 = 0, ts1 = our clock in ns)
 are answered by ArduPilot and PX4 with their own time (tc1, ns since boot) and our ts1. The best (shortest)
@@ -197,7 +200,7 @@ class Telemetry:
         lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
         vn, ve = msg.vx * 0.01, msg.vy * 0.01
         alt_amsl, alt_rel = msg.alt * 1e-3, msg.relative_alt * 1e-3
-        if (lat, lon) == (0.0, 0.0):
+        if (lat, lon) == (0.0, 0.0) or (v.gps_fix_type is not None and v.gps_fix_type < GPS_FIX_3D and not v.armed):
             v.dropped += 1                                       # no fix yet
             return
         if not (abs(lat) <= 90 and abs(lon) <= 180 and ALT_RANGE_M[0] <= alt_amsl <= ALT_RANGE_M[1]
@@ -254,6 +257,9 @@ class Telemetry:
         v.params[name.rstrip("\x00")] = float(msg.param_value)
 
     def _gps_raw_int(self, v, msg, now):
+        fixed = msg.fix_type >= GPS_FIX_3D
+        if fixed and not (v.gps_fix_type or 0) >= GPS_FIX_3D and not v.armed:
+            v.fix, v.far_jumps = None, 0            # what it reported before its fix was no GPS's
         v.gps_fix_type = int(msg.fix_type)
 
     def _ekf_status_report(self, v, msg, now):
