@@ -34,10 +34,9 @@ def stalled_s(r) -> float:
     target = np.asarray(r["scenario"].target.position_m, float)
     worst = 0.0
     for d in np.linalg.norm(pos - target, axis=-1).T:                   # each plane's distance to the target
-        best = np.minimum.accumulate(d[::-1])[::-1]                     # the closest it gets from each time on
         for i in range(0, len(t), 10):
-            later = np.flatnonzero(best[i:] < d[i] - PROGRESS_M)
-            if len(later) == 0:
+            later = np.flatnonzero(d[i:] < d[i] - PROGRESS_M)
+            if len(later) == 0:                                         # within PROGRESS_M of its closest
                 break
             worst = max(worst, float(t[i + later[0]] - t[i]))
     return worst

@@ -134,8 +134,9 @@ class Agent(Mission):
         own = self.telemetry.vehicles[self.sysid]
         self.others.vehicles[self.swarm.vehicle_id] = own
         heard = self._hear()
-        if self.phase[self.sysid] not in ("wait", "streams", "hold") and own.age_s(now) > self.o.link_timeout_s:
-            raise MissionError(f"link lost: nothing heard from vehicle {self.sysid} for {own.age_s(now):.1f} s")
+        silent_s = math.inf if own.heard_at is None else now - own.heard_at     # anything counts, not a position
+        if self.phase[self.sysid] not in ("wait", "hold") and silent_s > self.o.link_timeout_s:
+            raise MissionError(f"link lost: nothing heard from vehicle {self.sysid} for {silent_s:.1f} s")
         self._publish()
         if self.phase[self.sysid] == "hold":
             return
