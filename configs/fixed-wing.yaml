@@ -34,6 +34,7 @@ parameters:
   obstacle_slowdown: true
   vehicles_closing_only: true
   obstacle_pairs: true
+  single_neighbour_midpoint: true  # Eq. 3 with one far neighbour: gather at its midpoint, not the fictitious centroid (followers orbited)
   safety_filter: true            # last stage: never within d_safety, into an obstacle or out of the fence
 arrival:                    # swarm centroid within radius_m of the target
   radius_m: 250.0

@@ -166,7 +166,7 @@ def _validate(s: Scenario) -> Scenario:
 
 DEPARTURES = {"topology_two_neighbours": False, "avoid_distance_m": None, "obstacles_all_around": False,
               "obstacle_slowdown": False, "vehicles_closing_only": False, "obstacle_pairs": False,
-              "safety_filter": False}
+              "single_neighbour_midpoint": False, "safety_filter": False}
 
 
 def as_written(s: Scenario) -> Scenario:

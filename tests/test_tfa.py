@@ -91,3 +91,17 @@ def test_batched_calls_equal_one_at_a_time():
     for idx in np.ndindex(4, 6):
         np.testing.assert_array_equal(batch_desired[idx], tfa.desired_position(p_i[idx], p_j[idx], p_k[idx], D_BAR))
         np.testing.assert_array_equal(batch_fict[idx], tfa.fictitious_point(p_i[idx], p_j[idx], psi[idx]))
+
+
+def test_one_far_neighbour_abeam_is_gathered_with_only_under_the_named_departure():
+    """A follower 1,000 m from its one neighbour, which lies abeam on its right: the fictitious point (as far to
+    its left) makes Eq. 3's centroid the follower itself, so it flies round the neighbour at that range (a plane
+    cannot stop); with single_neighbour_midpoint it heads for the midpoint of the two."""
+    p_i, p_j, psi = np.array([0.0, 0.0]), np.array([0.0, -1000.0]), 0.0          # heading east, neighbour south
+    p_k = tfa.fictitious_point(p_i, p_j, psi)
+    np.testing.assert_allclose(tfa.desired_position(p_i, p_j, p_k, D_BAR), p_i, atol=1e-9)      # as written
+    np.testing.assert_allclose(tfa.desired_position(p_i, p_j, p_k, D_BAR, fictitious=True), (0.0, -500.0))
+    near = np.array([60.0, 0.0])                          # ahead, within 2 d̄ of the fictitious point: the apex
+    p_k = tfa.fictitious_point(p_i, near, psi)
+    np.testing.assert_array_equal(tfa.desired_position(p_i, near, p_k, D_BAR, fictitious=True),
+                                  tfa.desired_position(p_i, near, p_k, D_BAR))

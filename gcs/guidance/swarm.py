@@ -49,6 +49,7 @@ class Params:
     obstacle_slowdown: bool = False        # Eq. 13: V_min when turning > π/2 away from a fixed obstacle
     vehicles_closing_only: bool = False    # Eq. 11: only vehicles whose range is shrinking count
     obstacle_pairs: bool = False           # Eq. 12 on touching fixed obstacles (< 2 d_safety apart) at once
+    single_neighbour_midpoint: bool = False  # Eq. 3 with one neighbour: midpoint of P_i, P_j, not the fictitious point's centroid
     safety_filter: bool = False            # the last stage: gcs/guidance/safety.py keeps d_safety, obstacles, fence
     safety_margin_m: float | None = field(None, minimum=0, exclusive=False)  # its margin (None: safety.divergence_m)
     safety_hold_steps: int = field(1, minimum=1, exclusive=False)  # a setpoint may be held this many Δt (live: 2)
@@ -187,7 +188,9 @@ def step(state: State, target_m, obstacles: Obstacles, params: Params, scheme: S
     pair = awareness.gather(p, nb)
     p_j, p_k = pair[..., 0, :], pair[..., 1, :]
     p_k = np.where((count == 1)[..., None], tfa.fictitious_point(p, p_j, psi), p_k)
-    desired = np.where((count == 0)[..., None], p, tfa.desired_position(p, p_j, p_k, params.d_desired_m))
+    desired = np.where((count == 0)[..., None], p,
+                       tfa.desired_position(p, p_j, p_k, params.d_desired_m,
+                                            fictitious=(count == 1) if params.single_neighbour_midpoint else None))
 
     has_nb = count > 0
     k_tfa, k_target = control.gains(scheme, has_nb, params.k_tfa, params.k_target)
