@@ -22,6 +22,7 @@ from sitl import fly  # noqa: E402
 CONFIG = ROOT / "configs" / "fixed-wing.yaml"
 N = 3
 PROGRESS_M = 100.0
+SPEEDUP = 5                      # both at SITL's: the bridge's loop no busier for one than for the other
 
 
 def stalled_s(r) -> float:
@@ -63,10 +64,10 @@ def main():
             procs = Processes(tmp)
             try:
                 if source == "sitl":
-                    r = fly(procs, tmp, "arduplane", CONFIG, N, scheme, int(seed))
+                    r = fly(procs, tmp, "arduplane", CONFIG, N, scheme, int(seed), speedup=SPEEDUP)
                 else:
                     r = fly_faulted(procs, tmp, flavour="arduplane", config=CONFIG, vehicles=N, scheme=scheme,
-                                    seed=int(seed), speedup=10, from_arming=False, timeout_s=900,
+                                    seed=int(seed), speedup=SPEEDUP, from_arming=False, timeout_s=900,
                                     sim_extra=["--dynamics", "firmware"])
             finally:
                 procs.stop_all()
