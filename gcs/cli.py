@@ -3,6 +3,7 @@
 import argparse
 import json
 import logging
+import os
 import sys
 
 from pathlib import Path
@@ -17,8 +18,26 @@ EXIT_CONFIG = 2
 AS_WRITTEN_HELP = "switch off the scenario's named departures from the paper (docs/results.md)"
 
 
+def writable_dir(path) -> str | None:
+    """Why a run directory cannot be made at path (a file in the way, no permission), or None; nothing is
+    created (a bad scenario found while flying must leave nothing behind)."""
+    p = Path(path).absolute()
+    if p.exists() and not p.is_dir():
+        return f"--out {path}: a file is in the way"
+    existing = next(q for q in (p, *p.parents) if q.exists())
+    if not existing.is_dir():
+        return f"--out {path}: {existing} is not a directory"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"--out {path}: {existing} is not writable"
+    return None
+
+
 def _simulate(args) -> int:
     s = scenario.load(args.config)
+    why = writable_dir(args.out)
+    if why is not None:
+        print(f"gcs-swarm simulate: error: {why}", file=sys.stderr)
+        return EXIT_CONFIG
     s = scenario.as_written(s) if args.as_written else s
     scheme = Scheme(args.scheme)
     flight = simulate.fly(s, scheme, args.vehicles, args.seed)

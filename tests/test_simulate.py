@@ -155,3 +155,14 @@ def test_in_the_pocket_obstacle_pairs_lead_every_run_out_where_the_single_threat
                    for f in flights)
     assert failures(s, 6) == 0
     assert failures(single, 3) >= 2
+
+
+def test_out_onto_a_file_exits_2_with_one_line_and_flies_nothing(scenario1_path, tmp_path, capsys):
+    blocker = tmp_path / "taken"
+    blocker.write_text("mine")
+    assert cli.main(["simulate", "--config", str(scenario1_path), "--vehicles", "3", "--out", str(blocker)]) == 2
+    assert cli.main(["simulate", "--config", str(scenario1_path), "--vehicles", "3",
+                     "--out", str(blocker / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("gcs-swarm simulate: error: --out ") for line in err), err
+    assert blocker.read_text() == "mine"

@@ -60,7 +60,7 @@ def run(args) -> int:
             code = mission.fly(o)
         finally:
             stop([sim])
-    print(f"demo: exit {code}; see {out}/trajectories.png, {out}/metrics.json, {out}/flight.tlog", flush=True)
+    print(f"demo: exit {code}; in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir() if p.is_file())), flush=True)
     return code
 
 

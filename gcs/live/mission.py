@@ -471,7 +471,7 @@ class Mission(Launch):
         if self.stats is not None:
             self.stats.write(o.stats_path)
         self.links.close()
-        if summary is not None:
+        if summary is not None and log_dir is None:           # with --log it is DIR/metrics.json
             print(json.dumps(summary, indent=2), file=self.view.stream, flush=True)
         print(self._last_line(code, verdict), file=self.view.stream, flush=True)
         return code
