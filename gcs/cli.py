@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     if live:
         args.run = _fly
     logging.basicConfig(level=logging.WARNING - 10 * getattr(args, "verbose", 0), stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         return args.run(args)
     except ConfigError as exc:

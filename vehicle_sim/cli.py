@@ -94,7 +94,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * a.verbose, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         silent_at = {sysid: start for sysid, start, _ in a.silent}
         silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
