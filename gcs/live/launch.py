@@ -118,7 +118,7 @@ class Launch:
         v = self.telemetry.vehicles[s]
         two = self.links.sources.conflicts.get(s)
         if two is None and v.far_jumps >= FAR_JUMPS:
-            two = f"positions over {v.far_jumps} times kilometres apart from one source"
+            two = f"its positions {v.far_jumps} times kilometres apart, from one source"
         if two is not None:
             raise MissionError(f"vehicle {s}: not armed: sysid {s} is claimed by two sources ({two}); check for two "
                                "aircraft with the same SYSID_THISMAV / MAV_SYS_ID, or fly with --signing-key")
