@@ -1,5 +1,5 @@
-"""``gcs-swarm``: fly the paper's guidance offline (simulate, sweep) or over MAVLink
-(``gcs-swarm --connect URL --config FILE …``, or ``gcs-swarm demo``)."""
+"""gcs-swarm: fly the paper's guidance offline (simulate, sweep) or over MAVLink: the live form
+gcs-swarm --connect URL --config FILE … (its options: gcs-swarm --connect x -h), or gcs-swarm demo."""
 import argparse
 import json
 import logging

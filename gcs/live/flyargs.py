@@ -87,7 +87,8 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="gcs-swarm", description="Fly a swarm over MAVLink with the paper's guidance "
-        "(subcommands: simulate, sweep, demo; see gcs-swarm simulate -h).", epilog=EXIT_CODES,
+        "(the other forms: gcs-swarm demo | simulate | sweep | replay | check | agent | watch; gcs-swarm -h lists "
+        "them).", epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", action="append", required=True, metavar="URL",
                    help="pymavlink connection (udpin:0.0.0.0:14550, udpout:H:P, tcp:H:5760, /dev/ttyUSB0,57600);"
