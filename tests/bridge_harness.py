@@ -60,17 +60,23 @@ class Processes:
         return p
 
     def stop_all(self):
+        terminate(self.procs)
         for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
             if p.stdout:
                 p.stdout.close()
+
+
+def terminate(procs):
+    """End these processes by PID: SIGTERM, then SIGKILL after 10 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=10)
 
 
 def hovering(config: Path, tmp: Path) -> Path:

@@ -19,6 +19,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from bridge_harness import terminate
+
 FLAVOURS = {"arducopter": ("arducopter", "+", "copter.parm"), "arduplane": ("arduplane", "plane", "plane.parm")}
 PORT_STEP = 10                    # instance i: --base-port base + 10·i (SERIAL0), + 2 (SERIAL1), + 3 (SERIAL2)
 TRUTH_PERIOD_S = 0.1
@@ -152,15 +154,7 @@ class Sitl:
         self.stopping.set()
         if self.recorder is not None:
             self.recorder.join(10)
-        for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
+        terminate(self.procs)
 
 
 def fly(procs, tmp: Path, flavour, config, n, scheme="free-leader", seed=0, speedup=5, bridge_first_s=0.0,

@@ -80,7 +80,7 @@ class Boot:
             return ()
         t_s = self._clamped(t_s)
         return next((texts for until_s, texts in self.timeline.refusals if t_s < self.at(until_s)),
-                    self.timeline.refusals[-1][1] if self.timeline.refusals else ("PreArm: not ready",))
+                    self.timeline.refusals[-1][1])
 
     def texts_due(self, t_s) -> list:
         """The boot's STATUSTEXTs whose time has come since the last call."""
