@@ -367,11 +367,22 @@ def fault_events(sim_log) -> dict:
 
 
 def guided_timeouts(sim_log) -> dict:
-    """{sysid: (boot s of its last velocity setpoint, boot s it braked)} for each GUID_TIMEOUT vehicle_sim
-    logged (the last per vehicle)."""
+    """{sysid: (boot s of its last velocity setpoint, boot s it braked)} for the longest GUID_TIMEOUT of each
+    vehicle vehicle_sim logged (until its next velocity setpoint; one never followed by any, as at the end when
+    the hold's mode change comes after the timeout, counts as ending where it braked)."""
+    text = Path(sim_log).read_text()
     found = re.findall(r"vehicle (\d+): no velocity setpoint since ([\d.]+) s \(GUID_TIMEOUT\): brakes at ([\d.]+) s",
-                       Path(sim_log).read_text())
-    return {int(sysid): (float(last), float(at)) for sysid, last, at in found}
+                       text)
+    again = {}
+    for sysid, at in re.findall(r"vehicle (\d+): velocity setpoints again at ([\d.]+) s", text):
+        again.setdefault(int(sysid), []).append(float(at))
+    longest = {}
+    for sysid, last, at in found:
+        sysid, last, at = int(sysid), float(last), float(at)
+        until = next((t for t in again.get(sysid, ()) if t > at), at)
+        if until - last > longest.get(sysid, (-np.inf,))[0]:
+            longest[sysid] = (until - last, last, at)
+    return {sysid: (last, at) for sysid, (_, last, at) in longest.items()}
 
 
 def record_run(row: dict) -> None:

@@ -78,11 +78,11 @@ def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_
           f"{j['clearance']:.1f}; killed at boot ~{kill_boot:.1f}")
     assert j["t_arrival"] is not None and j["t_arrival"] < s.arrival.time_limit_s
     assert j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
-    # its vehicle flew its last setpoint for GUID_TIMEOUT (3 s), then braked to a hover (about 2 s from 10 m/s;
-    # the kill's instant known to ~1 s of vehicle time here, and 2 s more for the brake's tail)
+    # its vehicle flew its last setpoint for GUID_TIMEOUT (0.2 s, as its agent set it), then braked to a hover
+    # (about 2 s from 10 m/s; the kill's instant known to ~1 s of vehicle time here, and 2 s more for the brake's
+    # tail)
     after, v = speeds_after(truth, 1, kill_boot)
-    assert v[after < 2.0].min() > 2.0, v[after < 2.0]
-    assert v[after > 3.0 + 2.0 + 3.0].max() < 0.5, v
+    assert v[after > 1.0 + 0.2 + 2.0 + 2.0].max() < 0.5, v
     # another vehicle led once vehicle 1 fell silent
     rows = np.genfromtxt(tmp_path / "watchB" / "trajectory.csv", delimiter=",", skip_header=1, dtype=str)
     late = rows[rows[:, 0].astype(float) > kill_boot - j["t0"] + 3.0]

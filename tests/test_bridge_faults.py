@@ -77,7 +77,6 @@ def test_frozen_telemetry_is_detected_and_the_vehicle_told_to_hold(procs, tmp_pa
     late = [m for ts, m in tlog if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.target_system == 4
             and ts > detected + 5e4]                             # + half a tick of wall time at 20×
     assert late and all(m.vx == 0.0 and m.vy == 0.0 for m in late), "vehicle 4 not told to hold after it froze"
-    assert 4 not in r["brakes"]                                  # held at once, not left to its GUID_TIMEOUT
     truth = np.genfromtxt(r["truth"], delimiter=",", skip_header=1, usecols=(0, 1, 5))
     mine = truth[truth[:, 1] == 4]
     assert (mine[mine[:, 0] > r["events"][4, "frozen"] + 10.0, 2] < 0.5).all()     # and it holds
@@ -108,32 +107,36 @@ def test_fixed_leader_falls_silent_and_vehicle_2_takes_over(procs, tmp_path):
     assert {role for t, role in roles(r["run"], 2) if t > t_fault + 3} == {"leader"}
 
 
+STALLS_S = (0.5, 1.0, 3.0)        # vehicle time: a stalled ground, the bridge SIGSTOPped for this long at 20x
+
+
 @pytest.mark.slow
-def test_a_bridge_that_falls_behind_its_rate_says_so(procs, tmp_path):
-    """A machine too slow for its --time-scale: the bridge stopped (SIGSTOP) for 0.05 s wall, 1 s of vehicle
-    time at 20x, ≈ 20 s into the formation; its setpoints were held longer than the safety filter checked them
-    (by its clock, which the backlog of telemetry paces, at least two periods). What the copters did meanwhile
-    is the stall's doing (judged by no rule here); the flight goes on, the log says it once and the summary
-    and metrics.json count it."""
+def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rules(procs, tmp_path):
+    """A machine too slow for its --time-scale, or a ground that stalls: the bridge stopped (SIGSTOP) for 0.5,
+    1 and 3 s of vehicle time in the formation. Each copter flies its last setpoint until its GUID_TIMEOUT, which
+    the bridge set to the hold its safety filter checks (two periods), then brakes: the filter's backup. The rules
+    hold by the truth; the flight goes on; the log says it once and the summary and metrics.json count it (as
+    the bridge's clock saw it: paced by the telemetry's backlog, it sees less of the stall than the vehicles)."""
     def pause(sim, bridge, url, start):
         wait_for_formation(bridge)
-        time.sleep(1.0)
-        bridge.send_signal(signal.SIGSTOP)
-        time.sleep(0.05)
-        bridge.send_signal(signal.SIGCONT)
+        for stall_s in STALLS_S:
+            time.sleep(0.5)
+            bridge.send_signal(signal.SIGSTOP)
+            time.sleep(stall_s / 20)
+            bridge.send_signal(signal.SIGCONT)
         return bridge
 
     r = fly_faulted(procs, tmp_path, during=pause)
-    assert r["code"] in (0, 3) and r["t_arrival"] is not None, r["log"][-3000:]
-    assert r["setpoints"] >= 1000 and r["nan_setpoints"] == 0 and r["outside_limits"] == 0
+    assert_safe_and_complete(r)
     assert r["log"].count("between two formation ticks") == 1, r["log"][-3000:]
     bridge = r["bridge"]["bridge"]
-    assert bridge["late_ticks"] >= 1 and bridge["setpoint_held_max_s"] >= 0.2, bridge
+    assert bridge["late_ticks"] >= 1 and bridge["setpoint_held_max_s"] > 0.2, bridge
     assert "late formation ticks: " in r["log"].splitlines()[-1], r["log"][-500:]
+    assert len(r["brakes"]) == 5 and all(braked - last < 0.45 for last, braked in r["brakes"].values()), r["brakes"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="GUID_TIMEOUT-3s"),
+@pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="default-GUID_TIMEOUT"),
                                                 pytest.param(1.0, id="setpoint-timeout-1s")])
 def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path, setpoint_timeout_s):
     def kill_and_restart(sim, bridge, url, start):
@@ -151,9 +154,9 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
     extra = () if setpoint_timeout_s is None else ("--setpoint-timeout", str(setpoint_timeout_s))
     r = fly_faulted(procs, tmp_path, bridge_extra=extra, during=kill_and_restart, killed=True)
     assert_safe_and_complete(r, min_setpoints=300)
-    # meanwhile each held by its own failsafe: GUID_TIMEOUT (3 s, or as the bridge set it) after the last
+    # meanwhile each held by its own failsafe: GUID_TIMEOUT (two periods by default, or as given) after the last
     # setpoint it braked to a hover
-    timeout_s = setpoint_timeout_s or 3.0
+    timeout_s = setpoint_timeout_s or 0.2
     assert sorted(r["brakes"]) == [1, 2, 3, 4, 5], r["brakes"]
     assert all(timeout_s <= braked - last < timeout_s + 0.5 and braked < r["t0"]
                for last, braked in r["brakes"].values()), r["brakes"]

@@ -64,11 +64,13 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
                    help="telemetry older than this: no setpoints; a vehicle's source quiet this long: it may move to "
                         "another")
     p.add_argument("--setpoint-timeout", type=positive, metavar="S",
-                   help="set each vehicle's own timeout on guidance setpoints at preflight (ArduCopter GUID_TIMEOUT, "
-                        "PX4 COM_OF_LOSS_T): how long it flies the last one if this bridge dies or its link drops")
+                   help="each vehicle's own timeout on guidance setpoints, set at preflight (ArduCopter GUID_TIMEOUT, "
+                        "PX4 COM_OF_LOSS_T): how long it flies the last one before it brakes, whatever this bridge, "
+                        "its machine or the link does. Default: two periods (0.2 s at --rate 10), the longest hold "
+                        "the safety filter checks; a longer one lets a late tick fly a setpoint unchecked")
     p.add_argument("--ghost-horizon", type=float, metavar="S",
-                   help="a silent vehicle may fly its last velocity this long (its keep-out circle covers the path; "
-                        "default: --setpoint-timeout + 2 s, else 5 s: GUID_TIMEOUT's default 3 s + braking)")
+                   help="a silent vehicle may fly its last velocity this long (its keep-out circles cover the path; "
+                        "default: the setpoint timeout + 2 s of braking)")
     p.add_argument("--no-predict", action="store_true",
                    help="guide from positions as received, not predicted by their age and the link delay (TIMESYNC)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase)")

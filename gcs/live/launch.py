@@ -5,6 +5,8 @@ plane waits for (``gcs.guidance.departure``), the take-off, the climb and the gu
 cannot launch, left out (``Mission``'s docstring says the rule). ``--wait`` bounds everything up to a usable
 position, from the bridge's start. A part of ``Mission``, which it is mixed into: it uses the mission's
 telemetry, autopilots, clock and view."""
+import logging
+
 import numpy as np
 
 from ..guidance import departure
@@ -17,6 +19,8 @@ DEPARTURE_MARGIN = 0.2            # of d_safety: a departure path's clearance be
 IDENTITY_S = 2.5                  # a vehicle heard this long (two heartbeats) before it is armed: a second source shows
 FAR_JUMPS = 3                     # positions refused this often for lying km away: two aircraft under one sysid
 POSITION_POLL_S = 0.2
+
+log = logging.getLogger(__name__)
 
 
 class MissionError(RuntimeError):
@@ -67,10 +71,13 @@ class Launch:
         self.phase[s] = "streams"
         await self._request_streams(s)
         await self._read_envelope(s, ap)
-        if self.o.setpoint_timeout_s is not None:
-            name = await ap.set_setpoint_timeout(self.o.setpoint_timeout_s, self.o.arm_timeout_s)
-            self.view.note(f"vehicle {s}: {name} set to {self.o.setpoint_timeout_s:g} s" if name else
-                           f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
+        if ap.timeout_brakes or self.o.setpoint_timeout_s is not None:
+            name = await ap.set_setpoint_timeout(self.setpoint_timeout_s, self.o.arm_timeout_s)
+            if name:
+                (self.view.note if self.o.setpoint_timeout_s else log.info)(
+                    f"vehicle {s}: {name} set to {self.setpoint_timeout_s:g} s")
+            else:
+                self.view.note(f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
         self.phase[s] = "position"
         await self._await_position(s)
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is

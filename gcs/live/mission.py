@@ -75,6 +75,7 @@ class Options:
     min_vehicles: int | None = None   # fewer can fly: the mission stops (None: MIN_VEHICLES, or all if fewer)
     stale_s: float = 1.5              # telemetry older than this: no setpoints, avoided where last seen
     setpoint_timeout_s: float | None = None   # set each vehicle's own timeout on setpoints to this at preflight
+    #                                           (None: safety.LIVE_HOLD_STEPS periods, the filter's checked hold)
     ghost_horizon_s: float | None = None      # a stale vehicle may fly its last velocity this long
     #                                           (formation.ghosts); None: formation.ghost_horizon_s
     predict: bool = True              # guide from positions predicted by the sample's age + the uplink delay
@@ -116,6 +117,8 @@ class Mission(Launch):
     def __init__(self, o: Options, stream=None):
         if o.on_arrival not in ACTIONS or o.on_exit not in ACTIONS:
             raise ValueError(f"actions are {ACTIONS}")
+        # each vehicle's own timeout bounds how long it flies one setpoint: by default the hold the filter checks
+        self.setpoint_timeout_s = o.setpoint_timeout_s or safety.LIVE_HOLD_STEPS / o.rate_hz
         self.o, self.s = o, formation.live(o.scenario)
         self.sysids = sorted(set(o.sysids))
         self.view = liveview.LiveView(stream, o.tty)
@@ -146,9 +149,9 @@ class Mission(Launch):
         self.stats = None                         # Stats when --stats is given
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
-        self.held = HeldSetpoints(o.rate_hz)      # how long the formation's setpoints were held
+        self.held = HeldSetpoints(o.rate_hz, safety.LIVE_HOLD_STEPS)   # how long the formation's setpoints were held
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
-                                formation.ghost_horizon_s(o.setpoint_timeout_s))
+                                formation.ghost_horizon_s(self.setpoint_timeout_s))
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:
@@ -265,9 +268,9 @@ class Mission(Launch):
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
         late = self.held.tick(now)
         if late is not None:
-            log.warning("vehicle time ran %.2f s between two formation ticks (period %.2f s): setpoints held longer "
-                        "than the safety filter checked them; this machine does not keep --time-scale %g", late,
-                        self.held.dt, self.o.time_scale)
+            log.warning("vehicle time ran %.2f s between two formation ticks (period %.2f s): the vehicles' own "
+                        "setpoint timeouts (%g s) braked them meanwhile; this machine does not keep --time-scale %g",
+                        late, self.held.dt, self.setpoint_timeout_s, self.o.time_scale)
         self._send(tick, self.members)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
@@ -351,8 +354,31 @@ class Mission(Launch):
         for ap in self.autopilots.values():
             ap.limits = params
         self.view.note(f"envelope flown: {envelope}")
+        self.view.note(self._hold_note())
         if not params.speed_min_m_s <= params.speed_ref_m_s <= params.speed_max_m_s:
             self.view.note(f"speed_ref_m_s {params.speed_ref_m_s:g} lies outside the envelope's speed band")
+
+    def _hold_note(self) -> str:
+        """What bounds how long a vehicle flies one setpoint, against the hold the filter checks."""
+        checked_s = safety.LIVE_HOLD_STEPS / self.o.rate_hz
+        timed = {}
+        for s, ap in sorted(self.autopilots.items()):
+            if s not in self.left_out:
+                set_here = ap.setpoint_timeout_param and (ap.timeout_brakes or self.o.setpoint_timeout_s)
+                timed.setdefault((ap.name, ap.setpoint_timeout_param, bool(set_here)), []).append(str(s))
+        text = f"each setpoint checked held up to {checked_s:g} s"
+        for (name, param, set_here), ids in timed.items():
+            text += f"; {name} {', '.join(ids)}: "
+            if not param:
+                text += "no setpoint timeout (it flies its last command until told otherwise)"
+            elif not set_here:
+                text += f"{param} as it is (a setpoint held longer than {checked_s:g} s is flown unchecked)"
+            elif self.setpoint_timeout_s > checked_s + 1e-9:
+                text += (f"{param} {self.setpoint_timeout_s:g} s (a setpoint held longer than {checked_s:g} s is "
+                         f"flown unchecked)")
+            else:
+                text += f"{param} {self.setpoint_timeout_s:g} s, then it brakes"
+        return text
 
     def _start_formation(self, now: float) -> None:
         self._fly_within_envelopes()

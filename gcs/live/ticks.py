@@ -11,11 +11,8 @@ A machine too slow for its ``--time-scale`` falls behind: ``HeldSetpoints`` says
 """
 import asyncio
 
-from ..guidance.safety import LIVE_HOLD_STEPS
-
 FLOOR, FALLBACK = 0.5, 1.25       # the tick spacing's bounds, in periods
 RHYTHM_PERIODS = 2.0              # a vehicle heard within this many periods is waited for at the next tick
-LATE_PERIODS = LIVE_HOLD_STEPS    # a formation tick more periods after the previous one is late
 
 
 class TickSchedule:
@@ -72,18 +69,19 @@ class TickSchedule:
 
 class HeldSetpoints:
     """How long each formation tick's setpoints were held until the next one (vehicle time). The live safety
-    filter checks a setpoint held for up to LATE_PERIODS periods (``formation.live``); one held longer (an
-    overloaded machine at a high ``--time-scale``: up to 3.8 periods at 20x beside two busy processes) flies a
-    path nobody checked. Late ticks are counted; the first is returned to be said."""
+    filter checks a setpoint held for up to ``hold_steps`` periods (``formation.live``), as long as each vehicle's
+    own setpoint timeout lets it fly one before its failsafe (the backup) takes over; a tick later than that (an
+    overloaded machine at a high ``--time-scale``: up to 3.8 periods at 20x beside two busy processes) left the
+    vehicles to their failsafe meanwhile. Late ticks are counted; the first is returned to be said."""
 
-    def __init__(self, rate_hz: float):
-        self.dt, self.last, self.longest_s, self.late = 1.0 / rate_hz, None, 0.0, 0
+    def __init__(self, rate_hz: float, hold_steps: int):
+        self.dt, self.hold_steps, self.last, self.longest_s, self.late = 1.0 / rate_hz, hold_steps, None, 0.0, 0
 
     def tick(self, now: float) -> float | None:
         """A formation tick at now: the gap since the previous one when it is the first late one, else None."""
         gap, self.last = now - (now if self.last is None else self.last), now
         self.longest_s = max(self.longest_s, gap)
-        if gap <= LATE_PERIODS * self.dt:
+        if gap <= self.hold_steps * self.dt + 1e-9:
             return None
         self.late += 1
         return gap if self.late == 1 else None

@@ -148,8 +148,8 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
 
 def live(s: Scenario) -> Scenario:
     """s as a live loop flies it: the safety filter checks each setpoint held for up to
-    ``safety.LIVE_HOLD_STEPS`` periods, as long as the loop's next tick may take before it counts as late
-    (``gcs.live.ticks``; offline every setpoint is held exactly one)."""
+    ``safety.LIVE_HOLD_STEPS`` periods, as long as a vehicle whose setpoint timeout the bridge sets flies one
+    before its failsafe brakes it (``gcs.live.launch``; offline every setpoint is held exactly one)."""
     p = s.parameters
     return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, safety.LIVE_HOLD_STEPS)))
 

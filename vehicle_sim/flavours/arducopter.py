@@ -114,6 +114,8 @@ class ArduCopter(Multirotor, ArduPilot):
         action = int(self.params["FS_GCS_ENABLE"])
         self.set_mode(self.modes["LAND" if action in FS_GCS_LANDS else "RTL"], t_s)
 
+    timed_out = False                         # braked at GUID_TIMEOUT, no velocity setpoint since
+
     def update_flavour(self, t_s):
         if self.mode_name in ("RTL", "SMART_RTL"):
             self.update_rtl(t_s)
@@ -122,10 +124,14 @@ class ArduCopter(Multirotor, ArduPilot):
             log.warning("vehicle %d: no velocity setpoint since %.2f s (GUID_TIMEOUT): brakes at %.2f s",
                         self.sysid, self.velocity_sent_s, t_s)
             self.hover()                      # targets to zero: brake to a hover, stay in GUIDED
+            self.timed_out = True
 
     def on_setpoint(self, msg, t_s):
         if self.mode_name == "GUIDED":          # otherwise silently dropped
             self.apply_setpoint(msg, t_s)
+            if self.timed_out and self.setpoint_kind == "velocity":
+                log.warning("vehicle %d: velocity setpoints again at %.2f s", self.sysid, t_s)
+                self.timed_out = False
 
     def cmd_takeoff(self, c, t_s):
         """param7 m above home; as COMMAND_INT only frame 3 (else DENIED); FAILED unless armed, landed,

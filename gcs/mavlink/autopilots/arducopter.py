@@ -1,6 +1,7 @@
 """ArduCopter: GUIDED → arm → NAV_TAKEOFF right after the arm (a copter armed on the ground disarms itself
 after DISARM_DELAY: then back to the arm) → SET_POSITION_TARGET_LOCAL_NED velocity + yaw (mask 2503) every
-tick, well inside GUID_TIMEOUT. Hold = LOITER."""
+tick, GUID_TIMEOUT set to the hold the safety filter checks (two ticks): a late tick, a lost packet or a dead
+ground and it brakes. Hold = LOITER."""
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -15,6 +16,7 @@ class ArduCopter(Autopilot):
              "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21}
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
     setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
+    timeout_brakes = True
     slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT)
     envelope_params = ("WPNAV_SPEED", "WPNAV_ACCEL", "ANGLE_MAX", "PSC_JERK_XY", "PSC_VELXY_P")
 

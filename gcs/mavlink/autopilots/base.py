@@ -46,6 +46,9 @@ class Autopilot:
     streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
     hovers = True                          # waits for the swarm in place (a plane flies the guidance meanwhile)
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
+    # it brakes to a hover at that timeout and stays guided (the safety filter's backup): the bridge sets it to
+    # the hold its filter checks; otherwise (PX4 leaves offboard) only --setpoint-timeout sets it
+    timeout_brakes = False
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
     flight_params: tuple = ()              # read with them: what its setpoints and take-off are shaped by
     slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,)   # at 1 Hz: its GPS fix (telemetry.waiting_for), …
