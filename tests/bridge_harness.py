@@ -180,9 +180,9 @@ def judge(truth_csv, run_dir, scenario, arrival_ids=None, unreachable=None, ungu
     """Metrics from the simulator's ground truth: the formation phase starts at the vehicles' clock reading the
     bridge recorded (formation_start_boot_s); d_mean uses the neighbours the guidance chose at each tick.
     arrival_ids: the sysids whose centroid must arrive (default all; a vehicle lost for good is left out).
-    unreachable: {sysid: (from, until) boot s} while a vehicle could not be commanded (silent, and until
-    REJOIN_S after it is heard again): its obstacle clearance then is its own autopilot's doing (its last
-    command flown until its guided timeout), reported apart as ``clearance_unreachable``; d_min counts it.
+    unreachable: {sysid: (from, until) boot s} while a vehicle could not be commanded (silent, deaf or flown by
+    its pilot, and until REJOIN_S after it obeys again): its obstacle clearance then is its own autopilot's (or
+    pilot's) doing (its last command flown until its guided timeout), reported apart as ``clearance_unreachable``; d_min counts it.
     unguided_from: boot s of a killed bridge's last setpoint; from then until the restarted bridge's formation
     start nobody guided the swarm, and its separation and clearance then, its autopilots' doing, are
     reported apart (``d_min_unguided``, ``clearance_unreachable``)."""
@@ -345,8 +345,9 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     wait_exit(sim, 20)
     s = scenario.load(config)
     events = fault_events(sim.log_path)
-    unreachable = {sysid: (at, events.get((sysid, "heard"), np.inf)) for (sysid, kind), at in events.items()
-                   if kind == "silent"}
+    back = {"silent": "heard", "deaf": "hears", "piloted": "handed back"}
+    unreachable = {sysid: (at, events.get((sysid, back[kind]), np.inf)) for (sysid, kind), at in events.items()
+                   if kind in back}
     brakes = guided_timeouts(sim.log_path)
     unguided_from = min(last for last, _ in brakes.values()) if killed and brakes else None
     result = judge(truth, run, s, arrival_ids, unreachable, unguided_from)
@@ -358,9 +359,10 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
 
 
 def fault_events(sim_log) -> dict:
-    """{(sysid, "silent" | "heard" | "frozen" | "glitch" | "recovers"): boot time s} of the scheduled faults, from
-    vehicle_sim's log."""
-    kinds = {"falls silent": "silent", "is heard again": "heard", "telemetry freezes": "frozen",
+    """{(sysid, "silent" | "heard" | "deaf" | "hears" | "piloted" | "handed back" | "frozen" | "glitch" |
+    "recovers"): boot time s} of the scheduled faults, from vehicle_sim's log."""
+    kinds = {"falls silent": "silent", "is heard again": "heard", "goes deaf": "deaf", "hears again": "hears",
+             "is flown by its pilot": "piloted", "is handed back": "handed back", "telemetry freezes": "frozen",
              "GPS glitches": "glitch", "GPS recovers": "recovers"}
     found = re.findall(rf"vehicle (\d+) ({'|'.join(kinds)}) at ([\d.]+) s", Path(sim_log).read_text())
     return {(int(sysid), kinds[kind]): float(t) for sysid, kind, t in found}

@@ -6,7 +6,7 @@ import sys
 
 from gcs.config import ConfigError
 
-from .faults import GLITCH_S, Faults, parse_event, parse_window
+from .faults import GLITCH_S, Faults, parse_event, parse_pilot, parse_window
 from gcs.mavlink.signing import load_key
 
 from .flavours import FLAVOURS
@@ -25,18 +25,17 @@ def _param(text):
     return name, number
 
 
-def _event(text):
-    try:
-        return parse_event(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
+def _argument(parse):
+    """An argparse type from a parser that raises ValueError: its message, one line, exit 2."""
+    def convert(text):
+        try:
+            return parse(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return convert
 
 
-def _window(text):
-    try:
-        return parse_window(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
+_window, _pilot = _argument(parse_window), _argument(parse_pilot)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -64,7 +63,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jitter", type=float, default=0.0, metavar="S")
     p.add_argument("--silent", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
                    help="vehicle falls silent (sends and hears nothing) at simulated time S, until E if given")
-    p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
+    p.add_argument("--deaf", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
+                   help="vehicle goes deaf at S (until E if given): it reports on but hears nothing, no command, "
+                        "setpoint, mode change or parameter, as with its uplink lost")
+    p.add_argument("--pilot", type=_pilot, action="append", default=[], metavar="SYSID@S[-E][:HEADING_DEG,SPEED_M_S]",
+                   help="a pilot flies the vehicle from S (until E if given): the compass heading and speed given, "
+                        "or the velocity it had at S, at the altitude it had, whatever it is told; it still hears "
+                        "and answers, and its mode stays; at E it re-enters its mode and obeys again")
+    p.add_argument("--freeze", type=_argument(parse_event), action="append", default=[], metavar="SYSID@S",
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
     p.add_argument("--gps-glitch", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
                    help="the vehicle's reported position jumps --gps-glitch-m away at S and back at E "
@@ -73,7 +79,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-fix", type=int, action="append", default=[], metavar="SYSID",
                    help="the vehicle never gets a GPS fix: its boot stops short of it (no position, arming refused)")
     p.add_argument("--faults-from-arming", action="store_true",
-                   help="--silent/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
+                   help="--silent/--deaf/--pilot/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
     p.add_argument("--params", metavar="FILE.parm",
                    help="boot values of parameters, ArduPilot .parm format (NAME VALUE lines, # comments)")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
@@ -96,11 +102,10 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING - 10 * a.verbose, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
-        silent_at = {sysid: start for sysid, start, _ in a.silent}
-        silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
         glitch = {sysid: (start, start + GLITCH_S if end == float("inf") else end) for sysid, start, end in a.gps_glitch}
-        faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
-                        silent_until_s=silent_until, glitch_s=glitch, glitch_m=a.gps_glitch_m,
+        faults = Faults(a.loss, a.latency, a.jitter, silent_s={sysid: (s, e) for sysid, s, e in a.silent},
+                        deaf_s={sysid: (s, e) for sysid, s, e in a.deaf}, pilot=dict(a.pilot),
+                        freeze_at_s=dict(a.freeze), glitch_s=glitch, glitch_m=a.gps_glitch_m,
                         from_arming=a.faults_from_arming, no_fix=frozenset(a.no_fix))
         key = load_key(a.signing_key) if a.signing_key else None
         params = {**(load_parm(a.params) if a.params else {}), **dict(a.param)}

@@ -1,14 +1,27 @@
 """Faults, deterministic from the seed: packet loss and delay per direction, vehicles that fall silent,
-vehicles whose telemetry freezes, GPS glitches (the reported position jumps away, then back), vehicles that never
-get a GPS fix (their boot stops short of it). Times are simulated seconds: of boot, or, with ``from_arming``, since each
+vehicles that go deaf (report on, hear nothing), vehicles a pilot flies (their own course and speed, whatever
+they are told), vehicles whose telemetry freezes, GPS glitches (the reported position jumps away, then back),
+vehicles that never get a GPS fix (their boot stops short of it). Times are simulated seconds: of boot, or, with ``from_arming``, since each
 vehicle first armed (so a fault lands at the same point of a mission however long the ground station took
 to start)."""
 from collections import deque
 from dataclasses import dataclass, field
 
+from typing import NamedTuple
+
 import numpy as np
 
 GLITCH_S = 1.0                 # a GPS glitch's default length
+
+
+class Pilot(NamedTuple):
+    """A pilot's window (simulated s) and what it flies: compass heading (deg) and speed (m/s), or None for
+    both: the velocity the vehicle had when the pilot took over."""
+
+    start_s: float
+    end_s: float
+    heading_deg: float | None = None
+    speed_m_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -16,8 +29,9 @@ class Faults:
     loss: float = 0.0                      # probability a packet is lost, each direction
     latency_s: float = 0.0
     jitter_s: float = 0.0                  # extra delay uniform in [0, jitter_s], order kept
-    silent_at_s: dict = field(default_factory=dict)   # sysid → time it stops sending and hearing
-    silent_until_s: dict = field(default_factory=dict)  # sysid → time it is heard again (absent: never)
+    silent_s: dict = field(default_factory=dict)      # sysid → (start, end) it sends and hears nothing
+    deaf_s: dict = field(default_factory=dict)        # sysid → (start, end) it hears nothing, reports on
+    pilot: dict = field(default_factory=dict)         # sysid → Pilot: it flies its own command
     freeze_at_s: dict = field(default_factory=dict)   # sysid → time its telemetry values freeze
     glitch_s: dict = field(default_factory=dict)      # sysid → (start, end) of a GPS glitch
     glitch_m: float = 200.0                # how far the glitched position jumps (seeded direction)
@@ -51,6 +65,23 @@ def parse_window(text: str) -> tuple[int, float, float]:
     if not window[2] > window[1]:
         raise ValueError(f"{text!r}: the end must come after the start")
     return window
+
+
+def parse_pilot(text: str) -> tuple[int, Pilot]:
+    """``"3@120-150:90,8"`` → (3, Pilot(120, 150, 90°, 8 m/s)); without ``:…`` the velocity it had at 120 s."""
+    span, colon, command = text.partition(":")
+    heading, comma, speed = command.partition(",")
+    try:
+        sysid, start, end = parse_window(span)
+        if not colon:
+            return sysid, Pilot(start, end)
+        heading_deg, speed_m_s = float(heading), float(speed)
+    except ValueError:
+        raise ValueError(f"expected SYSID@START[-END][:HEADING_DEG,SPEED_M_S] (end after start), got {text!r}") \
+            from None
+    if not (comma and 0.0 <= heading_deg < 360.0 and speed_m_s >= 0.0):
+        raise ValueError(f"{text!r}: the heading must be within [0, 360) degrees and the speed >= 0 m/s")
+    return sysid, Pilot(start, end, heading_deg, speed_m_s)
 
 
 class Channel:

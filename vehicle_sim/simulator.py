@@ -51,6 +51,16 @@ class Options:
     signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
 
 
+def _edge(active: bool, window, t_s: float):
+    """A fault's window (start, end) at t_s: True when it opens, False when it closes, None otherwise."""
+    if window is None:
+        return None
+    start, end = window
+    if not active and start <= t_s < end:
+        return True
+    return False if active and t_s >= end else None
+
+
 class Simulator:
     def __init__(self, o: Options):
         self.o = o
@@ -84,6 +94,7 @@ class Simulator:
                 link.signing_key = o.signing_key
         self.log_every = max(1, round(p.dt_s / o.dt_s))
         self.truth = TruthLog(o.log_path) if o.log_path else None
+        self.piloted = set()                 # vehicles a pilot flies (--pilot)
         self.running = True
         self.steps = 0
 
@@ -120,31 +131,46 @@ class Simulator:
             if f.from_arming and v.first_armed_s is None:
                 continue
             t = t_s - v.first_armed_s if f.from_arming else t_s
-            start, end = f.silent_at_s.get(v.i + 1, math.inf), f.silent_until_s.get(v.i + 1, math.inf)
-            if not v.silent and start <= t < end:
-                log.warning("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
-                v.fall_silent()
-            elif v.silent and t >= end:
-                log.warning("vehicle %d is heard again at %.1f s", v.i + 1, t_s)
-                v.silent = False
-            if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t:
-                log.warning("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
+            sysid = v.i + 1
+            edge = _edge(v.silent, f.silent_s.get(sysid), t)
+            if edge is not None:
+                log.warning("vehicle %d %s at %.1f s", sysid, "falls silent" if edge else "is heard again", t_s)
+                v.silent = edge
+            edge = _edge(v.deaf, f.deaf_s.get(sysid), t)
+            if edge is not None:
+                log.warning("vehicle %d %s at %.1f s", sysid, "goes deaf" if edge else "hears again", t_s)
+                v.deaf = edge
+            pilot = f.pilot.get(sysid)
+            edge = _edge(v in self.piloted, pilot and pilot[:2], t)
+            if edge:
+                v.pilot_takes_over(pilot.heading_deg, pilot.speed_m_s)
+                self.piloted.add(v)
+                course_deg, speed_m_s, alt_m = v.pilot_command()
+                log.warning("vehicle %d is flown by its pilot at %.1f s: heading %.0f°, %.1f m/s, %.1f m",
+                            sysid, t_s, course_deg, speed_m_s, alt_m)
+            elif edge is False:
+                self.piloted.discard(v)
+                v.pilot_hands_back(t_s)
+                log.warning("vehicle %d is handed back at %.1f s (%s)", sysid, t_s, v.mode_name)
+            if v.frozen is None and f.freeze_at_s.get(sysid, math.inf) <= t:
+                log.warning("vehicle %d telemetry freezes at %.1f s", sysid, t_s)
                 v.freeze(t_s)
-            start, end = f.glitch_s.get(v.i + 1, (math.inf, math.inf))
-            glitched = bool(self.sensors.glitch_m[v.i].any())
-            if not glitched and start <= t < end:
+            edge = _edge(bool(self.sensors.glitch_m[v.i].any()), f.glitch_s.get(sysid), t)
+            if edge:
                 angle = np.random.default_rng([self.o.seed, 3, v.i]).uniform(0.0, 2 * math.pi)
                 self.sensors.set_glitch(v.i, f.glitch_m * np.array((math.cos(angle), math.sin(angle))))
-                log.warning("vehicle %d GPS glitches at %.1f s: its position jumps %.0f m", v.i + 1, t_s, f.glitch_m)
-            elif glitched and t >= end:
+                log.warning("vehicle %d GPS glitches at %.1f s: its position jumps %.0f m", sysid, t_s, f.glitch_m)
+            elif edge is False:
                 self.sensors.set_glitch(v.i, (0.0, 0.0))
-                log.warning("vehicle %d GPS recovers at %.1f s", v.i + 1, t_s)
+                log.warning("vehicle %d GPS recovers at %.1f s", sysid, t_s)
 
     def tick(self, t_s):
         """Step the physics up to t_s, then let every vehicle react and talk."""
         dt = self.o.dt_s
         stepped = False
         while self.swarm.t_s + dt <= t_s + 1e-9:
+            for v in self.piloted:               # whatever it was told since, the pilot's command is flown
+                v.fly_pilot()
             self.swarm.step(dt)
             self.steps += 1
             stepped = True

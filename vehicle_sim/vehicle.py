@@ -124,6 +124,8 @@ class Vehicle:
         self.first_armed_s = None
         self.failsafe = False
         self.silent = False
+        self.deaf = False                    # hears nothing (--deaf), reports on
+        self.pilot = None                    # (ENU course rad, speed m/s, altitude m) a pilot flies (--pilot)
         self.frozen = None                   # Kinematics held since the freeze
         self.last_gcs_heartbeat_s = None
         self.next_heartbeat_s = 0.0
@@ -300,7 +302,7 @@ class Vehicle:
 
     # --- incoming ---
     def handle(self, msg, t_s: float) -> None:
-        if self.silent:
+        if self.silent or self.deaf:
             return
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.sysid) or getattr(msg, "target_component", 0) not in (0, 1):
@@ -469,8 +471,28 @@ class Vehicle:
                 self.swarm.climb_at(self.i, -self.swarm.airframe.sink_max_m_s)
 
     # --- faults ---
-    def fall_silent(self):
-        self.silent = True
+    def pilot_takes_over(self, heading_deg=None, speed_m_s=None):
+        """A pilot flies the compass heading and speed given (None: the velocity it has now) at its altitude."""
+        s, i = self.swarm, self.i
+        course = float(s.heading_rad[i]) if heading_deg is None else 0.5 * math.pi - math.radians(heading_deg)
+        self.pilot = (course, float(s.speed_m_s[i]) if speed_m_s is None else speed_m_s, float(s.alt_m[i]))
+
+    def pilot_command(self) -> tuple:
+        """What the pilot flies: (compass heading deg, speed m/s, altitude m)."""
+        course, speed, alt = self.pilot
+        return math.degrees(0.5 * math.pi - course) % 360.0, speed, alt
+
+    def fly_pilot(self):
+        course, speed, alt = self.pilot
+        self.swarm.fly_velocity(self.i, course, speed)
+        self.swarm.hold_altitude(self.i, alt)
+
+    def pilot_hands_back(self, t_s):
+        """The pilot hands back: the vehicle re-enters its mode (GUIDED: hover or loiter until told more), as
+        a switch back to it does; where that is refused, it stops."""
+        self.pilot = None
+        if self.set_mode(self.mode, t_s) != ACCEPTED:
+            self.swarm.stop(self.i)
 
     def freeze(self, t_s):
         self.frozen = self.sensors.kinematics(self.i)
