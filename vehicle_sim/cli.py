@@ -11,6 +11,7 @@ from gcs.mavlink.signing import load_key
 
 from .flavours import FLAVOURS
 from .params import load_parm
+from .radio import BUFFER_B
 from .simulator import Options, Simulator
 
 
@@ -88,6 +89,13 @@ def parser() -> argparse.ArgumentParser:
                    help="paper: Eq. 14-15 with the scenario's limits, the vehicle the guidance was designed for "
                         "(default until the live flights are safe on the other: docs/bridge.md); firmware: each "
                         "autopilot's inner loop from its parameters, as SITL answers (docs/vehicle_sim.md)")
+    p.add_argument("--radio", type=float, metavar="BITRATE",
+                   help="a SiK-like telemetry radio on every link: air rate in bit/s (SiK's per-packet overhead, "
+                        "half duplex shared by all its vehicles both ways, tail-drop buffers, RADIO_STATUS to the "
+                        "ground as SiK sends it)")
+    p.add_argument("--radio-buffer", type=int, default=BUFFER_B, metavar="BYTES",
+                   help=f"each side's transmit buffer (default {BUFFER_B}, SiK's on Si1000 radios)")
+    p.add_argument("--radio-ecc", action="store_true", help="the radio's golay ECC on (each byte twice)")
     p.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase): sign all telemetry, drop "
                         "unsigned/badly signed/replayed packets except RADIO_STATUS, as ArduPilot once keyed")
@@ -112,7 +120,8 @@ def main(argv=None) -> int:
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, boot_s=a.boot_s, wind_m_s=tuple(a.wind),
                           gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=params,
-                          duration_s=a.duration, signing_key=key, dynamics=a.dynamics)
+                          duration_s=a.duration, signing_key=key, dynamics=a.dynamics,
+                          radio_bps=a.radio, radio_buffer_b=a.radio_buffer, radio_ecc=a.radio_ecc)
         sim = Simulator(options)
     except (ConfigError, ValueError, OSError) as e:
         print(f"vehicle-sim: {e}", file=sys.stderr)

@@ -1,6 +1,9 @@
 """MAVLink connections: one place opens sockets, parses incoming bytes per connection and routes each
 message to the vehicles on that link by target_system (0 = all). Garbage is dropped and logged.
 
+A link may have a radio (``vehicle_sim.radio``, ``--radio``): then every frame each way waits for its air time
+first, and the ground radio's RADIO_STATUS reports reach the ground as a SiK radio injects them.
+
 Kinds: ``udpout:HOST:PORT`` (send to a ground station or router), ``udpin:HOST:PORT`` (bind; answer every
 peer heard from), ``tcpin:HOST:PORT`` (listen; every accepted client hears everything). Port 0 binds a free
 port; ``address`` tells which.
@@ -14,9 +17,19 @@ from gcs.mavlink import signing
 from gcs.mavlink.links import forget_partial_frame
 
 from .faults import Channel
+from .radio import GROUND, Radio
 
 log = logging.getLogger(__name__)
 MAX_DATAGRAM = 65535
+SIK_SYSID, SIK_COMPID = ord("3"), ord("D")      # SiK's RADIO_SOURCE_SYSTEM/COMPONENT, "3D" for 3DR: 51, 68
+SIK_RSSI, SIK_NOISE = 200, 40                   # a strong link's signal and noise (SiK units, about 2 per dB)
+
+
+def is_heartbeat(frame: bytes) -> bool:
+    """SiK's check_response: a MAVLink 1 or 2 frame that looks like a HEARTBEAT (message id 0)."""
+    if frame[:1] == b"\xfd":
+        return len(frame) > 9 and frame[1] <= 9 and frame[7:10] == b"\0\0\0"
+    return frame[:1] == b"\xfe" and len(frame) > 5 and frame[1] == 9 and frame[5] == 0
 
 
 def _parser(key=None):
@@ -39,6 +52,25 @@ class Link:
         self.bad_packets = 0
         self.datagrams = False       # True: every read is whole frames (UDP)
         self._key = None
+        self.radio = None
+        self.lowest_txbuf = 100      # the lowest free buffer the radio reported to the ground, %
+
+    def fit_radio(self, bitrate_bps, buffer_b, ecc) -> None:
+        """Every frame through a radio (``vehicle_sim.radio``): the ground's, and one per vehicle of the link;
+        the ground's reports to the ground as a SiK radio does."""
+        self.radio = Radio(bitrate_bps, 1 + len(self.vehicles), buffer_b, ecc, self._framed)
+        self._radio_of = {v: k + 1 for k, v in enumerate(self.vehicles)}
+        self.sik = mavlink.MAVLink(None, srcSystem=SIK_SYSID, srcComponent=SIK_COMPID)
+
+    def _framed(self, radio, items) -> None:
+        """The ground radio puts a HEARTBEAT from the ground on the air: it reports to the ground (SiK's
+        MAVLink_report, unsigned, on the ground's side of the radio: no air time, no loss)."""
+        if radio == GROUND and any(is_heartbeat(data) for data, _ in items):
+            txbuf = self.radio.free_percent(GROUND)
+            self.lowest_txbuf = min(self.lowest_txbuf, txbuf)
+            status = self.sik.radio_status_encode(SIK_RSSI, SIK_RSSI, txbuf, SIK_NOISE, SIK_NOISE,
+                                                  min(self.out.dropped, 0xFFFF), 0)
+            self.transmit(status.pack(self.sik))
 
     @property
     def signing_key(self):
@@ -51,13 +83,25 @@ class Link:
         if getattr(self, "parser", None) is not None:
             self.parser = _parser(key)
 
-    def send(self, buf: bytes) -> None:
+    def send(self, buf: bytes, vehicle=None) -> None:
+        if self.radio is not None:
+            self.radio.push(self._radio_of[vehicle], self.now_s, bytes(buf), len(buf))
+        else:
+            self._out(self.now_s, buf)
+
+    def _out(self, t_s, buf):
         if self.out.passthrough:
             self.transmit(buf)
         else:
-            self.out.push(self.now_s, bytes(buf))
+            self.out.push(t_s, bytes(buf))
 
     def received(self, data: bytes, parser, t_s: float) -> None:
+        if self.radio is not None:
+            self.radio.push(GROUND, t_s, (data, parser), len(data))
+        else:
+            self._in(data, parser, t_s)
+
+    def _in(self, data, parser, t_s):
         if self.inb.passthrough:
             self._dispatch(data, parser, t_s)
         else:
@@ -65,10 +109,32 @@ class Link:
 
     def deliver_due(self, t_s: float) -> None:
         self.now_s = t_s
+        if self.radio is not None:
+            for end_s, radio, item in self.radio.pop_due(t_s):
+                if radio == GROUND:
+                    self._in(*item, end_s)
+                else:
+                    self._out(end_s, item)
         for buf, _ in self.out.pop_due(t_s):
             self.transmit(buf)
         for data, parser in self.inb.pop_due(t_s):
             self._dispatch(data, parser, t_s)
+
+    @property
+    def next_due_s(self) -> float:
+        return min(self.out.next_due_s, self.inb.next_due_s,
+                   self.radio.next_due_s if self.radio is not None else float("inf"))
+
+    def radio_summary(self) -> str | None:
+        """What the radio carried and dropped, one line (None without a radio)."""
+        r = self.radio
+        if r is None:
+            return None
+        t, up, down = max(self.now_s, 1e-9), r.aired_b[GROUND], sum(r.aired_b) - r.aired_b[GROUND]
+        return (f"{self.url}: radio carried {up / t:.0f} B/s up, {down / t:.0f} B/s down (saturated: "
+                f"{r.capacity_b_s():.0f} one way, {r.capacity_b_s(both_ways=True):.0f} in turns) over {t:.1f} s; "
+                f"dropped {r.dropped[GROUND]} frames up, {sum(r.dropped) - r.dropped[GROUND]} down (vehicles' "
+                f"radios: {', '.join(map(str, r.dropped[1:]))}); lowest txbuf reported {self.lowest_txbuf} %")
 
     def _dispatch(self, data, parser, t_s):
         try:

@@ -20,6 +20,7 @@ from .inner_loops import PaperLoop
 from .links import open_link
 from .params import Params
 from .physics import Airframe, Swarm
+from .radio import BUFFER_B
 from .sensors import Sensors
 from .truth_log import TruthLog
 
@@ -49,6 +50,9 @@ class Options:
     dynamics: str = "paper"               # "paper": Eq. 14-15; "firmware": each autopilot's inner loop
     duration_s: float = math.inf          # simulated seconds, then exit
     signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
+    radio_bps: float | None = None        # a SiK-like radio on every link at this air rate (bit/s)
+    radio_buffer_b: int = BUFFER_B        # each side's transmit buffer
+    radio_ecc: bool = False               # golay error correction (every byte twice)
 
 
 def _edge(active: bool, window, t_s: float):
@@ -120,6 +124,8 @@ class Simulator:
         for link in links:
             for v in link.vehicles:
                 v.link = link
+            if o.radio_bps is not None:
+                link.fit_radio(o.radio_bps, o.radio_buffer_b, o.radio_ecc)
         return links
 
     def stop(self, *_):
@@ -200,8 +206,7 @@ class Simulator:
         try:
             while self.running and self.swarm.t_s < self.o.duration_s:
                 self.tick(self.clock.now_s())
-                next_s = min([self.swarm.t_s + self.o.dt_s] + [l.out.next_due_s for l in self.links]
-                             + [l.inb.next_due_s for l in self.links])
+                next_s = min([self.swarm.t_s + self.o.dt_s] + [l.next_due_s for l in self.links])
                 for key, _ in sel.select(self.clock.wall_s_until(next_s)):
                     key.data(self.swarm.t_s)
         finally:
@@ -209,6 +214,9 @@ class Simulator:
                 log.warning("CPU-starved: simulated time ran %.1f s behind --speedup %g (longest gap %.2f simulated s)",
                             self.clock.lost_s, self.o.speedup, self.clock.largest_stall_s)
             for link in self.links:
+                summary = link.radio_summary()
+                if summary:
+                    (log.warning if sum(link.radio.dropped) else log.info)("%s", summary)
                 link.close()
             if self.truth:
                 self.truth.close()

@@ -82,7 +82,7 @@ class _LinkWriter:
     def write(self, buf):
         v = self.vehicle
         if not v.silent and v.link is not None:
-            v.link.send(buf)
+            v.link.send(buf, v)
 
 
 class Vehicle:
