@@ -159,3 +159,24 @@ def test_a_bad_parm_file_or_param_exits_2_naming_it(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main([*base, "--param", "WPNAV_SPEED=nan"])
     assert e.value.code == 2 and "WPNAV_SPEED=nan" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flavour", ["arducopter", "arduplane", "px4"])
+def test_the_firmware_like_vehicle_answers_every_parameter_the_bridge_reads_at_preflight(flavour):
+    """With --dynamics firmware every envelope, flight and setpoint-timeout parameter the bridge's adapter asks
+    for (its current name, not the pre-4.5 ArduPlane ones the firmware no longer has) is answered, at the
+    firmware's default."""
+    from gcs.mavlink.autopilots import FLAVOURS as ADAPTERS
+    from vehicle_sim.flavours import FLAVOURS
+
+    adapter = ADAPTERS[flavour]
+    names = [n if isinstance(n, str) else n[0] for n in adapter.envelope_params]
+    names += [*adapter.flight_params, *([adapter.setpoint_timeout_param] if adapter.setpoint_timeout_param else [])]
+    defaults = {spec.name: spec.default for spec in FLAVOURS[flavour].make_param_specs()}
+    s = Sim(flavour, 1, "--dynamics", "firmware")
+    try:
+        for name in names:
+            m = s.param(1, name)
+            assert m is not None and m.param_value == pytest.approx(defaults[name]), name   # all REAL32 or ArduPilot
+    finally:
+        s.close()
