@@ -6,11 +6,12 @@ import sys
 
 from gcs.config import ConfigError
 
-from .faults import GLITCH_S, Faults, parse_event, parse_window
+from .faults import GLITCH_S, Faults, parse_event, parse_pilot, parse_window
 from gcs.mavlink.signing import load_key
 
 from .flavours import FLAVOURS
 from .params import load_parm
+from .radio import BUFFER_B
 from .simulator import Options, Simulator
 
 
@@ -25,18 +26,17 @@ def _param(text):
     return name, number
 
 
-def _event(text):
-    try:
-        return parse_event(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
+def _argument(parse):
+    """An argparse type from a parser that raises ValueError: its message, one line, exit 2."""
+    def convert(text):
+        try:
+            return parse(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return convert
 
 
-def _window(text):
-    try:
-        return parse_window(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
+_window, _pilot = _argument(parse_window), _argument(parse_pilot)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -64,7 +64,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--jitter", type=float, default=0.0, metavar="S")
     p.add_argument("--silent", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
                    help="vehicle falls silent (sends and hears nothing) at simulated time S, until E if given")
-    p.add_argument("--freeze", type=_event, action="append", default=[], metavar="SYSID@S",
+    p.add_argument("--deaf", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
+                   help="vehicle goes deaf at S (until E if given): it reports on but hears nothing, no command, "
+                        "setpoint, mode change or parameter, as with its uplink lost")
+    p.add_argument("--pilot", type=_pilot, action="append", default=[], metavar="SYSID@S[-E][:HEADING_DEG,SPEED_M_S]",
+                   help="a pilot flies the vehicle from S (until E if given): the compass heading and speed given, "
+                        "or the velocity it had at S, at the altitude it had, whatever it is told; it still hears "
+                        "and answers, and its mode stays; at E it re-enters its mode and obeys again")
+    p.add_argument("--freeze", type=_argument(parse_event), action="append", default=[], metavar="SYSID@S",
                    help="vehicle's telemetry values freeze at S (heartbeats go on)")
     p.add_argument("--gps-glitch", type=_window, action="append", default=[], metavar="SYSID@S[-E]",
                    help="the vehicle's reported position jumps --gps-glitch-m away at S and back at E "
@@ -73,7 +80,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-fix", type=int, action="append", default=[], metavar="SYSID",
                    help="the vehicle never gets a GPS fix: its boot stops short of it (no position, arming refused)")
     p.add_argument("--faults-from-arming", action="store_true",
-                   help="--silent/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
+                   help="--silent/--deaf/--pilot/--freeze/--gps-glitch times count from each vehicle's first arming, not from boot")
     p.add_argument("--params", metavar="FILE.parm",
                    help="boot values of parameters, ArduPilot .parm format (NAME VALUE lines, # comments)")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
@@ -82,6 +89,13 @@ def parser() -> argparse.ArgumentParser:
                    help="paper: Eq. 14-15 with the scenario's limits, the vehicle the guidance was designed for "
                         "(default until the live flights are safe on the other: docs/bridge.md); firmware: each "
                         "autopilot's inner loop from its parameters, as SITL answers (docs/vehicle_sim.md)")
+    p.add_argument("--radio", type=float, metavar="BITRATE",
+                   help="a SiK-like telemetry radio on every link: air rate in bit/s (SiK's per-packet overhead, "
+                        "half duplex shared by all its vehicles both ways, tail-drop buffers, RADIO_STATUS to the "
+                        "ground as SiK sends it)")
+    p.add_argument("--radio-buffer", type=int, default=BUFFER_B, metavar="BYTES",
+                   help=f"each side's transmit buffer (default {BUFFER_B}, SiK's on Si1000 radios)")
+    p.add_argument("--radio-ecc", action="store_true", help="the radio's golay ECC on (each byte twice)")
     p.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase): sign all telemetry, drop "
                         "unsigned/badly signed/replayed packets except RADIO_STATUS, as ArduPilot once keyed")
@@ -96,18 +110,18 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.WARNING - 10 * a.verbose, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
-        silent_at = {sysid: start for sysid, start, _ in a.silent}
-        silent_until = {sysid: end for sysid, _, end in a.silent if end != float("inf")}
         glitch = {sysid: (start, start + GLITCH_S if end == float("inf") else end) for sysid, start, end in a.gps_glitch}
-        faults = Faults(a.loss, a.latency, a.jitter, silent_at_s=silent_at, freeze_at_s=dict(a.freeze),
-                        silent_until_s=silent_until, glitch_s=glitch, glitch_m=a.gps_glitch_m,
+        faults = Faults(a.loss, a.latency, a.jitter, silent_s={sysid: (s, e) for sysid, s, e in a.silent},
+                        deaf_s={sysid: (s, e) for sysid, s, e in a.deaf}, pilot=dict(a.pilot),
+                        freeze_at_s=dict(a.freeze), glitch_s=glitch, glitch_m=a.gps_glitch_m,
                         from_arming=a.faults_from_arming, no_fix=frozenset(a.no_fix))
         key = load_key(a.signing_key) if a.signing_key else None
         params = {**(load_parm(a.params) if a.params else {}), **dict(a.param)}
         options = Options(a.config, a.vehicles, a.seed, a.flavour, a.connect, a.listen, a.host, a.base_port,
                           a.port_step, a.speedup, boot_s=a.boot_s, wind_m_s=tuple(a.wind),
                           gps_noise_m=a.gps_noise, faults=faults, log_path=a.log, params=params,
-                          duration_s=a.duration, signing_key=key, dynamics=a.dynamics)
+                          duration_s=a.duration, signing_key=key, dynamics=a.dynamics,
+                          radio_bps=a.radio, radio_buffer_b=a.radio_buffer, radio_ecc=a.radio_ecc)
         sim = Simulator(options)
     except (ConfigError, ValueError, OSError) as e:
         print(f"vehicle-sim: {e}", file=sys.stderr)

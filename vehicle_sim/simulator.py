@@ -20,6 +20,7 @@ from .inner_loops import PaperLoop
 from .links import open_link
 from .params import Params
 from .physics import Airframe, Swarm
+from .radio import BUFFER_B
 from .sensors import Sensors
 from .truth_log import TruthLog
 
@@ -49,6 +50,19 @@ class Options:
     dynamics: str = "paper"               # "paper": Eq. 14-15; "firmware": each autopilot's inner loop
     duration_s: float = math.inf          # simulated seconds, then exit
     signing_key: bytes | None = None      # MAVLink 2 signing, as an ArduPilot keyed by SETUP_SIGNING
+    radio_bps: float | None = None        # a SiK-like radio on every link at this air rate (bit/s)
+    radio_buffer_b: int = BUFFER_B        # each side's transmit buffer
+    radio_ecc: bool = False               # golay error correction (every byte twice)
+
+
+def _edge(active: bool, window, t_s: float):
+    """A fault's window (start, end) at t_s: True when it opens, False when it closes, None otherwise."""
+    if window is None:
+        return None
+    start, end = window
+    if not active and start <= t_s < end:
+        return True
+    return False if active and t_s >= end else None
 
 
 class Simulator:
@@ -84,6 +98,7 @@ class Simulator:
                 link.signing_key = o.signing_key
         self.log_every = max(1, round(p.dt_s / o.dt_s))
         self.truth = TruthLog(o.log_path) if o.log_path else None
+        self.piloted = set()                 # vehicles a pilot flies (--pilot)
         self.running = True
         self.steps = 0
 
@@ -109,6 +124,8 @@ class Simulator:
         for link in links:
             for v in link.vehicles:
                 v.link = link
+            if o.radio_bps is not None:
+                link.fit_radio(o.radio_bps, o.radio_buffer_b, o.radio_ecc)
         return links
 
     def stop(self, *_):
@@ -120,31 +137,46 @@ class Simulator:
             if f.from_arming and v.first_armed_s is None:
                 continue
             t = t_s - v.first_armed_s if f.from_arming else t_s
-            start, end = f.silent_at_s.get(v.i + 1, math.inf), f.silent_until_s.get(v.i + 1, math.inf)
-            if not v.silent and start <= t < end:
-                log.warning("vehicle %d falls silent at %.1f s", v.i + 1, t_s)
-                v.fall_silent()
-            elif v.silent and t >= end:
-                log.warning("vehicle %d is heard again at %.1f s", v.i + 1, t_s)
-                v.silent = False
-            if v.frozen is None and f.freeze_at_s.get(v.i + 1, math.inf) <= t:
-                log.warning("vehicle %d telemetry freezes at %.1f s", v.i + 1, t_s)
+            sysid = v.i + 1
+            edge = _edge(v.silent, f.silent_s.get(sysid), t)
+            if edge is not None:
+                log.warning("vehicle %d %s at %.1f s", sysid, "falls silent" if edge else "is heard again", t_s)
+                v.silent = edge
+            edge = _edge(v.deaf, f.deaf_s.get(sysid), t)
+            if edge is not None:
+                log.warning("vehicle %d %s at %.1f s", sysid, "goes deaf" if edge else "hears again", t_s)
+                v.deaf = edge
+            pilot = f.pilot.get(sysid)
+            edge = _edge(v in self.piloted, pilot and pilot[:2], t)
+            if edge:
+                v.pilot_takes_over(pilot.heading_deg, pilot.speed_m_s)
+                self.piloted.add(v)
+                course_deg, speed_m_s, alt_m = v.pilot_command()
+                log.warning("vehicle %d is flown by its pilot at %.1f s: heading %.0f°, %.1f m/s, %.1f m",
+                            sysid, t_s, course_deg, speed_m_s, alt_m)
+            elif edge is False:
+                self.piloted.discard(v)
+                v.pilot_hands_back(t_s)
+                log.warning("vehicle %d is handed back at %.1f s (%s)", sysid, t_s, v.mode_name)
+            if v.frozen is None and f.freeze_at_s.get(sysid, math.inf) <= t:
+                log.warning("vehicle %d telemetry freezes at %.1f s", sysid, t_s)
                 v.freeze(t_s)
-            start, end = f.glitch_s.get(v.i + 1, (math.inf, math.inf))
-            glitched = bool(self.sensors.glitch_m[v.i].any())
-            if not glitched and start <= t < end:
+            edge = _edge(bool(self.sensors.glitch_m[v.i].any()), f.glitch_s.get(sysid), t)
+            if edge:
                 angle = np.random.default_rng([self.o.seed, 3, v.i]).uniform(0.0, 2 * math.pi)
                 self.sensors.set_glitch(v.i, f.glitch_m * np.array((math.cos(angle), math.sin(angle))))
-                log.warning("vehicle %d GPS glitches at %.1f s: its position jumps %.0f m", v.i + 1, t_s, f.glitch_m)
-            elif glitched and t >= end:
+                log.warning("vehicle %d GPS glitches at %.1f s: its position jumps %.0f m", sysid, t_s, f.glitch_m)
+            elif edge is False:
                 self.sensors.set_glitch(v.i, (0.0, 0.0))
-                log.warning("vehicle %d GPS recovers at %.1f s", v.i + 1, t_s)
+                log.warning("vehicle %d GPS recovers at %.1f s", sysid, t_s)
 
     def tick(self, t_s):
         """Step the physics up to t_s, then let every vehicle react and talk."""
         dt = self.o.dt_s
         stepped = False
         while self.swarm.t_s + dt <= t_s + 1e-9:
+            for v in self.piloted:               # whatever it was told since, the pilot's command is flown
+                v.fly_pilot()
             self.swarm.step(dt)
             self.steps += 1
             stepped = True
@@ -174,8 +206,7 @@ class Simulator:
         try:
             while self.running and self.swarm.t_s < self.o.duration_s:
                 self.tick(self.clock.now_s())
-                next_s = min([self.swarm.t_s + self.o.dt_s] + [l.out.next_due_s for l in self.links]
-                             + [l.inb.next_due_s for l in self.links])
+                next_s = min([self.swarm.t_s + self.o.dt_s] + [l.next_due_s for l in self.links])
                 for key, _ in sel.select(self.clock.wall_s_until(next_s)):
                     key.data(self.swarm.t_s)
         finally:
@@ -183,6 +214,9 @@ class Simulator:
                 log.warning("CPU-starved: simulated time ran %.1f s behind --speedup %g (longest gap %.2f simulated s)",
                             self.clock.lost_s, self.o.speedup, self.clock.largest_stall_s)
             for link in self.links:
+                summary = link.radio_summary()
+                if summary:
+                    (log.warning if sum(link.radio.dropped) else log.info)("%s", summary)
                 link.close()
             if self.truth:
                 self.truth.close()
