@@ -12,6 +12,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from . import mission, watch
 from .. import scenario
 
 log = logging.getLogger(__name__)
+AGENTS_END_WALL_S = 30.0          # after the watch saw the arrival: each agent's hold, its confirmation, its logs
 
 
 def embedded_scenario() -> Path:
@@ -42,6 +44,7 @@ def run(args) -> int:
     s = scenario.load(config)
     out = Path(args.log or "runs/demo")
     out.mkdir(parents=True, exist_ok=True)
+    clear(out)
     if args.agents:
         return run_agents(args, config, s, out)
     port = free_udp_port()
@@ -60,8 +63,29 @@ def run(args) -> int:
             code = mission.fly(o)
         finally:
             stop([sim])
-    print(f"demo: exit {code}; in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir() if p.is_file())), flush=True)
+    print(f"demo: exit {code}; {listing(out)}", flush=True)
     return code
+
+
+OUTPUTS = ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
+           "truth.csv", "vehicle_sim.log")
+AGENT_OUTPUTS = ("agent.json", "flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml")
+
+
+def clear(out: Path) -> None:
+    """Remove what an earlier demo wrote into out (its files only: nothing else there is touched), so that no
+    old output lies beside the new ones."""
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+    for log_file in out.glob("agent*.log"):
+        if log_file.name[5:-4].isdigit():
+            log_file.unlink()
+    for d in out.glob("agent*"):
+        if d.is_dir() and d.name[5:].isdigit():
+            for name in AGENT_OUTPUTS:
+                (d / name).unlink(missing_ok=True)
+            if not any(d.iterdir()):
+                d.rmdir()
 
 
 def stop(procs) -> None:
@@ -103,14 +127,33 @@ def run_agents(args, config, s, out) -> int:
         code = watch.Watch(watch.Options(s, mission.Scheme(args.scheme), n, name, rate_hz=args.rate,
                                          time_scale=args.speedup, log_dir=str(out), figure=not args.no_figure,
                                          tty=False if args.plain else None)).run()
-        codes = [p.wait(timeout=60) for p in procs[1:]]
+        codes = wait_agents(procs[1:], AGENTS_END_WALL_S if code == mission.EXIT_OK else
+                            (s.arrival.time_limit_s + AGENTS_END_WALL_S) / args.speedup + AGENTS_END_WALL_S)
     finally:
         stop(procs)
         for f in logs:
             f.close()
-    print(f"demo: watch exit {code}, agents exit {codes}; see {out}/trajectories.png, {out}/metrics.json, "
-          f"{out}/agent*.log", flush=True)
+    print(f"demo: watch exit {code}, agents exit {codes}; {listing(out)}", flush=True)
     return code if code else max(codes)
+
+
+def wait_agents(agents, timeout_wall_s: float) -> list:
+    """Each agent's exit code, waiting at most timeout_wall_s in all (those still flying then are stopped
+    by ``stop``, their code EXIT_FAILED)."""
+    end, codes = time.monotonic() + timeout_wall_s, []
+    for k, p in enumerate(agents, 1):
+        try:
+            codes.append(p.wait(timeout=max(0.0, end - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            print(f"demo: agent {k} still running {timeout_wall_s:.0f} s after the watch ended: stopped", flush=True)
+            codes.append(mission.EXIT_FAILED)
+    return codes
+
+
+def listing(out: Path) -> str:
+    """The run directory's files (and agents' directories), as the demo's last line names them."""
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
+    return f"in {out}/: " + ", ".join(names) if names else f"nothing written in {out}/"
 
 
 def add_arguments(p) -> None:
@@ -123,7 +166,9 @@ def add_arguments(p) -> None:
     p.add_argument("--rate", type=float, default=10.0)
     p.add_argument("--on-arrival", choices=mission.ACTIONS, default="hold")
     p.add_argument("--on-exit", choices=mission.ACTIONS, default="hold")
-    p.add_argument("--log", metavar="DIR", default="runs/demo", help="run directory (default runs/demo)")
+    p.add_argument("--log", metavar="DIR", default="runs/demo",
+                   help="run directory; the files an earlier demo wrote there are removed first, nothing else "
+                        "(default runs/demo)")
     p.add_argument("--no-figure", action="store_true")
     p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
     p.add_argument("--agents", action="store_true", help="one gcs-swarm agent process per vehicle over the swarm "

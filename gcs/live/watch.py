@@ -4,8 +4,10 @@ It shows the live view (one row per vehicle, as the agents publish them), and fr
 first agent published it records, ``rate_hz`` times a vehicle second, every vehicle's newest state (position,
 heading, speed, neighbours, role, turn rate as its own agent flew them) into the run directory the bridge
 writes: trajectory.csv, metrics.json (``watch``: the agents' formation starts, ``formation_start_boot_s`` per
-vehicle, the bus traffic), trajectories.png. It ends when an agent publishes the swarm's arrival (or on Ctrl-C,
-or when nothing has been heard for ``silence_s``); exit 3, as the bridge, when the record broke a rule
+vehicle, the bus traffic), trajectories.png, replay.html. Its formation time is vehicle time, paced by the
+vehicles' own clocks as the agents' is. It ends when an agent publishes the swarm's arrival (or on Ctrl-C; when
+nothing is heard within ``wait_s`` wall seconds, the agents' processes starting; or when the swarm, once
+heard, is silent for ``silence_s`` vehicle seconds); exit 3, as the bridge, when the record broke a rule
 (``gcs.live.rules``: separation, an obstacle, the fence). It never sends anything but its own subscription, so
 killing it changes nothing in flight.
 """
@@ -23,10 +25,17 @@ from . import liveview, rules, swarmbus
 from .mission import EXIT_FAILED, EXIT_OK, EXIT_RULE_BROKEN, Record
 from ..guidance.control import Scheme
 from ..guidance.model import State
+from ..mavlink.clock import Clock
 from ..scenario import Scenario
 from ..study import formation, runlog
 
 log = logging.getLogger(__name__)
+
+
+class _WallLoop:
+    """The clock's time source outside an event loop."""
+
+    time = staticmethod(time.monotonic)
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,8 @@ class Options:
     rate_hz: float = 10.0
     time_scale: float = 1.0
     stale_s: float = 1.5
-    silence_s: float = 60.0           # vehicle s with nothing heard: the watch ends
+    silence_s: float = 60.0           # vehicle s with nothing heard, once heard: the watch ends
+    wait_s: float = 120.0             # wall s for the first state heard (the agents' processes start)
     log_dir: str | None = None
     figure: bool = True
     tty: bool | None = None
@@ -53,13 +63,20 @@ class Watch:
         self.record = Record()
         self.stop_reason = None
         self.t_arrival = None
+        self.clock = Clock(o.time_scale, loop=_WallLoop())     # vehicle time, paced by the vehicles' clocks
 
     def _vehicle_s(self, wall_s: float) -> float:
         return wall_s * self.o.time_scale
 
+    def _vehicle_of(self, wall_s: float) -> float:
+        """The vehicle clock at Unix time wall_s (in the past)."""
+        return self.clock.now() - self._vehicle_s(max(time.time() - wall_s, 0.0))
+
     def _snapshot(self, now_wall: float):
         """Every vehicle's newest state as arrays over ids: (states by id, State, ages in vehicle s)."""
-        latest = {vid: st for vid, (st, _) in list(self.bus.latest.items())}
+        heard = list(self.bus.latest.items())
+        self.clock.pace([(vid, st.boot_s, self._vehicle_of(at)) for vid, (st, at) in heard])
+        latest = {vid: st for vid, (st, _) in heard}
         position = np.full((len(self.ids), 2), np.nan)
         heading, speed, age = np.zeros(len(self.ids)), np.zeros(len(self.ids)), np.full(len(self.ids), np.inf)
         for vid, st in latest.items():
@@ -99,9 +116,10 @@ class Watch:
         self.bus = swarmbus.Bus(o.name, self.ids, o.endpoints)
         signal.signal(signal.SIGINT, lambda *_: setattr(self, "stop_reason", "interrupted"))
         signal.signal(signal.SIGTERM, lambda *_: setattr(self, "stop_reason", "interrupted"))
-        start_wall = None
+        t0 = start_wall = None                       # the earliest formation start heard: vehicle clock, Unix s
+        recorded = -math.inf                         # the last formation time recorded
         dt_wall = 1.0 / (o.rate_hz * o.time_scale)
-        started = time.time()
+        started = time.monotonic()
         try:
             while self.stop_reason is None:
                 now = time.time()
@@ -111,9 +129,11 @@ class Watch:
                     if start_wall is None:
                         self.view.note(f"formation phase started, {len(latest)} vehicles heard")
                     start_wall = min(starts)
-                t = None if start_wall is None else self._vehicle_s(now - start_wall)
-                if t is not None:
+                    t0 = self._vehicle_of(start_wall)
+                t = None if t0 is None else self.clock.now() - t0
+                if t is not None and t > recorded:            # the pacing may hold the clock back
                     self._record(latest, state, age, t)
+                    recorded = t
                     if any(st.arrived for st in latest.values()):
                         self.t_arrival = t
                         self.view.note(f"arrived at t = {t:.1f} s (as an agent judged)")
@@ -122,17 +142,24 @@ class Watch:
                 self.view.update(lambda: self._rows(latest, age, target),
                                  f"gcs-swarm watch {o.name} | formation t={'-' if t is None else f'{t:.1f}'} s | "
                                  f"{int(np.sum(age <= o.stale_s))} of {len(self.ids)} heard")
-                if min(age.min(), self._vehicle_s(now - started)) > o.silence_s:
-                    self.stop_reason = f"nothing heard for {o.silence_s:g} s"
+                self.stop_reason = self._silence(latest, age, time.monotonic() - started)
                 time.sleep(max(0.0, dt_wall - (time.time() - now)))
             return self._write(latest)
         finally:
             self.bus.close()
 
+    def _silence(self, latest, age, waited_wall_s: float) -> str | None:
+        """Why to stop listening, or None: nothing heard within wait_s wall seconds (the agents' processes
+        are still starting: not vehicle time), or the swarm heard, then silent for silence_s vehicle seconds."""
+        if not latest:
+            return f"nothing heard within {self.o.wait_s:g} s" if waited_wall_s > self.o.wait_s else None
+        return f"nothing heard for {self.o.silence_s:g} s" if age.min() > self.o.silence_s else None
+
     def _write(self, latest) -> int:
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
         if flight is None:
-            self.view.note(f"no formation heard ({self.stop_reason})")
+            print(f"gcs-swarm watch: exit {EXIT_FAILED}: no formation heard ({self.stop_reason}); nothing written",
+                  file=self.view.stream, flush=True)
             return EXIT_FAILED
         verdict = rules.judge(flight, self.s, self.ids)
         code = EXIT_RULE_BROKEN if verdict.broken else EXIT_OK if self.t_arrival is not None else EXIT_FAILED
@@ -145,10 +172,12 @@ class Watch:
             print(json.dumps(watch, indent=2), file=self.view.stream, flush=True)
             return code
         out = Path(self.o.log_dir)
-        summary = runlog.write_run(out, flight, self.s, self.o.scheme, 0, figure=self.o.figure)
+        summary = runlog.write_run(out, flight, self.s, self.o.scheme, 0, figure=self.o.figure,
+                                   replay_html=self.o.figure)
         summary["watch"] = watch
         runlog.write_metrics(out, summary)
-        self.view.note(f"wrote {out}/trajectory.csv, metrics.json" + (", trajectories.png" if self.o.figure else ""))
+        self.view.note(f"wrote {out}/trajectory.csv, metrics.json, scenario.yaml"
+                       + (", trajectories.png, replay.html" if self.o.figure else ""))
         print(f"gcs-swarm watch: exit {code}: " + ("RULES BROKEN: " + "; ".join(verdict.broken) if verdict.broken
                                                    else f"rules kept ({verdict.figures})"),
               file=self.view.stream, flush=True)
@@ -165,7 +194,10 @@ def add_arguments(p) -> None:
     p.add_argument("--rate", type=float, default=10.0, help="records per vehicle second")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K", help="vehicle s per wall s (--speedup)")
     p.add_argument("--stale", type=float, default=1.5, metavar="S")
-    p.add_argument("--silence", type=float, default=60.0, metavar="S", help="nothing heard this long: stop")
+    p.add_argument("--silence", type=float, default=60.0, metavar="S",
+                   help="the swarm heard, then nothing for S vehicle seconds: stop (default 60)")
+    p.add_argument("--wait", type=float, default=120.0, metavar="S",
+                   help="nothing heard within S wall seconds of the start: stop (default 120)")
     p.add_argument("--log", metavar="DIR", help="run directory: trajectory.csv, metrics.json, figure")
     p.add_argument("--no-figure", action="store_true")
     p.add_argument("--plain", action="store_true")
@@ -175,5 +207,5 @@ def options(args, scenario) -> Options:
     if not (args.rate > 0 and args.time_scale > 0 and args.vehicles >= 1):
         raise ValueError("--rate, --time-scale and --vehicles must be > 0")
     return Options(scenario, Scheme(args.scheme), args.vehicles, args.swarm_name, tuple(args.swarm), args.rate,
-                   args.time_scale, args.stale, args.silence, args.log, not args.no_figure,
+                   args.time_scale, args.stale, args.silence, args.wait, args.log, not args.no_figure,
                    False if args.plain else None)

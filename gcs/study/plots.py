@@ -19,7 +19,8 @@ def trajectories(flight, s: Scenario, path, title: str = "", marker_every_s: flo
     colors = plt.get_cmap("tab10" if n <= 10 else "tab20")(np.arange(n) % (10 if n <= 10 else 20))
     for i in range(n):
         ax.plot(*flight.position_m[:, i].T, color=colors[i], lw=0.8)
-    dt = flight.t_s[1] - flight.t_s[0] if len(flight.t_s) > 1 else 1.0
+    span = flight.t_s[-1] - flight.t_s[0]
+    dt = span / (len(flight.t_s) - 1) if span > 0 else 1.0       # the mean spacing (a live record's is uneven)
     marks = np.arange(0, len(flight.t_s), max(1, int(round(marker_every_s / dt))))
     marks = np.unique(np.append(marks, len(flight.t_s) - 1))
     links = []
