@@ -7,14 +7,17 @@ Two faulted flights on configs/short.yaml (about 40 s of formation) carry the fa
   own guided timeout, another leads, the rest arrive) and one of two watchers SIGKILLed (nothing changes);
 - free-leader: an agent SIGKILLed mid-flight and restarted, which rejoins the formation and arrives.
 """
+import json
 import math
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
-from bridge_harness import ROOT, Processes, judge, read_truth, start_agent, start_swarm, wait_exit
+from bridge_harness import ENV, ROOT, Processes, judge, read_truth, start_agent, start_swarm, wait_exit
 from gcs import scenario
 from gcs.live import swarmbus
 
@@ -106,6 +109,12 @@ def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_p
     log = again.log_path.read_text()
     assert "attaching without take-off" in log and "joining the formation started by another agent" in log, log[-3000:]
     assert set(codes.values()) == {0}, codes
+    for k in (1, 2, 4, 5):                       # each agent's --log: the swarm as it heard it, a truthful last line
+        m = json.loads((tmp_path / f"agent{k}" / "metrics.json").read_text())
+        assert m["arrived"] and m["agent"]["exit_code"] == 0 and m["agent"]["vehicle_id"] == k, m
+        assert (tmp_path / f"agent{k}" / "trajectory.csv").stat().st_size > 0
+        last = agents[k].log_path.read_text().strip().splitlines()[-1]
+        assert last.startswith("gcs-swarm: exit 0: arrived at t = ") and "rules kept (d_min" in last, last
     j = judge(truth, tmp_path / "watch", s, unreachable={3: (0.0, math.inf)})
     print(f"\nfree-leader, agent 3 restarted: t_arrival {j['t_arrival']} d_min {j['d_min']:.1f} "
           f"clearance {j['clearance']:.1f}")
@@ -122,3 +131,16 @@ def test_bad_agent_and_watch_options_exit_2_before_any_link_opens(argv, capsys):
     from gcs import cli
     assert cli.main(argv) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_a_watch_that_hears_nobody_waits_in_wall_seconds_and_says_so_in_one_line(tmp_path):
+    """Nothing on the bus: the agents' processes are still starting, which takes wall time whatever the
+    vehicles' speed-up; the watch ends at --wait, one line, exit 1, nothing written."""
+    p = subprocess.run([sys.executable, "-m", "gcs", "watch", "--config", str(SHORT), "--vehicles", "3",
+                        "--swarm-name", f"nobody-{tmp_path.name}", "--time-scale", "100", "--silence", "1",
+                        "--wait", "2", "--log", str(tmp_path / "w"), "--plain"],
+                       capture_output=True, text=True, timeout=60, env=ENV, cwd=tmp_path)
+    assert p.returncode == 1, p.stdout + p.stderr
+    assert p.stdout.strip().splitlines()[-1] == ("gcs-swarm watch: exit 1: no formation heard (nothing heard "
+                                                 "within 2 s); nothing written"), p.stdout
+    assert "Traceback" not in p.stderr and not (tmp_path / "w").exists()

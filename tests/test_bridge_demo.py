@@ -1,5 +1,6 @@
 """``gcs-swarm demo`` as the README runs it: the bundled simulator and the bridge, 7 copters through the
-embedded scenario 1 with the free-leader scheme; exit 0 and a complete run directory with its figure."""
+embedded scenario 1 with the free-leader scheme; exit 0 and a complete run directory with its figure, an
+earlier demo's outputs in it removed first."""
 import json
 import subprocess
 import sys
@@ -12,6 +13,9 @@ from bridge_harness import ENV, ROOT
 @pytest.mark.slow
 def test_demo_flies_and_writes_the_run_directory(tmp_path):
     out = tmp_path / "demo"
+    (out / "agent3").mkdir(parents=True)             # an earlier demo --agents' outputs, and a file of the user's
+    for old in ("metrics.json", "truth.csv", "agent3.log", "agent3/metrics.json", "notes.txt"):
+        (out / old).write_text("old\n")
     p = subprocess.Popen([sys.executable, "-m", "gcs", "demo", "--log", str(out), "--plain", "--speedup", "12"],
                          cwd=tmp_path, env=ENV, stdout=open(tmp_path / "demo.out", "w"), stderr=subprocess.STDOUT)
     try:
@@ -25,6 +29,12 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
     for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
                  "truth.csv"):
         assert (out / name).stat().st_size > 0, name
+    assert not (out / "agent3.log").exists() and not (out / "agent3").exists()
+    assert (out / "notes.txt").read_text() == "old\n"
+    last = log.strip().splitlines()[-1]
+    assert last.startswith("demo: exit 0;") and all(name in last for name in (
+        "flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
+        "truth.csv")), last
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
     assert "vehicle 1" in log and "arrived" in log

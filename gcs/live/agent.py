@@ -35,7 +35,7 @@ from ..guidance.envelope import Envelope
 from ..mavlink import plausibility
 from ..mavlink.refusals import Refusals
 from ..mavlink.telemetry import LocalFrame, Telemetry
-from ..study import formation
+from ..study import formation, runlog
 
 log = logging.getLogger(__name__)
 LINGER_WALL_S = 0.5               # the last state (arrived, held) is still published this long after the end
@@ -221,7 +221,8 @@ class Agent(Mission):
         ours = self.sysid in self._commandable()
         guided = [ours if k == self.me else vid in heard and heard[vid].phase == "formation"
                   for k, vid in enumerate(self.ids)]
-        _, tick, arrived = self._guide(now, self.o.scheme, target, self._topology(heard, position), guided)
+        state, tick, arrived = self._guide(now, self.o.scheme, target, self._topology(heard, position), guided)
+        self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived or any(st.arrived for st in heard.values()):
             self.t_arrival = t
@@ -255,17 +256,26 @@ class Agent(Mission):
                              self.phase[self.sysid], role, nbrs, v.speed_m_s, dist, v.age_s(now))]
 
     def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
+        """agent.json always; with a formation flown, the run directory of the swarm as this agent heard it
+        (trajectory.csv, metrics.json with the same ``agent`` summary, scenario.yaml; no figure)."""
         summary = {"agent": {"vehicle_id": self.swarm.vehicle_id, "swarm": self.swarm.name, "sysid": self.sysid,
                              "flavour": getattr(self.autopilots.get(self.sysid), "name", None), "exit_code": code,
                              "reason": self.reason, "exit": exit_modes, "formation_start_wall_s": self.start_wall_s,
                              "formation_start_boot_s": self.start_boot_s.get(self.sysid), "t_arrival": self.t_arrival,
+                             "rules_broken": list(verdict.broken) if verdict is not None else [],
                              "commands_sent": self.commands.sent, "bus": self.bus.stats(),
                              "implausible_states": self.implausible.counts,
                              "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                              "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}}
-        if log_dir is not None:
-            (log_dir / "agent.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
-        return summary
+        if log_dir is None:
+            return summary
+        (log_dir / "agent.json").write_text(json.dumps(summary, indent=2, default=str) + "\n", encoding="utf-8")
+        if flight is None:
+            return summary
+        run = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=False)
+        run.update(summary)
+        runlog.write_metrics(log_dir, run)
+        return run
 
     async def run(self) -> int:
         self.bus = swarmbus.Bus(self.swarm.name, self.ids, self.swarm.endpoints, self.swarm.bus_loss,
@@ -293,7 +303,9 @@ def add_arguments(p) -> None:
     p.add_argument("--sysid", type=int, default=1, help="its autopilot's sysid (default 1)")
     p.add_argument("--id", type=int, dest="vehicle_id", help="its vehicle id on the swarm bus, 1..N "
                    "(default: the sysid)")
-    add_flight_arguments(p)
+    add_flight_arguments(p, log_help="this agent's directory: flight.tlog (its own link), agent.json (its outcome); "
+                         "once a formation flew, the swarm as this agent heard it: trajectory.csv, metrics.json "
+                         "(with the agent.json summary), scenario.yaml")
     p.add_argument("--swarm", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint of a peer or router to join, e.g. tcp/10.0.0.1:7447 (repeatable; default: "
                         "peers found by multicast scouting on the LAN)")

@@ -37,14 +37,17 @@ def sysid_list(text: str) -> list[int]:
     return sorted(set(ids))
 
 
-def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = True) -> None:
+LOG_HELP = "run directory: flight.tlog, trajectory.csv, metrics.json, scenario.yaml, trajectories.png, replay.html"
+
+
+def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = True, log_help: str = LOG_HELP) -> None:
     p.add_argument("--config", required=connect_required, help="scenario YAML (configs/scenario1.yaml …)")
     p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
     who = p.add_mutually_exclusive_group()
     who.add_argument("--vehicles", type=int, help="expect sysids 1..N (default 7)")
     who.add_argument("--sysids", type=sysid_list, help="expect exactly these sysids, e.g. 1,3,5-9")
     p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz (default 10)")
-    p.add_argument("--log", metavar="DIR", help="run directory: flight.tlog, trajectory.csv, metrics.json, figure")
+    p.add_argument("--log", metavar="DIR", help=log_help)
     p.add_argument("--on-arrival", choices=ACTIONS, default="hold")
     p.add_argument("--on-exit", choices=ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
     p.add_argument("--source-system", type=int, default=254, help="the bridge's own sysid (a GCS is usually 255)")
