@@ -38,6 +38,8 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
     assert "vehicle 1" in log and "arrived" in log
+    assert "without signing" not in log                      # loopback
+    assert log.count("PreArm: Need Position Estimate") == 1, log  # the swarm boots together: said once
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
                            str(out / "flight.tlog")], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout

@@ -25,7 +25,7 @@ def check_flight(r, relay):
     print({"sent": relay.sent, "sent_while_bridge_spoke": relay.sent_while_bridge_spoke, "implausible": implausible,
            "foreign": foreign, "step_m": step, "jump_m": jump, "off_truth_m": off, "answered": relay.answered})
     assert (GLITCHED, "glitch") in r["events"] and (GLITCHED, "recovers") in r["events"]
-    assert "network link without signing" in r["log"] and "--signing-key" in r["log"]
+    assert "network link without signing" not in r["log"]     # loopback: nobody else can reach it
     assert_safe_and_complete(r)
     assert jump <= 30.0, (step, jump)           # never a jump: the forgeries were 700 m away, the glitch 200 m
     assert off < 100.0, off                     # and no tick ever guided from one

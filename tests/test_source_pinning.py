@@ -122,3 +122,11 @@ def test_keyed_even_the_vehicles_own_address_is_taken_only_signed_with_the_key_a
         links.close()
         loop.close()
         vehicle.sock.close()
+
+
+def test_the_unsigned_link_warning_is_given_for_a_reachable_address_and_not_on_loopback(caplog):
+    for host, warned in (("127.0.0.1", False), ("localhost", False), ("0.0.0.0", True)):
+        caplog.clear()
+        links = Links([f"udpin:{host}:{free_port()}"], pin_sysids=[1])
+        links.close()
+        assert ("network link without signing" in caplog.text) == warned, (host, caplog.text)

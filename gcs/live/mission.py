@@ -197,10 +197,16 @@ class Mission(Launch):
             log.info("vehicle %d: %s", sysid, text)
 
     def _on_refusal(self, sysid, text, retrying=True) -> None:
-        """A refusal, noted when it differs from the vehicle's last one (a booting autopilot repeats it)."""
+        """A refusal, noted when it differs from the vehicle's last one (a booting autopilot repeats it), and on
+        the screen only for the first vehicle that gives it (a swarm booting together gives it N times; the
+        others' go to the log)."""
         if self.refusal_noted.get(sysid) != text:
+            line = f"vehicle {sysid}: {text}" + ("; retrying" if retrying else "")
+            if text in self.refusal_noted.values():
+                log.info("%s", line)
+            else:
+                self.view.note(line)
             self.refusal_noted[sysid] = text
-            self.view.note(f"vehicle {sysid}: {text}" + ("; retrying" if retrying else ""))
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:

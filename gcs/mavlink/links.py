@@ -15,6 +15,7 @@ With a signing key every link signs all it sends (one link_id per link); unsigne
 unless ``require_signed`` (then only RADIO_STATUS may be unsigned, as on ArduPilot); a wrongly signed or
 replayed packet is always dropped (counted in ``bad_frames``).
 """
+import ipaddress
 import logging
 import os
 import struct
@@ -31,6 +32,18 @@ MAX_MESSAGES_PER_READ = 2000
 MAX_DATAGRAM = 65535
 MAV_TYPE_GCS = 6
 NETWORK = ("udp", "tcp", "mcast")         # connection strings of network links (the rest: serial devices)
+
+
+def loopback(url: str) -> bool:
+    """Whether a network link's host is this computer's loopback (127.0.0.0/8, ::1, localhost): nobody
+    else can reach it, so no warning about signing. 0.0.0.0 listens on every interface: not loopback."""
+    host = url.split(":", 1)[1].rsplit(":", 1)[0].strip("[]") if ":" in url else ""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 TCP_RETRY_S = 0.5                         # between connection attempts to a tcp: peer not listening yet
 RECONNECT_RETRIES = 3                     # pymavlink's own, for a tcp: link that drops in flight
 
@@ -137,7 +150,7 @@ class Links:
         for conn in self.conns:
             if isinstance(conn, mavutil.mavudp):
                 _read_datagrams(conn)
-        network = [url for url in self.urls if url.startswith(NETWORK)]
+        network = [url for url in self.urls if url.startswith(NETWORK) and not loopback(url)]
         if signing_key is None and network:
             log.warning("%s: network link without signing: anyone who reaches it can send telemetry for the "
                         "vehicles and commands to them. Positions are checked for plausibility and each vehicle is "
