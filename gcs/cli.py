@@ -43,8 +43,21 @@ def _simulate(args) -> int:
     flight = simulate.fly(s, scheme, args.vehicles, args.seed)
     summary = runlog.write_run(args.out, flight, s, scheme, args.seed, figure=not args.no_figure,
                                replay_html=not args.no_figure)
-    print(json.dumps(summary, indent=2))
+    print(verdict_line(flight, summary, s, args.vehicles, args.out))
     return 0
+
+
+def verdict_line(flight, summary: dict, s, vehicles: int, out) -> str:
+    """simulate's last line: the outcome, the rules as the flight kept them, the sub-swarms, the files."""
+    from .live import rules
+    outcome = (f"arrived at t = {summary['t_arrival_s']:.1f} s" if summary["arrived"]
+               else f"not arrived within {s.arrival.time_limit_s:g} s")
+    verdict = rules.judge(flight, s, list(range(1, vehicles + 1)))
+    rule = "RULES BROKEN: " + "; ".join(verdict.broken) if verdict.broken else f"rules kept ({verdict.figures})"
+    parts = summary.get("subswarms_final")
+    split = f"; {parts} sub-swarms at the end" if isinstance(parts, int) and parts > 1 else ""
+    files = ", ".join(sorted(p.name for p in Path(out).iterdir() if p.is_file()))
+    return f"gcs-swarm simulate: {outcome}; {rule}{split}; in {out}/: {files}"
 
 
 def _replay(args) -> int:
@@ -82,6 +95,18 @@ def _listed(kind):
             raise argparse.ArgumentTypeError("must list at least one")
         return items
     return parse
+
+
+def _swarm_size(text: str) -> int:
+    """argparse type of a swarm size: the smallest triangular mesh or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < scenario.MIN_VEHICLES:
+        raise argparse.ArgumentTypeError(f"must be >= {scenario.MIN_VEHICLES} (the smallest triangular mesh), "
+                                         f"got {value}")
+    return value
 
 
 def _positive(text: str) -> int:
@@ -148,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="fly a scenario offline and write a run directory")
     sim.add_argument("--config", required=True, help="scenario YAML (configs/scenario1.yaml …)")
     sim.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
-    sim.add_argument("--vehicles", type=int, default=7)
+    sim.add_argument("--vehicles", type=_swarm_size, default=7,
+                     help=f"swarm size, at least {scenario.MIN_VEHICLES} (default 7)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
@@ -157,7 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     chk = sub.add_parser("check", help="validate a scenario file (exit 2 naming the bad key)")
     chk.add_argument("--config", required=True)
-    chk.add_argument("--vehicles", type=int, default=7)
+    chk.add_argument("--vehicles", type=_swarm_size, default=7,
+                     help=f"swarm size to place, at least {scenario.MIN_VEHICLES} (default 7)")
     chk.add_argument("--seed", type=int, default=0)
     chk.set_defaults(run=_check)
 
@@ -168,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--scenarios", default="", help="names to keep, e.g. scenario1,scenario3")
     sw.add_argument("--schemes", type=_listed(Scheme), default=list(Scheme),
                     help="comma-separated (default: all three)")
-    sw.add_argument("--sizes", type=_listed(_positive), default=list(sweep.SIZES),
+    sw.add_argument("--sizes", type=_listed(_swarm_size), default=list(sweep.SIZES),
                     help="swarm sizes, comma-separated (default: " + ",".join(map(str, sweep.SIZES)) + ")")
     sw.add_argument("--seeds", type=_positive, default=sweep.SEEDS, help="seeds 0..K-1")
     sw.add_argument("--jobs", type=_positive, default=None, help="processes (default: all cores)")

@@ -209,6 +209,9 @@ def topology_indices(s: Scenario, n: int):
     return table
 
 
+MIN_VEHICLES = 3          # the smallest triangular mesh: the TFA forms triangles (Sec. 3); Sec. 6 flies 3 to 20
+
+
 def start_state(s: Scenario, n: int, seed: int) -> State:
     """Seeded start (Sec. 6): every pair farther apart than start.min_separation_m (> d_safety), clear
     of obstacles, random positions and headings (so not a mesh in equilibrium), flying at start speed."""

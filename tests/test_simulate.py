@@ -1,6 +1,8 @@
 import csv
 import dataclasses
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -166,3 +168,21 @@ def test_out_onto_a_file_exits_2_with_one_line_and_flies_nothing(scenario1_path,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("gcs-swarm simulate: error: --out ") for line in err), err
     assert blocker.read_text() == "mine"
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--vehicles", "2", "--out", "run"], ["check", "--vehicles", "1"],
+                                  ["sweep", "--sizes", "3,2", "--out", "sweep"]])
+def test_fewer_than_the_smallest_mesh_exits_2_in_one_line_naming_the_minimum(scenario1_path, tmp_path, argv):
+    p = subprocess.run([sys.executable, "-m", "gcs", *argv, "--config", str(scenario1_path)], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "must be >= 3 (the smallest triangular mesh)" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr and not list(tmp_path.iterdir())
+
+
+def test_simulate_ends_with_one_verdict_line_naming_its_files(scenario1_path, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "gcs", "simulate", "--config", str(scenario1_path), "--vehicles", "3",
+                        "--out", str(tmp_path / "run"), "--no-figure"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    (line,) = p.stdout.strip().splitlines()
+    assert line.startswith("gcs-swarm simulate: arrived at t = ") and "rules kept (d_min" in line, line
+    assert line.endswith("/: metrics.json, scenario.yaml, trajectory.csv"), line

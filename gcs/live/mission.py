@@ -46,7 +46,7 @@ from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
 from ..mavlink.telemetry import REFUSAL_TEXTS, LocalFrame, Telemetry
 from ..guidance.model import State
-from ..scenario import Scenario
+from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
 from .ticks import HeldSetpoints, TickSchedule
@@ -54,7 +54,6 @@ from .ticks import HeldSetpoints, TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 ACTIONS = ("hold", "rtl", "land")
-MIN_VEHICLES = 3                  # the smallest triangular mesh
 
 
 @dataclass(frozen=True)
