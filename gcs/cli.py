@@ -1,5 +1,13 @@
-"""gcs-swarm: fly the paper's guidance offline (simulate, sweep) or over MAVLink: the live form
-gcs-swarm --connect URL --config FILE … (its options: gcs-swarm --connect x -h), or gcs-swarm demo."""
+"""gcs-swarm: the decentralized triangular-mesh guidance of Bassolillo et al. (Drones 2022) for UAV swarms,
+flown offline or live over MAVLink.
+
+  gcs-swarm demo                          the bundled simulator's swarm flown live (start here)
+  gcs-swarm simulate | sweep | check      the paper offline: one flight, the study, a scenario file checked
+  gcs-swarm replay LOG                    a flight log in, the run directory out
+  gcs-swarm --connect URL --config FILE   the live form: fly a real or simulated swarm (its options below)
+  gcs-swarm agent | watch                 one guidance agent per aircraft over a swarm bus; a listening ground station
+
+Each subcommand's options: gcs-swarm SUBCOMMAND -h."""
 import argparse
 import json
 import logging
@@ -166,26 +174,39 @@ def _watch(args) -> int:
     return watch.Watch(o).run()
 
 
+def _live_form_help() -> str:
+    """The live form's options and exit codes, for gcs-swarm -h."""
+    text = flyargs.build_parser().format_help()
+    options = text[text.index("options:"):].split("\n", 2)[2]             # its heading and -h left out
+    return "the live form, gcs-swarm --connect URL --config FILE [options]:\n" + options
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__, epilog=flyargs.EXIT_CODES,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog="gcs-swarm", description=__doc__, epilog=_live_form_help(),
+                                     formatter_class=flyargs.HelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+    add_parser = sub.add_parser
+
+    def add(name, **kw):
+        return add_parser(name, description=kw.get("help"), formatter_class=flyargs.HelpFormatter, **kw)
+    sub.add_parser = add
     sim = sub.add_parser("simulate", help="fly a scenario offline and write a run directory")
     sim.add_argument("--config", required=True, help="scenario YAML (configs/scenario1.yaml …)")
-    sim.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
+    sim.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value,
+                     help=flyargs.SCHEME_HELP)
     sim.add_argument("--vehicles", type=_swarm_size, default=7,
                      help=f"swarm size, at least {scenario.MIN_VEHICLES} (default 7)")
-    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--seed", type=int, default=0, help="the start positions' seed")
     sim.add_argument("--out", required=True, help="run directory to write")
     sim.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
     sim.add_argument("--as-written", action="store_true", help=AS_WRITTEN_HELP)
     sim.set_defaults(run=_simulate)
 
     chk = sub.add_parser("check", help="validate a scenario file (exit 2 naming the bad key)")
-    chk.add_argument("--config", required=True)
+    chk.add_argument("--config", required=True, help="scenario YAML to validate")
     chk.add_argument("--vehicles", type=_swarm_size, default=7,
                      help=f"swarm size to place, at least {scenario.MIN_VEHICLES} (default 7)")
-    chk.add_argument("--seed", type=int, default=0)
+    chk.add_argument("--seed", type=int, default=0, help="the start positions' seed")
     chk.set_defaults(run=_check)
 
     sw = sub.add_parser("sweep", help="the paper's study: scenarios x sizes x schemes x seeds (resumable)")

@@ -16,7 +16,7 @@ import time
 from importlib import resources
 from pathlib import Path
 
-from . import mission, watch
+from . import flyargs, mission, watch
 from .. import scenario
 
 log = logging.getLogger(__name__)
@@ -158,18 +158,20 @@ def listing(out: Path) -> str:
 
 def add_arguments(p) -> None:
     p.add_argument("--config", help="scenario YAML (default: the embedded scenario 1)")
-    p.add_argument("--scheme", choices=[x.value for x in mission.Scheme], default="free-leader")
-    p.add_argument("--vehicles", type=int, default=7)
-    p.add_argument("--flavour", choices=("arducopter", "arduplane", "px4"), default="arducopter")
+    p.add_argument("--scheme", choices=[x.value for x in mission.Scheme], default="free-leader",
+                   help=flyargs.SCHEME_HELP)
+    p.add_argument("--vehicles", type=int, default=7, help="swarm size")
+    p.add_argument("--flavour", choices=("arducopter", "arduplane", "px4"), default="arducopter",
+                   help="the autopilot vehicle_sim speaks as")
     p.add_argument("--speedup", type=float, default=10.0, help="simulated seconds per wall second")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rate", type=float, default=10.0)
-    p.add_argument("--on-arrival", choices=mission.ACTIONS, default="hold")
-    p.add_argument("--on-exit", choices=mission.ACTIONS, default="hold")
+    p.add_argument("--seed", type=int, default=0, help="the start positions' seed")
+    p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz of vehicle time")
+    p.add_argument("--on-arrival", choices=mission.ACTIONS, default="hold", help="every vehicle's action on arrival")
+    p.add_argument("--on-exit", choices=mission.ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
     p.add_argument("--log", metavar="DIR", default="runs/demo",
                    help="run directory; the files an earlier demo wrote there are removed first, nothing else "
                         "(default runs/demo)")
-    p.add_argument("--no-figure", action="store_true")
+    p.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
     p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
     p.add_argument("--agents", action="store_true", help="one gcs-swarm agent process per vehicle over the swarm "
                    "bus, watched by gcs-swarm watch (docs/agents.md)")

@@ -13,6 +13,23 @@ EXIT_CODES = """exit status of a live flight (the last line says which, with the
   130  interrupted (Ctrl-C, SIGTERM)"""
 
 
+SCHEME_HELP = "the guidance scheme (paper Sec. 5)"
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions as written; every option's help ends with its default, unless it says it already or has
+    none (a flag, an option that is off unless given)."""
+
+    def _get_help_string(self, action):
+        text, default = action.help or "", action.default
+        if (not action.option_strings or "default" in text or default is None or default is False
+                or default == [] or default == argparse.SUPPRESS or action.help == argparse.SUPPRESS):
+            return text
+        shown = ",".join(str(getattr(x, "value", x)) for x in default) if isinstance(default, (list, tuple)) \
+            else getattr(default, "value", default)
+        return f"{text} (default: {shown})"
+
+
 def positive(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -42,16 +59,16 @@ LOG_HELP = "run directory: flight.tlog, trajectory.csv, metrics.json, scenario.y
 
 def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = True, log_help: str = LOG_HELP) -> None:
     p.add_argument("--config", required=connect_required, help="scenario YAML (configs/scenario1.yaml …)")
-    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
+    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value, help=SCHEME_HELP)
     who = p.add_mutually_exclusive_group()
     who.add_argument("--vehicles", type=int, help="expect sysids 1..N (default 7)")
     who.add_argument("--sysids", type=sysid_list, help="expect exactly these sysids, e.g. 1,3,5-9")
     p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz (default 10)")
     p.add_argument("--log", metavar="DIR", help=log_help)
-    p.add_argument("--on-arrival", choices=ACTIONS, default="hold")
+    p.add_argument("--on-arrival", choices=ACTIONS, default="hold", help="every vehicle's action once the swarm arrived")
     p.add_argument("--on-exit", choices=ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
     p.add_argument("--source-system", type=int, default=254, help="the bridge's own sysid (a GCS is usually 255)")
-    p.add_argument("--source-component", type=int, default=190)
+    p.add_argument("--source-component", type=int, default=190, help="the bridge's own MAVLink component id")
     p.add_argument("--wait", type=float, default=120.0, metavar="S",
                    help="from the start, for every expected vehicle to be ready: its tcp: link listening, its "
                         "heartbeat, a usable position (GPS fix, EKF using it: an autopilot boots for 20-40 s); a "
@@ -84,7 +101,7 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
                    "telemetry-to-setpoint latency) as JSON")
     p.add_argument("--no-figure", action="store_true", help="skip trajectories.png")
     p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
-    p.add_argument("--verbose", "-v", action="count", default=0)
+    p.add_argument("--verbose", "-v", action="count", default=0, help="more log lines (-vv: debug)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="gcs-swarm", description="Fly a swarm over MAVLink with the paper's guidance "
         "(the other forms: gcs-swarm demo | simulate | sweep | replay | check | agent | watch; gcs-swarm -h lists "
         "them).", epilog=EXIT_CODES,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=HelpFormatter)
     p.add_argument("--connect", action="append", required=True, metavar="URL",
                    help="pymavlink connection (udpin:0.0.0.0:14550, udpout:H:P, tcp:H:5760, /dev/ttyUSB0,57600);"
                         " repeat for one link per vehicle")

@@ -186,21 +186,22 @@ class Watch:
 
 def add_arguments(p) -> None:
     p.add_argument("--config", required=True, help="the scenario the swarm flies")
-    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value)
+    p.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value,
+                   help="the scheme the agents fly (for the record)")
     p.add_argument("--vehicles", type=int, default=7, help="the swarm's ids are 1..N")
     p.add_argument("--swarm", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to join (default: peers found by multicast scouting)")
-    p.add_argument("--swarm-name", default="swarm")
+    p.add_argument("--swarm-name", default="swarm", help="the swarm's name on the bus")
     p.add_argument("--rate", type=float, default=10.0, help="records per vehicle second")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K", help="vehicle s per wall s (--speedup)")
-    p.add_argument("--stale", type=float, default=1.5, metavar="S")
+    p.add_argument("--stale", type=float, default=1.5, metavar="S", help="a state older than S vehicle s is stale")
     p.add_argument("--silence", type=float, default=60.0, metavar="S",
                    help="the swarm heard, then nothing for S vehicle seconds: stop (default 60)")
     p.add_argument("--wait", type=float, default=120.0, metavar="S",
                    help="nothing heard within S wall seconds of the start: stop (default 120)")
     p.add_argument("--log", metavar="DIR", help="run directory: trajectory.csv, metrics.json, figure")
-    p.add_argument("--no-figure", action="store_true")
-    p.add_argument("--plain", action="store_true")
+    p.add_argument("--no-figure", action="store_true", help="skip trajectories.png and replay.html")
+    p.add_argument("--plain", action="store_true", help="plain log lines even on a terminal")
 
 
 def options(args, scenario) -> Options:
