@@ -244,6 +244,9 @@ class Agent(Mission):
         return (f"gcs-swarm agent {self.swarm.vehicle_id} ({self.swarm.name}) {self.o.scheme.value} | formation t={t} s"
                 f" | {heard} of {len(self.ids)} vehicles heard")
 
+    def _seen(self):
+        return self.others, self.ids
+
     def _rows(self, now):
         v, ap, tick = self.telemetry.vehicles[self.sysid], self.autopilots.get(self.sysid), self.last_tick
         role = nbrs = ""

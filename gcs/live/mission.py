@@ -231,7 +231,7 @@ class Mission(Launch):
             if self.stats is not None and self._latency is not None:
                 self.stats.tick(self.clock.wall(now - due), time.perf_counter() - started,
                                 self.clock.wall(self._latency), on_telemetry)
-            self.view.update(lambda: self._rows(now), self._title(now))
+            self.view.update(lambda: self._rows(now), self._title(now), summary=lambda: self._formation(now))
             due = await self.ticks.wait(now, due, waiting)
 
     def _abort(self, reason: str) -> None:
@@ -397,6 +397,18 @@ class Mission(Launch):
                                      nbrs, v.speed_m_s, dist, v.age_s(now)))
         return rows
 
+    def _seen(self):
+        """The swarm the view summarises: (telemetry, the formation's columns)."""
+        return self.telemetry, self.members
+
+    def _formation(self, now) -> liveview.Formation | None:
+        """The live formation summary, once the formation flies."""
+        if self.t0 is None or self.last_tick is None:
+            return None
+        telemetry, ids = self._seen()
+        position, _, _ = telemetry.arrays(ids)
+        return liveview.formation(position, self.last_tick.neighbors, self.s, self._target(now - self.t0))
+
     # --- lifecycle ---
     async def _fly(self) -> None:
         await self._preflight()
@@ -467,7 +479,9 @@ class Mission(Launch):
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
         pump.cancel()
-        self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
+        now = self.clock.now()
+        self.view.update(self._rows(now), self._title(now), force=True, summary=self._formation(now))
+        self.view.close()
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
         verdict = rules.judge(flight, self.s, self.members) if flight is not None else None
         if verdict is not None and verdict.broken and code != EXIT_INTERRUPTED:

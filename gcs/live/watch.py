@@ -87,12 +87,11 @@ class Watch:
 
     def _record(self, latest, state, age, t) -> None:
         n = len(self.ids)
-        neighbours, leader, turn = np.full((n, 2), -1), np.zeros(n, dtype=bool), np.zeros(n)
-        fresh = age <= self.o.stale_s
+        leader, turn = np.zeros(n, dtype=bool), np.zeros(n)
+        fresh = age <= self.o.stale_s                # a stale vehicle's last word on its role is out of date
+        neighbours = self._neighbours(latest, fresh)
         for vid, st in latest.items():
-            if fresh[vid - 1]:                     # a stale vehicle's last word on its role is out of date
-                ids = [j - 1 for j in st.neighbours][:2]
-                neighbours[vid - 1, :len(ids)] = ids
+            if fresh[vid - 1]:
                 leader[vid - 1], turn[vid - 1] = st.leader, st.turn_rate_rad_s
         tick = formation.Tick(fresh, state.heading_rad, state.speed_m_s, neighbours, leader, turn)
         self.record.add(t, state, tick, np.asarray(self.s.target.position_at(t), dtype=float))
@@ -141,12 +140,27 @@ class Watch:
                 target = np.asarray(self.s.target.position_at(t or 0.0), dtype=float)
                 self.view.update(lambda: self._rows(latest, age, target),
                                  f"gcs-swarm watch {o.name} | formation t={'-' if t is None else f'{t:.1f}'} s | "
-                                 f"{int(np.sum(age <= o.stale_s))} of {len(self.ids)} heard")
+                                 f"{int(np.sum(age <= o.stale_s))} of {len(self.ids)} heard",
+                                 summary=None if t is None else lambda: self._formation(latest, state, target))
                 self.stop_reason = self._silence(latest, age, time.monotonic() - started)
                 time.sleep(max(0.0, dt_wall - (time.time() - now)))
+            self.view.close()
             return self._write(latest)
         finally:
             self.bus.close()
+
+    def _formation(self, latest, state, target) -> liveview.Formation:
+        return liveview.formation(state.position_m, self._neighbours(latest, np.ones(len(self.ids), dtype=bool)),
+                                  self.s, target)
+
+    def _neighbours(self, latest, use) -> np.ndarray:
+        """(N, 2) column indices of the neighbours each vehicle published (−1: none, or not ``use``d)."""
+        neighbours = np.full((len(self.ids), 2), -1)
+        for vid, st in latest.items():
+            if use[vid - 1]:
+                ids = [j - 1 for j in st.neighbours][:2]
+                neighbours[vid - 1, :len(ids)] = ids
+        return neighbours
 
     def _silence(self, latest, age, waited_wall_s: float) -> str | None:
         """Why to stop listening, or None: nothing heard within wait_s wall seconds (the agents' processes
