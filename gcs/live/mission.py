@@ -46,7 +46,7 @@ from ..mavlink.plausibility import Limits
 from ..mavlink.stats import Stats
 from ..mavlink.telemetry import REFUSAL_TEXTS, LocalFrame, Telemetry
 from ..guidance.model import State
-from ..scenario import Scenario
+from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
 from .ticks import HeldSetpoints, TickSchedule
@@ -54,7 +54,6 @@ from .ticks import HeldSetpoints, TickSchedule
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 ACTIONS = ("hold", "rtl", "land")
-MIN_VEHICLES = 3                  # the smallest triangular mesh
 
 
 @dataclass(frozen=True)
@@ -200,10 +199,16 @@ class Mission(Launch):
             log.info("vehicle %d: %s", sysid, text)
 
     def _on_refusal(self, sysid, text, retrying=True) -> None:
-        """A refusal, noted when it differs from the vehicle's last one (a booting autopilot repeats it)."""
+        """A refusal, noted when it differs from the vehicle's last one (a booting autopilot repeats it), and on
+        the screen only for the first vehicle that gives it (a swarm booting together gives it N times; the
+        others' go to the log)."""
         if self.refusal_noted.get(sysid) != text:
+            line = f"vehicle {sysid}: {text}" + ("; retrying" if retrying else "")
+            if text in self.refusal_noted.values():
+                log.info("%s", line)
+            else:
+                self.view.note(line)
             self.refusal_noted[sysid] = text
-            self.view.note(f"vehicle {sysid}: {text}" + ("; retrying" if retrying else ""))
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
@@ -229,7 +234,7 @@ class Mission(Launch):
             if self.stats is not None and self._latency is not None:
                 self.stats.tick(self.clock.wall(now - due), time.perf_counter() - started,
                                 self.clock.wall(self._latency), on_telemetry)
-            self.view.update(lambda: self._rows(now), self._title(now))
+            self.view.update(lambda: self._rows(now), self._title(now), summary=lambda: self._formation(now))
             due = await self.ticks.wait(now, due, waiting)
 
     def _abort(self, reason: str) -> None:
@@ -418,6 +423,18 @@ class Mission(Launch):
                                      nbrs, v.speed_m_s, dist, v.age_s(now)))
         return rows
 
+    def _seen(self):
+        """The swarm the view summarises: (telemetry, the formation's columns)."""
+        return self.telemetry, self.members
+
+    def _formation(self, now) -> liveview.Formation | None:
+        """The live formation summary, once the formation flies."""
+        if self.t0 is None or self.last_tick is None:
+            return None
+        telemetry, ids = self._seen()
+        position, _, _ = telemetry.arrays(ids)
+        return liveview.formation(position, self.last_tick.neighbors, self.s, self._target(now - self.t0))
+
     # --- lifecycle ---
     async def _fly(self) -> None:
         await self._preflight()
@@ -488,7 +505,9 @@ class Mission(Launch):
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
         pump.cancel()
-        self.view.update(self._rows(self.clock.now()), self._title(self.clock.now()), force=True)
+        now = self.clock.now()
+        self.view.update(self._rows(now), self._title(now), force=True, summary=self._formation(now))
+        self.view.close()
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
         verdict = rules.judge(flight, self.s, self.members) if flight is not None else None
         if verdict is not None and verdict.broken and code != EXIT_INTERRUPTED:
