@@ -66,21 +66,24 @@ def test_formation_tick_skips_stale_vehicles_and_avoids_them_where_last_seen():
     assert np.isfinite(all_fresh.heading_rad).all()                        # it rejoins when heard again
 
 
-def test_ghost_covers_the_silent_vehicles_path_and_stops_growing_at_the_horizon():
+def test_ghost_covers_the_silent_vehicles_path_over_the_plans_and_stops_growing_at_the_horizon():
     state = State(np.array([[0.0, 0.0], [100.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 0.0]))
-    g = formation.ghosts(state, np.array([2.0, np.inf]), vehicle_radius_m=15.0, horizon_s=5.0)
+    g = formation.ghosts(state, np.array([1.0, np.inf]), radius_m=15.0, horizon_s=5.0, lookahead_s=1.0)
     np.testing.assert_allclose(g.center_m[0], [[2.5, 0.0], [7.5, 0.0], [12.5, 0.0], [17.5, 0.0]], atol=1e-9)
-    np.testing.assert_allclose(g.radius_m[0], 15.0 + 2.5)          # R̄ + L/(2·4), L = 20 m flown in 2 s
+    np.testing.assert_allclose(g.radius_m[0], 15.0 + 2.5)     # d_safety + L/(2·4), L = 20 m in 1 s + 1 s ahead
     np.testing.assert_allclose(g.center_m[1], [[100.0, 0.0]] * 4, atol=1e-9)
-    np.testing.assert_allclose(g.radius_m[1], 15.0)                 # standing still: R̄
-    for flown_m in np.linspace(0.0, 20.0, 41):                     # stopped at once … flew the whole time
-        body = np.linalg.norm(np.array([flown_m, 0.0]) - g.center_m[0], axis=-1) + 15.0
-        assert body.min() <= g.radius_m[0, 0] + 1e-9                 # its whole body inside one circle
-    late = formation.ghosts(state, np.array([60.0, 60.0]), vehicle_radius_m=15.0, horizon_s=5.0)
+    np.testing.assert_allclose(g.radius_m[1], 15.0)            # standing still: d_safety
+    for flown_m in np.linspace(0.0, 20.0, 41):                # stopped at once … flew the whole time
+        kept = np.linalg.norm(np.array([flown_m, 0.0]) - g.center_m[0], axis=-1) + 15.0
+        assert kept.min() <= g.radius_m[0, 0] + 1e-9            # d_safety around it inside one circle
+    late = formation.ghosts(state, np.array([60.0, 60.0]), radius_m=15.0, horizon_s=5.0)
     np.testing.assert_allclose(late.center_m[0, -1], [43.75, 0.0], atol=1e-9)
     assert late.radius_m[0, 0] == pytest.approx(15.0 + 6.25)
+    # a plane never stops: its segment grows for as long as it is silent
+    plane = formation.ghosts(state, np.array([60.0, 60.0]), radius_m=15.0, horizon_s=np.array([np.inf, 5.0]))
+    np.testing.assert_allclose(plane.center_m[0, -1], [0.875 * 600.0, 0.0], atol=1e-9)
     # a neighbour that flew beside it, 25 m abeam at the same velocity, stays outside (one circle at the last
-    # position of radius R̄ + |V|·age, 35 m, would have swallowed it: 32 m)
+    # position of radius 15 m + |V|·age, 35 m, would have swallowed it: 32 m)
     beside = np.array([10.0 * 2.0, 25.0])
     assert (np.linalg.norm(beside - g.center_m[0], axis=-1) > g.radius_m[0]).all()
 

@@ -150,7 +150,7 @@ class Mission(Launch):
         self.ticks = None                         # TickSchedule, with the clock
         self.held = HeldSetpoints(o.rate_hz, safety.LIVE_HOLD_STEPS)   # how long the formation's setpoints were held
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
-                                formation.ghost_horizon_s(self.setpoint_timeout_s))
+                                formation.ghost_horizon_s(self.setpoint_timeout_s, o.stale_s))
 
     # --- incoming ---
     def _on_message(self, msg, link_index) -> bool:

@@ -37,6 +37,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .. import geodesy
 from . import plausibility
@@ -52,6 +53,9 @@ GPS_FIX_3D = 3
 AIRSPEED_ESTIMATE_M_S, EAS2TAS_GAIN = 5.0, 0.1   # a plane's EAS2TAS from VFR_HUD: in the air, averaged
 FAR_JUMP_M = 1000.0              # a refused position this far from the last: maybe another aircraft's
 EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE, EKF_UNINITIALIZED = 16, 128, 1024    # ESTIMATOR_STATUS_FLAGS
+FLIES_ON_TYPES = frozenset((mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_TYPE_FLAPPING_WING,
+                            *range(mavlink.MAV_TYPE_VTOL_DUOROTOR, mavlink.MAV_TYPE_VTOL_RESERVED5 + 1),
+                            mavlink.MAV_TYPE_VTOL_GYRODYNE))
 REFUSAL_TEXTS = ("PreArm:", "Arm:", "Preflight Fail", "Arming denied")       # ArduPilot's and PX4's
 
 
@@ -116,6 +120,11 @@ class VehicleState:
     speed_max_m_s: float | None = None          # what its own parameters say it may fly (the gate's V_max)
     # TIMESYNC: (round trip s, vehicle clock − ours s) of the last replies
     timesync: deque = field(default_factory=lambda: deque(maxlen=TIMESYNC_WINDOW))
+
+    @property
+    def flies_on(self) -> bool:
+        """An aircraft that cannot stop (HEARTBEAT type fixed wing, flapping wing or a VTOL): left alone, it flies on."""
+        return self.mav_type in FLIES_ON_TYPES
 
     @property
     def armed(self) -> bool:

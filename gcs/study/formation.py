@@ -72,12 +72,14 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m) -> FixedGraph | No
 GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
 GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
 BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
+NOSE_S = GUID_TIMEOUT_DEFAULT_S + BRAKING_S   # a vehicle nobody guides is avoided this far along its nose at least
 
 
-def ghost_horizon_s(setpoint_timeout_s: float | None = None) -> float:
-    """How long a silent vehicle may fly its last velocity: its setpoint timeout (ArduCopter's default
-    unless set), then BRAKING_S to a hover."""
-    return (setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S
+def ghost_horizon_s(setpoint_timeout_s: float | None = None, stale_s: float = 0.0) -> float:
+    """How long a silent vehicle that can hover may fly on since its last sample: setpoints go on for stale_s
+    (the bridge predicts it meanwhile), then its setpoint timeout (ArduCopter's default unless set), then
+    BRAKING_S to a hover."""
+    return stale_s + (setpoint_timeout_s or GUID_TIMEOUT_DEFAULT_S) + BRAKING_S
 
 
 class Ghosts(NamedTuple):
@@ -87,24 +89,29 @@ class Ghosts(NamedTuple):
     radius_m: np.ndarray       # (N, C)
 
 
-def ghosts(state: State, age_s, vehicle_radius_m: float, horizon_s: float) -> Ghosts:
-    """Circles covering every place a silent vehicle may have reached, from its last known state.
+def ghosts(state: State, age_s, radius_m, horizon_s, lookahead_s: float = 0.0) -> Ghosts:
+    """Circles covering every place a silent vehicle may reach until the guidance's plans end, from its last
+    known state, each kept radius_m (d_safety) away.
 
-    Until its guided timeout stops it, a silent vehicle flies its last command; it may also have stopped at
-    any moment since. So it is somewhere on the segment of length L = |V|·min(age, horizon) from its last
-    position P along its last velocity V, and its body within R̄ of that: GHOST_CIRCLES circles centred
-    evenly along the segment (at the middles of its equal parts), each of radius R̄ + L/(2·GHOST_CIRCLES),
-    cover it. They grow with time, move with the vehicle's last motion and stay narrow across it, so a
-    neighbour flying beside it is neither swallowed nor squeezed against an obstacle (one circle centred at
-    P of radius R̄ + |V|·age swallowed neighbours, which then fled it into a real obstacle). Non-finite ages
-    (never heard) count as the horizon; an unknown velocity as standing still.
+    Until its setpoint timeout stops it, a silent vehicle flies its last command; it may also have stopped at
+    any moment since. So, lookahead_s (the plans' span) from now, it is somewhere on the segment of length
+    L = |V|·min(age + lookahead, horizon) from its last position P along its last velocity V: GHOST_CIRCLES
+    circles centred evenly along the segment (at the middles of its equal parts), each of radius
+    radius_m + L/(2·GHOST_CIRCLES), cover it with radius_m to spare. An aircraft that never stops (a plane) has
+    an infinite horizon: its segment grows for as long as it is silent. They move with the vehicle's last motion
+    and stay narrow across it, so a neighbour flying beside it is neither swallowed nor squeezed against an
+    obstacle (one circle centred at P of radius R̄ + |V|·age swallowed neighbours, which then fled it into a
+    real obstacle). radius_m and horizon_s scalars or (N,); non-finite ages (never heard) count as the horizon;
+    an unknown velocity as standing still.
     """
-    age = np.where(np.isfinite(age_s), np.asarray(age_s, dtype=float), horizon_s)
-    flown = np.clip(age, 0.0, horizon_s)[:, None, None] * np.nan_to_num(guidance.velocity(state))[:, None, :]
+    horizon = np.broadcast_to(np.asarray(horizon_s, dtype=float), np.shape(age_s))
+    age = np.where(np.isfinite(age_s), np.asarray(age_s, dtype=float) + lookahead_s, horizon)
+    reach_s = np.nan_to_num(np.clip(age, 0.0, horizon), posinf=0.0)    # never heard and never stops: no position
+    flown = reach_s[:, None, None] * np.nan_to_num(guidance.velocity(state))[:, None, :]
     middles = (np.arange(GHOST_CIRCLES) + 0.5) / GHOST_CIRCLES                     # (C,)
     centre = state.position_m[:, None, :] + flown * middles[:, None]
     part = np.linalg.norm(flown[:, 0, :], axis=-1) / GHOST_CIRCLES                  # (N,)
-    return Ghosts(centre, np.repeat((vehicle_radius_m + part / 2)[:, None], GHOST_CIRCLES, axis=1))
+    return Ghosts(centre, np.repeat((radius_m + part / 2)[:, None], GHOST_CIRCLES, axis=1))
 
 
 def predict(state: State, lead_s) -> State:
@@ -186,9 +193,14 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     state = State(position, heading, speed)
     nose = np.where(ours, speed, np.maximum(speed, s.parameters.speed_ref_m_s))
     ahead = state._replace(speed_m_s=nose if grounded is None else np.where(grounded, 0.0, nose))
-    ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, ghost_horizon_s)), s.parameters.vehicle_radius_m,
-                   ghost_horizon_s)
     p = s.parameters
+    # kept d_safety away while they fly, over the guidance's plans; a parked plane only its body R̄
+    radius = np.where(np.asarray(grounded if grounded is not None else False) & (ahead.speed_m_s == 0.0),
+                      p.vehicle_radius_m, p.d_safety_m)
+    horizon = np.where(ours & ~np.array([v.flies_on for v in vs], dtype=bool), ghost_horizon_s, np.inf)
+    rules = p.safety_rules
+    ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, NOSE_S)), radius, horizon,
+                   p.response_lag_s + (rules.hold_steps + rules.steps) * p.dt_s)
     if predicted:
         lead = np.where(fresh, [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs], 0.0)
         state = (predict(state, lead) if pending is None else
