@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from .live import agent, demo, flyargs, mission, watch
-from .study import fields, replay, runlog, simulate, sweep
+from .study import fields, replay, replay_at, runlog, simulate, sweep
 from . import scenario
 from .config import ConfigError
 from .guidance.control import Scheme
@@ -49,7 +49,7 @@ def _simulate(args) -> int:
 
 def _replay(args) -> int:
     s = scenario.load(args.config)
-    scheme = Scheme(args.scheme)
+    scheme = Scheme(args.scheme) if args.scheme else None
     try:
         r = replay.replay(args.log, s, scheme, args.sysids, predicted=not args.no_predict, stale_s=args.stale,
                           ghost_horizon_s=args.ghost_horizon, scale=args.time_scale,
@@ -57,8 +57,11 @@ def _replay(args) -> int:
     except replay.LogError as exc:
         print(f"gcs-swarm replay: error: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    summary = replay.write(args.out, r, scheme, args.log, figure=not args.no_figure)
+    summary = replay.write(args.out, r, args.log, figure=not args.no_figure)
     print(json.dumps(summary, indent=2))
+    if args.at is not None:
+        print(replay_at.explain(r, args.at))
+    print(replay.last_line(r))
     return 0
 
 
@@ -181,11 +184,14 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("log", help="tlog: ours (flight.tlog), MAVProxy's, QGroundControl's")
     rp.add_argument("--config", required=True, help="the scenario the flight flew (its origin is the frame)")
     rp.add_argument("--out", required=True, help="run directory to write")
-    rp.add_argument("--scheme", choices=[s.value for s in Scheme], default=Scheme.FREE_LEADER.value,
-                    help="the scheme the bridge flew (to re-run its guidance)")
+    rp.add_argument("--scheme", choices=[s.value for s in Scheme],
+                    help="the scheme flown (default: the log's tick records say; without them free-leader)")
     rp.add_argument("--sysids", type=flyargs.sysid_list, help="the vehicles, e.g. 1,3,5-9 (default: every one "
                     "with positions in the log)")
-    rp.add_argument("--no-predict", action="store_true", help="the bridge flew with --no-predict")
+    rp.add_argument("--at", type=float, metavar="T", help="print every vehicle's state, neighbours, threats and the "
+                    "safety filter's verdict at the tick nearest formation time T s")
+    rp.add_argument("--no-predict", action="store_true", help="the bridge flew with --no-predict (these four: a log "
+                    "without tick records; with them, the log's)")
     rp.add_argument("--stale", type=float, default=1.5, metavar="S", help="the bridge's --stale (default 1.5)")
     rp.add_argument("--ghost-horizon", type=float, metavar="S", help="the bridge's --ghost-horizon")
     rp.add_argument("--time-scale", type=float, metavar="K",

@@ -194,6 +194,9 @@ class Agent(Mission):
         self.t0 = self._vehicle_of(start_wall_s)
         self.start_boot_s = {self.sysid: self.telemetry.vehicles[self.sysid].time_boot_s}
         self.phase[self.sysid] = "formation"
+        self.recorder.start(self.s.parameters, self.o.scheme, self.ids, [self.sysid if k == self.me else None
+                                                                         for k in range(len(self.ids))],
+                            self.o.predict, self.o.stale_s, self.ghost_horizon_s)
         self.view.note(f"formation phase: {self.o.scheme.value}, vehicle {self.swarm.vehicle_id} of "
                        f"{len(self.ids)} ({why})")
 
@@ -221,7 +224,9 @@ class Agent(Mission):
         ours = self.sysid in self._commandable()
         guided = [ours if k == self.me else vid in heard and heard[vid].phase == "formation"
                   for k, vid in enumerate(self.ids)]
-        _, tick, arrived = self._guide(now, self.o.scheme, target, self._topology(heard, position), guided)
+        topology = self._topology(heard, position)
+        _, tick, arrived = self._guide(now, self.o.scheme, target, topology, guided)
+        self.recorder.tick(now, t, self.others, self.ids, guided, topology)
         self.last_tick = tick
         if arrived or any(st.arrived for st in heard.values()):
             self.t_arrival = t

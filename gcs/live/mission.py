@@ -34,7 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from . import liveview, rules
 from ..study import formation
-from ..study import metrics, runlog
+from ..study import metrics, recorder, runlog
 from ..guidance.control import Scheme
 from ..guidance import model, safety
 from ..guidance.envelope import Envelope
@@ -248,13 +248,14 @@ class Mission(Launch):
         t = now - self.t0
         target = self._target(t)
         commandable = self._commandable()
+        guided = [s in commandable for s in self.members]
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
-                                                        self.o.predict, guided=[s in commandable for s in self.members],
-                                                        pending=self.pending)
+                                                        self.o.predict, guided=guided, pending=self.pending)
         fresh = tick.fresh
-        self.pending.give(now, np.where(fresh, tick.heading_rad, state.heading_rad),
-                          np.where(fresh, tick.speed_m_s, state.speed_m_s))
+        gave = (np.where(fresh, tick.heading_rad, state.heading_rad), np.where(fresh, tick.speed_m_s, state.speed_m_s))
+        self.pending.give(now, *gave)
+        self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
         self.last_tick = tick
         if arrived:
@@ -364,6 +365,8 @@ class Mission(Launch):
                                    history_s=self.o.stale_s)
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
+        self.recorder.start(self.s.parameters, self.o.scheme, self.members, self.members, self.o.predict,
+                            self.o.stale_s, self.ghost_horizon_s, self.pending)
         flying = [s for s in self.sysids if s not in self.left_out]
         for s in flying:
             self.phase[s] = "formation"
@@ -436,6 +439,7 @@ class Mission(Launch):
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
                                    Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
+        self.recorder = recorder.Recorder(self.links.note, o.sysid, o.compid)
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
         pump = loop.create_task(self._pump())

@@ -236,6 +236,11 @@ class Links:
         self._send_on(i, msg, None if addr is None else {addr})
         return True
 
+    def note(self, packed: bytes) -> None:
+        """Write a packed message to the tlog only, nothing sent (the flight recorder's, ``gcs.study.recorder``)."""
+        if self.tlog:
+            self.tlog.write(packed)
+
     def broadcast(self, msg) -> None:
         for i in range(len(self.conns)):
             self._send_on(i, msg)

@@ -37,11 +37,13 @@ from pathlib import Path
 import numpy as np
 from pymavlink import mavutil
 
-from . import formation, metrics, runlog
+from . import formation, metrics, recorder, runlog
 from .simulate import Flight
 from ..guidance import geofence
 from ..guidance.control import Scheme
+from ..guidance.model import State
 from ..mavlink import autopilots
+from ..mavlink.autopilots.base import velocity_yaw
 from ..mavlink.clock import Clock
 from ..mavlink.plausibility import Limits
 from ..mavlink.telemetry import LocalFrame, Telemetry
@@ -54,7 +56,11 @@ SAME_HEADING_RAD = 1e-4        # float32 on the wire: ψ and V agree to ~1e-6; b
 SAME_SPEED_M_S = 1e-4
 CLOSING_PERIODS = 2.0          # the arrival tick comes within this many tick periods of the last setpoints
 SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
-KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE")
+KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE", "TUNNEL")
+START_SLACK = 0.25             # the swarm starts within its start disc + this share of the course, or the wrong scenario
+NEARLY_EVERY = 0.9             # the recorded setpoints differ at this share of the ticks or more: the wrong scenario
+JUDGED_TICKS = 10              # ... judged over at least this many ticks
+DISAGREE_RAD = math.radians(10.0)   # best effort: a tick whose median heading difference exceeds this disagrees
 
 
 class LogError(ValueError):
@@ -188,6 +194,19 @@ class Burst:
     setpoints: dict              # sysid → (ψ rad, V m/s) recorded
 
 
+def heading_speed(m) -> tuple[float, float]:
+    """(ψ rad, V m/s) of a velocity + yaw setpoint; at a stop the heading is the yaw sent with it."""
+    speed = math.hypot(m.vx, m.vy)
+    return (math.atan2(m.vx, m.vy) if speed > 0 else 0.5 * math.pi - m.yaw) % (2 * math.pi), speed
+
+
+def _ours(logged: Logged, m, sysids) -> bool:
+    """A velocity + yaw setpoint from a ground station to one of sysids."""
+    return (m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.type_mask == VEL_YAW_MASK
+            and m.coordinate_frame == MAV_FRAME_LOCAL_NED and m.target_system in sysids
+            and m.get_srcSystem() not in logged.vehicles)
+
+
 def bursts(logged: Logged) -> list[Burst]:
     """The bridge's ticks: runs of velocity + yaw setpoints, one per vehicle in increasing sysid order (as the
     bridge sends them), split where the sysid does not increase, or where a vehicle's message came between
@@ -195,10 +214,7 @@ def bursts(logged: Logged) -> list[Burst]:
     a period apart): the bridge's own log has nothing between one tick's setpoints (however long the machine
     kept it from running), a relaying MAVProxy's log may. Hover bursts before the formation phase (every speed
     0) are left out."""
-    found = [(k, m) for k, m in enumerate(logged.messages)
-             if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.type_mask == VEL_YAW_MASK
-             and m.coordinate_frame == MAV_FRAME_LOCAL_NED and m.target_system in logged.vehicles
-             and m.get_srcSystem() not in logged.vehicles]
+    found = [(k, m) for k, m in enumerate(logged.messages) if _ours(logged, m, logged.vehicles)]
     if not found:
         return []
     wall = logged.wall_s
@@ -213,9 +229,7 @@ def bursts(logged: Logged) -> list[Burst]:
                                                        for x in logged.messages[last + 1:k]))):
             burst = Burst(k, {})
             out.append(burst)
-        speed = math.hypot(m.vx, m.vy)                   # at a stop the heading is the yaw sent with it
-        burst.setpoints[m.target_system] = ((math.atan2(m.vx, m.vy) if speed > 0 else 0.5 * math.pi - m.yaw)
-                                            % (2 * math.pi), speed)
+        burst.setpoints[m.target_system] = heading_speed(m)
         last = k
     moving = [b for b in out if max(v for _, v in b.setpoints.values()) > MOVING_SETPOINT_M_S]
     return out[out.index(moving[0]):] if moving else []
@@ -250,14 +264,40 @@ def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
 
 
 @dataclass
+class Moment:
+    """One tick as the replay re-ran it (``--at``)."""
+
+    t: float                      # formation time s
+    now: float                    # vehicle clock s
+    columns: list                 # the vehicles' ids
+    seen: State                   # what the guidance saw (predicted: ``from_telemetry``'s state)
+    tick: formation.Tick
+    age_s: np.ndarray             # (N,) since each position arrived
+    lead_s: np.ndarray            # (N,) how far the prediction flew it on (0: not fresh)
+    target_m: np.ndarray
+    sent: dict                    # column → (ψ, V) recorded
+    reproduced: dict              # column → whether the recorded setpoint is reproduced (exactly, or within tolerance)
+
+
+@dataclass
 class Replay:
     scenario: Scenario            # as flown: within the vehicles' envelopes
     flight: Flight
     sysids: list
     time_scale: float
     boot_s: np.ndarray            # (T,) the newest time_boot heard at each tick (the vehicles' clock, s)
-    setpoints: np.ndarray | None  # (R, 7) t, id, ψ recorded, ψ recomputed, V recorded, V recomputed, tick
+    setpoints: np.ndarray | None  # (R, 8) t, id, ψ recorded, ψ recomputed, V recorded, V recomputed, tick, equal
     from_setpoints: bool          # the ticks are the bridge's (else a regular grid)
+    scheme: Scheme
+    recorded: bool = False        # re-run from the log's tick records (else best effort from its telemetry)
+    moments: list = None          # Moment per tick
+
+
+def _moment(t, now, columns, telemetry, seen, tick, target, predicted, stale_s, sent, reproduced) -> Moment:
+    vs = [telemetry.vehicles[c] for c in columns]
+    age = np.array([v.age_s(now) for v in vs])
+    lead = np.where(tick.fresh & predicted, [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs], 0.0)
+    return Moment(t, now, list(columns), seen, tick, age, lead, target, sent, reproduced)
 
 
 def check_frame(logged: Logged, s: Scenario, frame: LocalFrame, path) -> None:
@@ -275,14 +315,58 @@ def check_frame(logged: Logged, s: Scenario, frame: LocalFrame, path) -> None:
                            f"scenario's frame (--config)")
 
 
-def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = True, stale_s: float = 1.5,
+def check_start(s: Scenario, position_m, path) -> None:
+    """LogError when the swarm's centroid at its formation start lies outside the scenario's start disc by more
+    than START_SLACK of the course: another scenario's flight."""
+    p = np.asarray(position_m, dtype=float)
+    p = p[np.isfinite(p).all(axis=1)]
+    start = s.start
+    centre = np.mean(start.positions_m, axis=0) if start.positions_m is not None else np.asarray(start.center_m, float)
+    disc_m = start.spacing_m * math.sqrt(len(p) / math.pi) if start.positions_m is None else 0.0
+    course_m = float(np.linalg.norm(np.asarray(s.target.position_at(0.0), float) - centre))
+    off_m = float(np.linalg.norm(p.mean(axis=0) - centre)) if len(p) else 0.0
+    if off_m > disc_m + START_SLACK * course_m:
+        raise LogError(f"{path}: the swarm started {off_m:.0f} m from the scenario's start ({centre[0]:g}, "
+                       f"{centre[1]:g}) m: not this scenario's flight (--config)")
+
+
+def check_agreement(c: np.ndarray, exact: bool, path) -> None:
+    """LogError when the recorded setpoints differ from the recomputed ones at nearly every tick (NEARLY_EVERY of
+    at least JUDGED_TICKS): exactly (recorded ticks), or a median heading difference above DISAGREE_RAD."""
+    ticks = np.unique(c[:, 6])
+    if len(ticks) < JUDGED_TICKS:
+        return
+    d_psi = np.abs(np.remainder(c[:, 3] - c[:, 2] + math.pi, 2 * math.pi) - math.pi)
+    if exact:
+        bad = [not c[c[:, 6] == k, 7].all() for k in ticks]
+    else:
+        bad = [np.nanmedian(d_psi[c[:, 6] == k]) > DISAGREE_RAD for k in ticks]
+    if np.mean(bad) >= NEARLY_EVERY:
+        how = "differ from those recomputed" if exact else f"differ by over {math.degrees(DISAGREE_RAD):g}° (median)"
+        raise LogError(f"{path}: the setpoints sent {how} at {int(np.sum(bad)):,} of {len(ticks):,} ticks: not "
+                       "this scenario's flight (--config)")
+
+
+def replay(path, s: Scenario, scheme: Scheme | None = None, sysids=None, predicted: bool = True, stale_s: float = 1.5,
            ghost_horizon_s: float | None = None, scale: float | None = None,
            allow_truncated: bool = False) -> Replay:
-    """Replay a tlog against scenario s (see the module's docstring)."""
+    """Replay a tlog against scenario s (see the module's docstring): from its tick records where it has them
+    (``recorder``; the options then are the log's), else best effort from its telemetry. scheme: the one flown
+    (None: the log's, else free-leader)."""
     logged = read(path, sysids, allow_truncated)
-    ghost_horizon_s = formation.ghost_horizon_s() if ghost_horizon_s is None else ghost_horizon_s
     frame = LocalFrame(s.origin.lat_deg, s.origin.lon_deg, "ardupilot")
     check_frame(logged, s, frame, path)
+    try:
+        recording = recorder.read(logged.messages, frame)
+    except recorder.RecordError as e:
+        raise LogError(f"{path}: {e}") from None
+    if recording is not None and recording.ticks:
+        flown = Scheme(recording.start["scheme"])
+        if scheme is not None and scheme is not flown:
+            raise LogError(f"{path}: flown {flown.value} (its tick records), not {scheme.value} (--scheme)")
+        return replay_recorded(path, logged, recording, s, time_scale(logged) if scale is None else scale)
+    scheme = Scheme.FREE_LEADER if scheme is None else scheme
+    ghost_horizon_s = formation.ghost_horizon_s() if ghost_horizon_s is None else ghost_horizon_s
     scale = time_scale(logged) if scale is None else scale
     ticks = bursts(logged)
     telemetry = Telemetry(logged.vehicles, frame, Limits(s.parameters.envelope.speed_max_m_s))   # gated as live
@@ -301,7 +385,7 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
         grid = np.arange(everyone + 0.5 * s.parameters.dt_s, now[-1], s.parameters.dt_s)   # between samples
         due, t0, closing = dict.fromkeys(np.searchsorted(now, grid, side="right").tolist()), everyone, (None, 0.0)
     sent = {}                                                  # our TIMESYNC ts1 → the replay clock's
-    rows, compared, topology = [], [], None
+    rows, compared, moments, topology = [], [], [], None
     for k, msg in enumerate(logged.messages):
         heard = all(telemetry.vehicles[v].position_m is not None for v in vehicles)
         if closing[0] is not None and k >= closing[0] and heard:
@@ -313,19 +397,25 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
             burst = due[k]
             fresh = None if burst is None else np.array([v in burst.setpoints for v in vehicles])
             if not rows:
+                check_start(s, telemetry.arrays(vehicles)[0], path)
                 s = flown(s, telemetry, vehicles)
                 topology = formation.initial_topology(s, scheme, telemetry.arrays(vehicles)[0])
             t, boot = now[k] - t0, max(telemetry.vehicles[v].time_boot_s for v in vehicles)
             target = np.asarray(s.target.position_at(t), dtype=float)
-            _, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
-                                                  stale_s, ghost_horizon_s, predicted and burst is not None, fresh)
+            lead = predicted and burst is not None
+            seen, tick, _ = formation.from_telemetry(s, scheme, telemetry, vehicles, now[k], target, topology,
+                                                     stale_s, ghost_horizon_s, lead, fresh)
             rows.append((t, *telemetry.arrays(vehicles), tick, target, boot))
+            sent, same = {}, {}
             if burst is not None:
                 p = s.parameters
                 for v, (psi, speed_rec) in burst.setpoints.items():
                     i = index[v]
-                    compared.append((t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
-                                     np.clip(tick.speed_m_s[i], p.envelope.speed_min_m_s, p.speed_max_m_s), len(rows)))
+                    row = (t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
+                           np.clip(tick.speed_m_s[i], p.envelope.speed_min_m_s, p.speed_max_m_s), len(rows))
+                    sent[v], same[v] = (psi, speed_rec), _within_tolerance(*row[2:6])
+                    compared.append((*row, same[v]))
+            moments.append(_moment(t, now[k], vehicles, telemetry, seen, tick, target, lead, stale_s, sent, same))
         src, kind = msg.get_srcSystem(), msg.get_type()
         if kind == "TIMESYNC" and src not in index:
             if msg.tc1 == 0:                                   # our request: the replay clock's stamp instead
@@ -343,9 +433,65 @@ def replay(path, s: Scenario, scheme: Scheme, sysids=None, predicted: bool = Tru
                 v.speed_max_m_s = float(own.speed_max_m_s) if own is not None else v.speed_max_m_s
     if not rows:
         raise LogError(f"{path}: no time at which every vehicle ({_ids(vehicles)}) has a position")
-    flight = _flight(s, rows)
-    return Replay(s, flight, vehicles, scale, np.array([r[6] for r in rows]),
-                  np.array(compared, dtype=float).reshape(-1, 7) if ticks else None, bool(ticks))
+    c = np.array(compared, dtype=float).reshape(-1, 8)
+    check_agreement(c, False, path)
+    return Replay(s, _flight(s, rows), vehicles, scale, np.array([r[6] for r in rows]), c if ticks else None,
+                  bool(ticks), scheme, False, moments)
+
+
+def _within_tolerance(psi_rec, psi, speed_rec, speed) -> bool:
+    d_psi = abs(math.remainder(psi - psi_rec, 2 * math.pi))
+    return d_psi <= SAME_HEADING_RAD and abs(speed - speed_rec) <= SAME_SPEED_M_S
+
+
+def replay_recorded(path, logged: Logged, rec: recorder.Recording, s: Scenario, scale: float) -> Replay:
+    """Every recorded tick re-run from its record (``recorder``): the same ``from_telemetry`` on the states,
+    options and parameters the tick had, its catch-up given what the tick gave; each velocity + yaw setpoint
+    the tick sent (between its record and the next) compared to the recomputed one as the adapter puts it on
+    the wire (``velocity_yaw``, float32)."""
+    st, columns = rec.start, rec.columns
+    s = formation.live(replace(s, parameters=rec.parameters()))
+    scheme, pending, p = Scheme(st["scheme"]), rec.pending(), s.parameters
+    wire = {sysid: k for k, sysid in enumerate(st["sysids"]) if sysid is not None}
+    setpoints = [(k, m) for k, m in enumerate(logged.messages) if _ours(logged, m, wire)]
+    check_start(s, rec.ticks[0].telemetry.arrays(columns)[0], path)
+    rows, compared, moments, at = [], [], [], 0
+    for n, tk in enumerate(rec.ticks):
+        target = np.asarray(s.target.position_at(tk.t), dtype=float)
+        topology = None if tk.graph is None else formation.initial_topology(s, scheme, tk.graph)
+        seen, tick, arrived = formation.from_telemetry(s, scheme, tk.telemetry, columns, tk.now, target, topology,
+                                                       st["stale_s"], st["ghost_horizon_s"], st["predicted"],
+                                                       guided=tk.guided, pending=pending)
+        if pending is not None and tk.gave is not None:
+            pending.give(tk.now, *tk.gave)
+        end = rec.ticks[n + 1].index if n + 1 < len(rec.ticks) else len(logged.messages)
+        sent = {}
+        while at < len(setpoints) and setpoints[at][0] < end:
+            k, m = setpoints[at]
+            at += 1
+            if k > tk.index:
+                sent[m.target_system] = m
+        recorded, same = {}, {}
+        for sysid, i in wire.items():
+            m = sent.get(sysid)
+            if m is None and (arrived or not tick.fresh[i]) or m is not None and not tick.fresh[i] and m.vx == m.vy == 0:
+                continue                         # none (the arrival tick sends none), or the hover a frozen one is told
+            psi = float(tick.heading_rad[i]) % (2 * math.pi) if tick.fresh[i] else math.nan
+            speed = float(min(max(float(tick.speed_m_s[i]), p.envelope.speed_min_m_s), p.speed_max_m_s))
+            wanted = np.float32(velocity_yaw(psi, speed))
+            psi_rec, speed_rec = heading_speed(m) if m is not None else (math.nan, math.nan)
+            equal = m is not None and bool((wanted == np.float32((m.vx, m.vy, m.yaw))).all())
+            recorded[columns[i]], same[columns[i]] = (psi_rec, speed_rec), equal
+            compared.append((tk.t, sysid, psi_rec, psi, speed_rec, speed if tick.fresh[i] else math.nan, n, equal))
+        position, heading, speed_m_s = tk.telemetry.arrays(columns)
+        boot = max((v.time_boot_s for v in tk.telemetry.vehicles.values() if v.time_boot_s is not None),
+                   default=math.nan)
+        rows.append((tk.t, position, heading, speed_m_s, tick, target, boot))
+        moments.append(_moment(tk.t, tk.now, columns, tk.telemetry, seen, tick, target, st["predicted"],
+                               st["stale_s"], recorded, same))
+    c = np.array(compared, dtype=float).reshape(-1, 8)
+    check_agreement(c, True, path)
+    return Replay(s, _flight(s, rows), columns, scale, np.array([r[6] for r in rows]), c, True, scheme, True, moments)
 
 
 def _flight(s: Scenario, rows) -> Flight:
@@ -360,19 +506,57 @@ def _flight(s: Scenario, rows) -> Flight:
 
 
 def setpoint_summary(r: Replay) -> dict | None:
-    """Recorded against recomputed setpoints: counts, the largest differences and the first ticks that differ."""
+    """Recorded against recomputed setpoints: counts, the largest differences and the first that differ (exactly,
+    from tick records; else beyond the tolerance)."""
     if r.setpoints is None:
         return None
     c = r.setpoints
     d_psi = np.abs(np.remainder(c[:, 3] - c[:, 2] + math.pi, 2 * math.pi) - math.pi)
     d_v = np.abs(c[:, 5] - c[:, 4])
-    differ = (d_psi > SAME_HEADING_RAD) | (d_v > SAME_SPEED_M_S)
-    first = [{"t_s": round(float(c[k, 0]), 3), "id": int(c[k, 1]), "heading_deg": round(math.degrees(d_psi[k]), 4),
-              "speed_m_s": round(float(d_v[k]), 4)} for k in np.flatnonzero(differ)[:10]]
-    return {"compared": int(len(c)), "ticks": int(len(np.unique(c[:, 6]))), "differ": int(differ.sum()),
-            "max_heading_diff_deg": round(math.degrees(float(d_psi.max(initial=0.0))), 6),
-            "max_speed_diff_m_s": round(float(d_v.max(initial=0.0)), 6),
-            "tolerance": {"heading_rad": SAME_HEADING_RAD, "speed_m_s": SAME_SPEED_M_S}, "first_differing": first}
+    differ = c[:, 7] == 0
+    first = [{"tick": int(c[k, 6]), "t_s": round(float(c[k, 0]), 3), "id": int(c[k, 1]),
+              "heading_sent_deg": _deg(c[k, 2]), "heading_recomputed_deg": _deg(c[k, 3]),
+              "speed_sent_m_s": _round(c[k, 4]), "speed_recomputed_m_s": _round(c[k, 5])}
+             for k in np.flatnonzero(differ)[:10]]
+    out = {"compared": int(len(c)), "ticks": int(len(np.unique(c[:, 6]))), "reproduced": int((~differ).sum()),
+           "differ": int(differ.sum()), "exact": r.recorded,
+           "max_heading_diff_deg": round(math.degrees(float(np.nanmax(d_psi, initial=0.0))), 6),
+           "max_speed_diff_m_s": round(float(np.nanmax(d_v, initial=0.0)), 6), "first_differing": first}
+    if not r.recorded:
+        out["tolerance"] = {"heading_rad": SAME_HEADING_RAD, "speed_m_s": SAME_SPEED_M_S}
+    return out
+
+
+def _deg(x) -> float | None:
+    return None if math.isnan(x) else round(math.degrees(float(x)), 6)
+
+
+def _round(x) -> float | None:
+    return None if math.isnan(x) else round(float(x), 6)
+
+
+def last_line(r: Replay) -> str:
+    """The replay's verdict in one line: how many setpoints it reproduced and the first that differs."""
+    sp = setpoint_summary(r)
+    if sp is None:
+        return (f"replay: best effort (no tick records and no setpoints of this project in the log): the guidance "
+                f"on a grid every {r.scenario.parameters.dt_s:g} s, nothing to compare")
+    counts = f"{sp['reproduced']:,} of {sp['compared']:,} setpoints"
+    if r.recorded:
+        line = f"replay: {counts} reproduced"
+    else:
+        line = (f"replay: best effort (no tick records in the log: somebody else's, MAVProxy's or QGroundControl's): "
+                f"{counts} within {SAME_HEADING_RAD:g} rad and {SAME_SPEED_M_S:g} m/s of those sent")
+    if sp["first_differing"]:
+        d = sp["first_differing"][0]
+        line += (f"; the first that differs: tick {d['tick']} (t = {d['t_s']:.2f} s), vehicle {d['id']}: "
+                 f"sent {_said(d['heading_sent_deg'], d['speed_sent_m_s'])}, "
+                 f"recomputed {_said(d['heading_recomputed_deg'], d['speed_recomputed_m_s'])}")
+    return line
+
+
+def _said(heading_deg, speed_m_s) -> str:
+    return "none" if heading_deg is None else f"ψ {heading_deg:.6f}° V {speed_m_s:.6f} m/s"
 
 
 def violations(flight: Flight, s: Scenario) -> dict:
@@ -389,19 +573,21 @@ def violations(flight: Flight, s: Scenario) -> dict:
                    else None} for name, broken in rules.items()}
 
 
-def write(out_dir, r: Replay, scheme: Scheme, log_path, figure: bool = True) -> dict:
+def write(out_dir, r: Replay, log_path, figure: bool = True) -> dict:
     """The run directory (``runlog.write_run``, the scenario as flown) plus, in metrics.json, ``replay``: the
     log, the rule violations and the setpoint comparison; ``setpoints.csv`` with every recorded and recomputed
     setpoint."""
     out, s = Path(out_dir), r.scenario
-    summary = runlog.write_run(out, r.flight, s, scheme, 0, figure=figure, replay_html=figure)
+    summary = runlog.write_run(out, r.flight, s, r.scheme, 0, figure=figure, replay_html=figure)
     summary.pop("seed")
     summary["replay"] = {"log": str(log_path), "sysids": r.sysids, "time_scale": round(r.time_scale, 4),
-                         "ticks": "bridge setpoints" if r.from_setpoints else f"grid every {s.parameters.dt_s:g} s",
+                         "ticks": ("tick records" if r.recorded else "bridge setpoints" if r.from_setpoints
+                                   else f"grid every {s.parameters.dt_s:g} s"),
                          "time_boot_s": [round(float(r.boot_s[0]), 3), round(float(r.boot_s[-1]), 3)],
                          "violations": violations(r.flight, s), "setpoints": setpoint_summary(r)}
     runlog.write_metrics(out, summary)
     if r.setpoints is not None:
-        np.savetxt(out / "setpoints.csv", r.setpoints[:, :6], delimiter=",", fmt=["%.3f", "%d"] + ["%.6f"] * 4,
-                   header="t,id,psi_recorded,psi_recomputed,v_recorded,v_recomputed", comments="")
+        np.savetxt(out / "setpoints.csv", r.setpoints[:, [0, 1, 2, 3, 4, 5, 7]], delimiter=",",
+                   fmt=["%.3f", "%d"] + ["%.6f"] * 4 + ["%d"],
+                   header="t,id,psi_recorded,psi_recomputed,v_recorded,v_recomputed,reproduced", comments="")
     return summary

@@ -39,6 +39,11 @@ def compass_rad(psi_rad: float) -> float:
     return math.remainder(0.5 * math.pi - psi_rad, 2 * math.pi)
 
 
+def velocity_yaw(heading_rad: float, speed_m_s: float) -> tuple[float, float, float]:
+    """A velocity + yaw setpoint's (vn, ve, yaw) as sent: vn = V sin ψ, ve = V cos ψ, the compass yaw."""
+    return speed_m_s * math.sin(heading_rad), speed_m_s * math.cos(heading_rad), compass_rad(heading_rad)
+
+
 class Autopilot:
     name = "base"
     modes: dict = {}                       # name → custom_mode
@@ -300,9 +305,9 @@ class Autopilot:
         return float(min(max(ALT_GAIN_1_S * error, -CLIMB_MAX_M_S), CLIMB_MAX_M_S)) if math.isfinite(error) else 0.0
 
     def send_velocity_yaw(self, heading_rad: float, speed_m_s: float, alt_m: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, mask 2503: vn = V sin ψ, ve = V cos ψ, yaw."""
-        vn, ve = speed_m_s * math.sin(heading_rad), speed_m_s * math.cos(heading_rad)
+        """SET_POSITION_TARGET_LOCAL_NED, frame LOCAL_NED, mask 2503: ``velocity_yaw``."""
+        vn, ve, yaw = velocity_yaw(heading_rad, speed_m_s)
         msg = self.links.mav.set_position_target_local_ned_encode(
             0, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, VEL_YAW_MASK, 0.0, 0.0, 0.0, vn, ve,
-            -self.climb_m_s(alt_m), 0.0, 0.0, 0.0, compass_rad(heading_rad), 0.0)
+            -self.climb_m_s(alt_m), 0.0, 0.0, 0.0, yaw, 0.0)
         self.links.send(self.sysid, msg)
