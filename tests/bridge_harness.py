@@ -415,6 +415,28 @@ def excused(r) -> bool:
         and windows[int(m[1])][0] <= r["t0"] + float(m[2]) <= windows[int(m[1])][1] + REJOIN_S for m in found)
 
 
+# --- the flight recorder (gcs-swarm replay of a flight's own tlog) ---
+REPRODUCED = re.compile(r"replay: ([\d,]+) of ([\d,]+) setpoints reproduced$")
+
+
+def replay_log(tlog, out, config=SCENARIO1, extra=(), env=None):
+    """gcs-swarm replay of one tlog, a process of its own (env: more variables) → (exit code, its last line, its
+    stdout)."""
+    p = subprocess.run([sys.executable, "-m", "gcs", "replay", str(tlog), "--config", str(config), "--out", str(out),
+                        "--no-figure", *map(str, extra)], env={**ENV, **(env or {})}, capture_output=True, text=True,
+                       timeout=180, cwd=ROOT)
+    lines = (p.stdout + p.stderr).strip().splitlines()
+    return p.returncode, lines[-1] if lines else "", p.stdout
+
+
+def assert_reproduced(tlog, out, config=SCENARIO1, extra=(), env=None) -> str:
+    """The replay of a flight's own log reproduces every setpoint it sent (some); its stdout."""
+    code, last, stdout = replay_log(tlog, out, config, extra, env)
+    m = REPRODUCED.search(last)
+    assert code == 0 and m and m[1] == m[2] and m[2] != "0", last
+    return stdout
+
+
 # --- agents (gcs-swarm agent, one per vehicle; gcs-swarm watch) ---
 def start_agent(procs, tmp, links, sysid, config, scheme, name, speedup, vehicles, extra=(), tag=""):
     """One agent for vehicle sysid on its own TCP link of ``links`` (vehicle_sim --listen tcp's READY line)."""

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import ROOT, Processes, judge, read_truth, start_agent, start_swarm, wait_exit
+from bridge_harness import ROOT, Processes, assert_reproduced, judge, read_truth, start_agent, start_swarm, wait_exit
 from gcs import scenario
 from gcs.live import swarmbus
 
@@ -78,6 +78,7 @@ def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_
           f"{j['clearance']:.1f}; killed at boot ~{kill_boot:.1f}")
     assert j["t_arrival"] is not None and j["t_arrival"] < s.arrival.time_limit_s
     assert j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
+    assert_reproduced(tmp_path / "agent2" / "flight.tlog", tmp_path / "replay2", SHORT)   # its own log, its own vehicle
     # its vehicle flew its last setpoint for GUID_TIMEOUT (3 s), then braked to a hover (about 2 s from 10 m/s;
     # the kill's instant known to ~1 s of vehicle time here, and 2 s more for the brake's tail)
     after, v = speeds_after(truth, 1, kill_boot)

@@ -1,16 +1,18 @@
 """``gcs-swarm demo`` as the README runs it: the bundled simulator and the bridge, 7 copters through the
-embedded scenario 1 with the free-leader scheme; exit 0 and a complete run directory with its figure."""
+embedded scenario 1 with the free-leader scheme; exit 0 and a complete run directory with its figure; its
+flight.tlog reads in mavlogdump, and replays every setpoint sent exactly (numpy held to its baseline SIMD),
+explains a tick (--at) and refuses another scenario."""
 import json
 import subprocess
 import sys
 
 import pytest
 
-from bridge_harness import ENV, ROOT
+from bridge_harness import ENV, ROOT, assert_reproduced, replay_log
 
 
 @pytest.mark.slow
-def test_demo_flies_and_writes_the_run_directory(tmp_path):
+def test_demo_flies_writes_the_run_directory_and_its_log_replays_every_setpoint(tmp_path):
     out = tmp_path / "demo"
     p = subprocess.Popen([sys.executable, "-m", "gcs", "demo", "--log", str(out), "--plain", "--speedup", "12"],
                          cwd=tmp_path, env=ENV, stdout=open(tmp_path / "demo.out", "w"), stderr=subprocess.STDOUT)
@@ -28,6 +30,17 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
     assert "vehicle 1" in log and "arrived" in log
-    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
-                           str(out / "flight.tlog")], capture_output=True, text=True, timeout=60, cwd=ROOT)
-    assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout
+    tlog = out / "flight.tlog"
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", str(tlog)], capture_output=True,
+                          text=True, timeout=60, cwd=ROOT)
+    # the flight recorder's TUNNEL messages: every message still reads in mavlogdump
+    assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout and "TUNNEL" in dump.stdout
+    assert "BAD_DATA" not in dump.stdout
+    # numpy on its baseline SIMD (no AVX2/FMA3 code paths) at the replay: the same setpoints to the bit
+    stdout = assert_reproduced(tlog, tmp_path / "replay", extra=("--at", 68.6),
+                               env={"NPY_DISABLE_CPU_FEATURES": "X86_V3"})
+    at = stdout[stdout.index("\ntick "):]
+    assert at.count("\nvehicle ") == 7 and at.count("safety filter: ") == 7 and "neighbours: " in at, at
+    assert "reproduced" in at and "DIFFERS" not in at, at
+    code, last, _ = replay_log(tlog, tmp_path / "wrong", ROOT / "configs" / "scenario3.yaml")
+    assert code == 2 and "not this scenario's flight (--config)" in last, last

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
+from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
                             wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
@@ -48,11 +48,13 @@ def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault)
     r = fly_faulted(procs, tmp_path, sim_extra=fault)
     assert_safe_and_complete(r)
     assert r["modes"] == {i: LOITER for i in range(1, 6)}
+    assert_reproduced(r["run"] / "flight.tlog", tmp_path / "replay")
 
 
 @pytest.mark.slow
 def test_silent_follower_is_avoided_where_it_may_be_and_the_rest_arrive(procs, tmp_path):
     r = fly_faulted(procs, tmp_path, sim_extra=["--silent", f"5@{FAULT_AT_S}"], arrival_ids={1, 2, 3, 4})
+    assert_reproduced(r["run"] / "flight.tlog", tmp_path / "replay")
     assert_safe_and_complete(r)
     assert in_formation(r, r["events"][5, "silent"])
     history = roles(r["run"], 5)

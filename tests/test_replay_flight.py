@@ -1,8 +1,8 @@
 """``gcs-swarm replay`` on real flight logs: one live flight (vehicle_sim, MAVProxy relaying it, the bridge on
 MAVProxy's --out, all real processes over loopback UDP) leaves two tlogs, the bridge's flight.tlog and
-MAVProxy's own; both replay to metrics within 1 m of vehicle_sim's ground truth, and the guidance re-run from
-the bridge's log gives the setpoints it sent (the bridge flies with --no-predict, so the replay's inputs are
-the bridge's exactly)."""
+MAVProxy's own; both replay to metrics within 1 m of vehicle_sim's ground truth. The bridge's log, re-run from
+its tick records, gives every setpoint it sent exactly; MAVProxy's (no records) is replayed best effort and
+says so (the bridge flies with --no-predict, so its telemetry is most of the inputs)."""
 import json
 import os
 import shutil
@@ -108,7 +108,7 @@ def test_replay_of_the_bridge_log_matches_truth_and_recomputes_its_setpoints(fli
     sp = m["replay"]["setpoints"]
     bridge_ticks = len(np.genfromtxt(run / "trajectory.csv", delimiter=",", skip_header=1, usecols=0)) // N
     print(sp)
-    assert m["replay"]["ticks"] == "bridge setpoints"
+    assert m["replay"]["ticks"] == "tick records" and sp["exact"]
     # a tick sends nothing when it sees the arrival (the last) or every vehicle stale (a starved simulator)
     assert 0 <= bridge_ticks - 1 - sp["ticks"] <= 0.01 * bridge_ticks
     assert sp["compared"] >= N * sp["ticks"] * 0.95           # a vehicle stale at a tick gets no setpoint
@@ -118,11 +118,12 @@ def test_replay_of_the_bridge_log_matches_truth_and_recomputes_its_setpoints(fli
 
 
 @pytest.mark.slow
-def test_a_tlog_written_by_mavproxy_replays(flight):
+def test_a_tlog_written_by_mavproxy_replays(flight, capsys):
     tmp, run, truth = flight
     log = tmp / "mavproxy.tlog"
     assert log.stat().st_size > 0
     m = replay(tmp, log, "replay_mavproxy", "--no-predict")
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith("replay: best effort (no tick records")
     check_against_truth(m, truth, log)
     sp = m["replay"]["setpoints"]
     print(sp)

@@ -60,7 +60,6 @@ KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOC
 START_SLACK = 0.25             # the swarm starts within its start disc + this share of the course, or the wrong scenario
 NEARLY_EVERY = 0.9             # the recorded setpoints differ at this share of the ticks or more: the wrong scenario
 JUDGED_TICKS = 10              # ... judged over at least this many ticks
-DISAGREE_RAD = math.radians(10.0)   # best effort: a tick whose median heading difference exceeds this disagrees
 
 
 class LogError(ValueError):
@@ -331,18 +330,16 @@ def check_start(s: Scenario, position_m, path) -> None:
 
 
 def check_agreement(c: np.ndarray, exact: bool, path) -> None:
-    """LogError when the recorded setpoints differ from the recomputed ones at nearly every tick (NEARLY_EVERY of
-    at least JUDGED_TICKS): exactly (recorded ticks), or a median heading difference above DISAGREE_RAD."""
+    """LogError when the recorded setpoints disagree with the recomputed ones at nearly every tick (NEARLY_EVERY of
+    at least JUDGED_TICKS): from tick records, a tick disagrees where any setpoint is not reproduced exactly; best
+    effort, where none is within the tolerance."""
     ticks = np.unique(c[:, 6])
     if len(ticks) < JUDGED_TICKS:
         return
-    d_psi = np.abs(np.remainder(c[:, 3] - c[:, 2] + math.pi, 2 * math.pi) - math.pi)
-    if exact:
-        bad = [not c[c[:, 6] == k, 7].all() for k in ticks]
-    else:
-        bad = [np.nanmedian(d_psi[c[:, 6] == k]) > DISAGREE_RAD for k in ticks]
+    same = [c[c[:, 6] == k, 7] for k in ticks]
+    bad = [not x.all() for x in same] if exact else [not x.any() for x in same]
     if np.mean(bad) >= NEARLY_EVERY:
-        how = "differ from those recomputed" if exact else f"differ by over {math.degrees(DISAGREE_RAD):g}° (median)"
+        how = "are not reproduced" if exact else "are all unlike those recomputed"
         raise LogError(f"{path}: the setpoints sent {how} at {int(np.sum(bad)):,} of {len(ticks):,} ticks: not "
                        "this scenario's flight (--config)")
 
@@ -361,9 +358,9 @@ def replay(path, s: Scenario, scheme: Scheme | None = None, sysids=None, predict
     except recorder.RecordError as e:
         raise LogError(f"{path}: {e}") from None
     if recording is not None and recording.ticks:
-        flown = Scheme(recording.start["scheme"])
-        if scheme is not None and scheme is not flown:
-            raise LogError(f"{path}: flown {flown.value} (its tick records), not {scheme.value} (--scheme)")
+        logged_scheme = Scheme(recording.start["scheme"])
+        if scheme is not None and scheme is not logged_scheme:
+            raise LogError(f"{path}: flown {logged_scheme.value} (its tick records), not {scheme.value} (--scheme)")
         return replay_recorded(path, logged, recording, s, time_scale(logged) if scale is None else scale)
     scheme = Scheme.FREE_LEADER if scheme is None else scheme
     ghost_horizon_s = formation.ghost_horizon_s() if ghost_horizon_s is None else ghost_horizon_s
