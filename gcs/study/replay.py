@@ -539,6 +539,9 @@ def last_line(r: Replay) -> str:
         return (f"replay: best effort (no tick records and no setpoints of this project in the log): the guidance "
                 f"on a grid every {r.scenario.parameters.dt_s:g} s, nothing to compare")
     counts = f"{sp['reproduced']:,} of {sp['compared']:,} setpoints"
+    if r.recorded and not sp["compared"]:
+        return (f"replay: {len(r.moments):,} ticks re-run from their records; no velocity + yaw setpoint to compare "
+                "(ArduPlane's are heading and speed commands)")
     if r.recorded:
         line = f"replay: {counts} reproduced"
     else:
