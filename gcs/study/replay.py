@@ -451,6 +451,8 @@ def replay_recorded(path, logged: Logged, rec: recorder.Recording, s: Scenario, 
     scheme, pending, p = Scheme(st["scheme"]), rec.pending(), s.parameters
     wire = {sysid: k for k, sysid in enumerate(st["sysids"]) if sysid is not None}
     setpoints = [(k, m) for k, m in enumerate(logged.messages) if _ours(logged, m, wire)]
+    flying = {m.target_system for k, m in setpoints if k > rec.ticks[0].index}
+    wire = {sysid: k for sysid, k in wire.items() if sysid in flying}     # an ArduPlane's are COMMAND_INTs
     check_start(s, rec.ticks[0].telemetry.arrays(columns)[0], path)
     rows, compared, moments, at = [], [], [], 0
     for n, tk in enumerate(rec.ticks):
