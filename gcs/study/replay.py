@@ -1,5 +1,9 @@
 """Any flight log in, the paper's run directory out (``gcs-swarm replay LOG.tlog --config FILE --out DIR``).
 
+A log with the flight recorder's tick records (the bridge's, an agent's: ``recorder``) is re-run tick by tick
+from them (``replay_recorded``): every setpoint reproduced to the wire's float32, or the first that differs
+named. Any other log is replayed best effort from its telemetry, as follows.
+
 A tlog (ours, MAVProxy's, QGroundControl's: 8-byte big-endian µs timestamps and raw packets, read with
 pymavlink's log reader) is replayed message by message through the bridge's own ``Telemetry`` (the same unit
 conversions, reordered packets dropped, the same scenario frame: ArduPilot's geodesy from the scenario origin
@@ -57,7 +61,7 @@ SAME_SPEED_M_S = 1e-4
 CLOSING_PERIODS = 2.0          # the arrival tick comes within this many tick periods of the last setpoints
 SAME_TICK_PERIODS = 0.9        # setpoints further apart than this many tick periods belong to different ticks
 KEPT = ("HEARTBEAT", "GLOBAL_POSITION_INT", "TIMESYNC", "SET_POSITION_TARGET_LOCAL_NED", "PARAM_VALUE", "TUNNEL")
-START_SLACK = 0.25             # the swarm starts within its start disc + this share of the course, or the wrong scenario
+START_SLACK = 0.25             # the swarm starts within its start disc + this share of the course (else: wrong scenario)
 NEARLY_EVERY = 0.9             # the recorded setpoints differ at this share of the ticks or more: the wrong scenario
 JUDGED_TICKS = 10              # ... judged over at least this many ticks
 
@@ -275,7 +279,7 @@ class Moment:
     lead_s: np.ndarray            # (N,) how far the prediction flew it on (0: not fresh)
     target_m: np.ndarray
     sent: dict                    # column → (ψ, V) recorded
-    reproduced: dict              # column → whether the recorded setpoint is reproduced (exactly, or within tolerance)
+    reproduced: dict              # column → the recorded setpoint reproduced (exactly, or within the tolerance)
 
 
 @dataclass
@@ -473,8 +477,9 @@ def replay_recorded(path, logged: Logged, rec: recorder.Recording, s: Scenario, 
         recorded, same = {}, {}
         for sysid, i in wire.items():
             m = sent.get(sysid)
-            if m is None and (arrived or not tick.fresh[i]) or m is not None and not tick.fresh[i] and m.vx == m.vy == 0:
-                continue                         # none (the arrival tick sends none), or the hover a frozen one is told
+            hover = m is not None and not tick.fresh[i] and m.vx == m.vy == 0     # what a frozen vehicle is told
+            if hover or m is None and (arrived or not tick.fresh[i]):              # the arrival tick sends none
+                continue
             psi = float(tick.heading_rad[i]) % (2 * math.pi) if tick.fresh[i] else math.nan
             speed = float(min(max(float(tick.speed_m_s[i]), p.envelope.speed_min_m_s), p.speed_max_m_s))
             wanted = np.float32(velocity_yaw(psi, speed))

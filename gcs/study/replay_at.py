@@ -43,10 +43,12 @@ def explain(r: Replay, t_s: float) -> str:
         p, psi = seen.position_m[i], float(seen.heading_rad[i])
         role = ("leader" if tick.leader[i] else "follower") if tick.fresh[i] else "stale (no setpoint, avoided)"
         lines.append(f"vehicle {vid}: {role}, seen at ({p[0]:.1f}, {p[1]:.1f}) m, ψ {math.degrees(psi):.1f}° "
-                     f"V {seen.speed_m_s[i]:.2f} m/s; its position {m.age_s[i]:.3f} s old, flown on {m.lead_s[i]:.3f} s")
+                     f"V {seen.speed_m_s[i]:.2f} m/s; its position {m.age_s[i]:.3f} s old, "
+                     f"flown on {m.lead_s[i]:.3f} s")
         if tick.fresh[i]:
             out = float(tick.heading_rad[i])
-            said = f"  setpoint ψ {math.degrees(out % (2 * math.pi)):.2f}° V {tick.speed_m_s[i]:.2f} m/s ({_turn(psi, out)})"
+            said = (f"  setpoint ψ {math.degrees(out % (2 * math.pi)):.2f}° V {tick.speed_m_s[i]:.2f} m/s "
+                    f"({_turn(psi, out)})")
             if vid in m.sent:
                 rec = m.sent[vid]
                 said += (f"; sent ψ {math.degrees(rec[0]):.2f}° V {rec[1]:.2f} m/s, "
