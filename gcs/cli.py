@@ -16,7 +16,7 @@ import sys
 
 from pathlib import Path
 
-from .live import agent, demo, flyargs, mission, watch
+from .live import agent, demo, flyargs, mission, swarmbus, watch
 from .study import fields, replay, runlog, simulate, sweep
 from . import scenario
 from .config import ConfigError
@@ -156,7 +156,17 @@ def _fly(args) -> int:
     return mission.fly(options)
 
 
+def _bus_missing(name: str) -> bool:
+    """Whether the swarm bus cannot open here (said in one line)."""
+    why = swarmbus.missing()
+    if why is not None:
+        print(f"gcs-swarm {name}: error: {why}", file=sys.stderr)
+    return why is not None
+
+
 def _agent(args) -> int:
+    if _bus_missing("agent"):
+        return EXIT_CONFIG
     try:
         o, swarm = agent.options(args, scenario.load(args.config))
     except (ValueError, OSError) as exc:
@@ -166,6 +176,8 @@ def _agent(args) -> int:
 
 
 def _watch(args) -> int:
+    if _bus_missing("watch"):
+        return EXIT_CONFIG
     try:
         o = watch.options(args, scenario.load(args.config))
     except ValueError as exc:

@@ -20,3 +20,14 @@ def procs(tmp_path):
     p = Processes(tmp_path)
     yield p
     p.stop_all()
+
+
+def _missing(module):
+    from importlib import import_module
+    return import_module(module).missing()
+
+
+# a test of a feature in an extra (pyproject.toml) runs where the extra is installed (.ci/run installs them all)
+needs_bus = pytest.mark.skipif(_missing("gcs.live.swarmbus") is not None, reason=str(_missing("gcs.live.swarmbus")))
+needs_html = pytest.mark.skipif(_missing("gcs.study.replay_html") is not None,
+                                reason=str(_missing("gcs.study.replay_html")))

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from bridge_harness import ENV, ROOT, Processes, judge, read_truth, start_agent, start_swarm, wait_exit
+from conftest import needs_bus
 from gcs import scenario
 from gcs.live import swarmbus
 
@@ -59,6 +60,7 @@ def test_a_state_survives_the_bus_encoding_and_garbage_is_dropped():
         assert swarmbus.decode(garbage, {1, 2, 3}) is None, garbage
 
 
+@needs_bus
 @pytest.mark.slow
 def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_killed(tmp_path):
     procs, truth, s = Processes(tmp_path), tmp_path / "truth.csv", scenario.load(SHORT)
@@ -93,6 +95,7 @@ def test_fixed_leader_over_a_lossy_bus_survives_its_leaders_agent_and_a_watcher_
     assert leaders and 1 not in leaders, leaders
 
 
+@needs_bus
 @pytest.mark.slow
 def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_path):
     procs, truth, s = Processes(tmp_path), tmp_path / "truth.csv", scenario.load(SHORT)
@@ -121,6 +124,7 @@ def test_a_killed_agent_restarted_mid_flight_rejoins_and_the_swarm_arrives(tmp_p
     assert j["t_arrival"] is not None and j["d_min"] >= D_SAFETY_M and j["clearance"] >= 0.0
 
 
+@needs_bus
 @pytest.mark.parametrize("argv", [
     ["agent", "--connect", "tcp:127.0.0.1:1", "--id", "9", "--vehicles", "7", "--config", str(SHORT)],
     ["agent", "--connect", "tcp:127.0.0.1:1", "--bus-loss", "1.5", "--config", str(SHORT)],
@@ -133,6 +137,7 @@ def test_bad_agent_and_watch_options_exit_2_before_any_link_opens(argv, capsys):
     assert "error:" in capsys.readouterr().err
 
 
+@needs_bus
 def test_a_watch_that_hears_nobody_waits_in_wall_seconds_and_says_so_in_one_line(tmp_path):
     """Nothing on the bus: the agents' processes are still starting, which takes wall time whatever the
     vehicles' speed-up; the watch ends at --wait, one line, exit 1, nothing written."""

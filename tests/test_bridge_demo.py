@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from bridge_harness import ENV, ROOT
+from gcs.study import replay_html
 
 
 @pytest.mark.slow
@@ -26,15 +27,14 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
             p.wait()
     log = (tmp_path / "demo.out").read_text()
     assert code == 0, log[-3000:]
-    for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
-                 "truth.csv"):
+    outputs = ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "truth.csv") + (
+        ("replay.html",) if replay_html.missing() is None else ())          # replay.html: the html extra
+    for name in outputs:
         assert (out / name).stat().st_size > 0, name
     assert not (out / "agent3.log").exists() and not (out / "agent3").exists()
     assert (out / "notes.txt").read_text() == "old\n"
     last = log.strip().splitlines()[-1]
-    assert last.startswith("demo: exit 0;") and all(name in last for name in (
-        "flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
-        "truth.csv")), last
+    assert last.startswith("demo: exit 0;") and all(name in last for name in outputs), last
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
     assert "vehicle 1" in log and "arrived" in log

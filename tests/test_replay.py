@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from conftest import CONFIGS
+from conftest import CONFIGS, needs_html
 from gcs import cli, scenario
 from gcs.guidance.control import Scheme
 from gcs.mavlink.telemetry import LocalFrame
@@ -123,6 +123,7 @@ def flown(tmp_path_factory):
     return flight, path
 
 
+@needs_html
 def test_replay_html_holds_every_vehicle_and_step_and_needs_no_network(flown):
     flight, path = flown
     html = path.read_text()
@@ -167,6 +168,7 @@ def svg_of(dom: str, uid: str) -> str:
     return dom[start:dom.index("</g></g>", start)]
 
 
+@needs_html
 def test_the_slider_moves_the_time_cursor_in_a_real_browser(flown):
     """One page load at #step=K: the vehicles are drawn where they were at step K (the map is an equal-aspect
     affine image of the flight's positions at K, not at 0) and the time cursor stands at t[K] on the axis the

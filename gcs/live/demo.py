@@ -16,7 +16,8 @@ import time
 from importlib import resources
 from pathlib import Path
 
-from . import flyargs, mission, watch
+from . import flyargs, mission, swarmbus, watch
+from ..study import runlog
 from .. import scenario
 
 log = logging.getLogger(__name__)
@@ -40,6 +41,10 @@ def simulator_command(config, vehicles, seed, flavour, connect, speedup, truth_c
 
 
 def run(args) -> int:
+    why = swarmbus.missing() if args.agents else None
+    if why is not None:
+        print(f"gcs-swarm demo --agents: error: {why}", file=sys.stderr)
+        return mission.EXIT_CONFIG
     config = Path(args.config) if args.config else embedded_scenario()
     s = scenario.load(config)
     out = Path(args.log or "runs/demo")
@@ -67,8 +72,7 @@ def run(args) -> int:
     return code
 
 
-OUTPUTS = ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
-           "truth.csv", "vehicle_sim.log")
+OUTPUTS = ("flight.tlog", *runlog.OUTPUTS, "truth.csv", "vehicle_sim.log")
 AGENT_OUTPUTS = ("agent.json", "flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml")
 
 

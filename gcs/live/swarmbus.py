@@ -94,6 +94,15 @@ def decode(payload: bytes, ids) -> State | None:
         return None
 
 
+def missing() -> str | None:
+    """Why the swarm bus cannot open here (Eclipse Zenoh is the ``agents`` extra, not installed), or None."""
+    try:
+        import zenoh  # noqa: F401
+    except ImportError:
+        return "the swarm bus needs Eclipse Zenoh, which is not installed: pip install 'gcs-swarm[agents]'"
+    return None
+
+
 def key(swarm: str, vehicle_id="*") -> str:
     return f"{PREFIX}/{swarm}/state/{vehicle_id}"
 

@@ -190,8 +190,7 @@ class Watch:
                                    replay_html=self.o.figure)
         summary["watch"] = watch
         runlog.write_metrics(out, summary)
-        self.view.note(f"wrote {out}/trajectory.csv, metrics.json, scenario.yaml"
-                       + (", trajectories.png, replay.html" if self.o.figure else ""))
+        self.view.note(f"wrote {out}/" + ", ".join(name for name in runlog.OUTPUTS if (out / name).exists()))
         print(f"gcs-swarm watch: exit {code}: " + ("RULES BROKEN: " + "; ".join(verdict.broken) if verdict.broken
                                                    else f"rules kept ({verdict.figures})"),
               file=self.view.stream, flush=True)

@@ -137,6 +137,15 @@ def figure(flight, s: Scenario, title: str, keep):
     return fig, top
 
 
+def missing() -> str | None:
+    """Why replay.html cannot be written here (plotly is the ``html`` extra, not installed), or None."""
+    try:
+        import plotly  # noqa: F401
+    except ImportError:
+        return "replay.html not written: plotly is not installed (pip install 'gcs-swarm[html]')"
+    return None
+
+
 def write(path, flight, s: Scenario, title: str = "") -> None:
     """replay.html for a flight (the run contract's Flight) in scenario s."""
     keep = thinned(len(flight.t_s))

@@ -1,5 +1,6 @@
 """A run directory, the contract other tools read: trajectory.csv, metrics.json, scenario.yaml, trajectories.png."""
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -7,7 +8,9 @@ import numpy as np
 from . import metrics, replay_html as html
 from .. import scenario
 
+log = logging.getLogger(__name__)
 TRAJECTORY_HEADER = "t,id,x,y,psi,v,role,neighbors"
+OUTPUTS = ("trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html")   # write_run's
 
 
 def _neighbor_labels(n: int) -> np.ndarray:
@@ -106,7 +109,9 @@ def write_run(out_dir, flight, s, scheme, seed: int, figure: bool = True, replay
         from . import plots                   # matplotlib only where a figure is drawn (an agent never does)
         title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles · seed {seed}"
         plots.trajectories(flight, s, out / "trajectories.png", title)
-    if replay_html:
+    if replay_html and html.missing() is not None:
+        log.warning(html.missing())
+    elif replay_html:
         title = f"{s.name} · {getattr(scheme, 'value', scheme)} · {flight.position_m.shape[1]} vehicles"
         html.write(out / "replay.html", flight, s, title)
     return summary
