@@ -43,3 +43,21 @@ def test_demo_flies_and_writes_the_run_directory(tmp_path):
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "HEARTBEAT",
                            str(out / "flight.tlog")], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout
+
+
+def test_the_demo_agents_last_lines_name_every_file_with_each_agents_as_one_pattern(tmp_path):
+    from gcs.live import demo
+    for name in ("metrics.json", "truth.csv", "vehicle_sim.log", "notes.txt", "agent.log", "agent2x.log"):
+        (tmp_path / name).write_text("x\n")
+    for n in (1, 2, 3, 5):
+        (tmp_path / f"agent{n}.log").write_text("x\n")
+        (tmp_path / f"agent{n}").mkdir()
+        for name in ("agent.json", "flight.tlog") + (("metrics.json",) if n != 3 else ()):
+            (tmp_path / f"agent{n}" / name).write_text("x\n")
+    assert demo.listing(tmp_path).splitlines() == [
+        f"in {tmp_path}/:",
+        "  agent.log, agent2x.log, metrics.json, notes.txt, truth.csv, vehicle_sim.log",
+        "  agentN.log, N = 1-3, 5: each agent's screen",
+        "  agentN/, N = 1-3, 5: agent.json, flight.tlog, metrics.json (N = 1-2, 5)"]
+    demo.clear(tmp_path)
+    assert demo.listing(tmp_path) == f"in {tmp_path}/: agent.log, agent2x.log, notes.txt"

@@ -81,15 +81,22 @@ def clear(out: Path) -> None:
     old output lies beside the new ones."""
     for name in OUTPUTS:
         (out / name).unlink(missing_ok=True)
-    for log_file in out.glob("agent*.log"):
-        if log_file.name[5:-4].isdigit():
-            log_file.unlink()
-    for d in out.glob("agent*"):
-        if d.is_dir() and d.name[5:].isdigit():
+    for p in list(out.iterdir()):
+        if agent_id(p) is not None and p.is_file():
+            p.unlink()
+        elif agent_id(p) is not None:
             for name in AGENT_OUTPUTS:
-                (d / name).unlink(missing_ok=True)
-            if not any(d.iterdir()):
-                d.rmdir()
+                (p / name).unlink(missing_ok=True)
+            if not any(p.iterdir()):
+                p.rmdir()
+
+
+def agent_id(p: Path) -> int | None:
+    """N for an agent's screen log agentN.log or its run directory agentN/ (demo --agents), else None."""
+    log = p.name.endswith(".log")
+    stem = p.name[5:-4] if log else p.name[5:]
+    ours = p.name.startswith("agent") and stem.isdigit() and (p.is_file() if log else p.is_dir())
+    return int(stem) if ours else None
 
 
 def stop(procs) -> None:
@@ -137,8 +144,9 @@ def run_agents(args, config, s, out) -> int:
         stop(procs)
         for f in logs:
             f.close()
-    print(f"demo: watch exit {code}, agents exit {codes}; {listing(out)}", flush=True)
-    return code if code else max(codes)
+    final = code if code else max(codes)
+    print(f"demo: exit {final} (watch {code}, agents {' '.join(map(str, codes))}); {listing(out)}", flush=True)
+    return final
 
 
 def wait_agents(agents, timeout_wall_s: float) -> list:
@@ -155,9 +163,36 @@ def wait_agents(agents, timeout_wall_s: float) -> list:
 
 
 def listing(out: Path) -> str:
-    """The run directory's files (and agents' directories), as the demo's last line names them."""
-    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir())
-    return f"in {out}/: " + ", ".join(names) if names else f"nothing written in {out}/"
+    """The run directory's files as the demo's last lines name them: the others on one line, then the agents'
+    as two patterns, agentN.log and agentN/ with what those hold (a file only some hold, with their N)."""
+    paths = sorted(out.iterdir())
+    names = [p.name + ("/" if p.is_dir() else "") for p in paths if agent_id(p) is None]
+    logs = [agent_id(p) for p in paths if agent_id(p) is not None and p.is_file()]
+    dirs = {agent_id(p): {q.name for q in p.iterdir()} for p in paths if agent_id(p) is not None and p.is_dir()}
+    if not (names or logs or dirs):
+        return f"nothing written in {out}/"
+    if not (logs or dirs):
+        return f"in {out}/: " + ", ".join(names)
+    lines = [f"in {out}/:", "  " + ", ".join(names)] if names else [f"in {out}/:"]
+    if logs:
+        lines.append(f"  agentN.log, N = {spans(logs)}: each agent's screen")
+    if dirs:
+        held = sorted(set().union(*dirs.values()))
+        lines.append(f"  agentN/, N = {spans(dirs)}: " + ", ".join(
+            name if all(name in d for d in dirs.values()) else
+            f"{name} (N = {spans([n for n, d in dirs.items() if name in d])})" for name in held))
+    return "\n".join(lines)
+
+
+def spans(ids) -> str:
+    """Sorted ids as runs: [1, 2, 3, 5] → '1-3, 5'."""
+    ids, runs = sorted(ids), []
+    for i in ids:
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
 
 
 def add_arguments(p) -> None:
