@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from bridge_harness import ENV, ROOT, assert_reproduced, replay_log
+from gcs.study import replay_html
 
 
 @pytest.mark.slow
@@ -27,15 +28,14 @@ def test_demo_flies_writes_the_run_directory_and_its_log_replays_every_setpoint(
             p.wait()
     log = (tmp_path / "demo.out").read_text()
     assert code == 0, log[-3000:]
-    for name in ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
-                 "truth.csv"):
+    outputs = ("flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "truth.csv") + (
+        ("replay.html",) if replay_html.missing() is None else ())          # replay.html: the html extra
+    for name in outputs:
         assert (out / name).stat().st_size > 0, name
     assert not (out / "agent3.log").exists() and not (out / "agent3").exists()
     assert (out / "notes.txt").read_text() == "old\n"
     last = log.strip().splitlines()[-1]
-    assert last.startswith("demo: exit 0;") and all(name in last for name in (
-        "flight.tlog", "trajectory.csv", "metrics.json", "scenario.yaml", "trajectories.png", "replay.html",
-        "truth.csv")), last
+    assert last.startswith("demo: exit 0;") and all(name in last for name in outputs), last
     m = json.loads((out / "metrics.json").read_text())
     assert m["arrived"] and m["d_min"] > m["d_safety_m"] and m["scheme"] == "free-leader"
     assert "vehicle 1" in log and "arrived" in log
@@ -55,3 +55,21 @@ def test_demo_flies_writes_the_run_directory_and_its_log_replays_every_setpoint(
     assert "reproduced" in at and "DIFFERS" not in at, at
     code, last, _ = replay_log(tlog, tmp_path / "wrong", ROOT / "configs" / "scenario3.yaml")
     assert code == 2 and "not this scenario's flight (--config)" in last, last
+
+
+def test_the_demo_agents_last_lines_name_every_file_with_each_agents_as_one_pattern(tmp_path):
+    from gcs.live import demo
+    for name in ("metrics.json", "truth.csv", "vehicle_sim.log", "notes.txt", "agent.log", "agent2x.log"):
+        (tmp_path / name).write_text("x\n")
+    for n in (1, 2, 3, 5):
+        (tmp_path / f"agent{n}.log").write_text("x\n")
+        (tmp_path / f"agent{n}").mkdir()
+        for name in ("agent.json", "flight.tlog") + (("metrics.json",) if n != 3 else ()):
+            (tmp_path / f"agent{n}" / name).write_text("x\n")
+    assert demo.listing(tmp_path).splitlines() == [
+        f"in {tmp_path}/:",
+        "  agent.log, agent2x.log, metrics.json, notes.txt, truth.csv, vehicle_sim.log",
+        "  agentN.log, N = 1-3, 5: each agent's screen",
+        "  agentN/, N = 1-3, 5: agent.json, flight.tlog, metrics.json (N = 1-2, 5)"]
+    demo.clear(tmp_path)
+    assert demo.listing(tmp_path) == f"in {tmp_path}/: agent.log, agent2x.log, notes.txt"
