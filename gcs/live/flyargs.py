@@ -90,7 +90,7 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
                         "the safety filter checks; a longer one lets a late tick fly a setpoint unchecked")
     p.add_argument("--ghost-horizon", type=float, metavar="S",
                    help="a silent vehicle may fly its last velocity this long (its keep-out circles cover the path; "
-                        "default: the setpoint timeout + 2 s of braking)")
+                        "default: --stale + the setpoint timeout + 2 s of braking)")
     p.add_argument("--no-predict", action="store_true",
                    help="guide from positions as received, not predicted by their age and the link delay (TIMESYNC)")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 bytes, 64 hex, or a passphrase)")
