@@ -167,3 +167,21 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
     commands = {m.command for _, m in sent if m.get_srcSystem() == 254}
     assert not commands & {400, 22}, commands                    # never armed nor took off again
     assert r["modes"] == {i: LOITER for i in range(1, 6)}
+
+
+@pytest.mark.slow
+def test_a_deaf_vehicle_and_a_pilot_flown_one_are_found_avoided_and_the_pilots_rejoins(procs, tmp_path):
+    """Vehicle 4 goes deaf (reports on, hears nothing: it flies its last setpoint until GUID_TIMEOUT, then
+    hovers) and a pilot flies vehicle 2 east at 6 m/s for 30 s: the bridge finds both by their motion, says so
+    once each, avoids them as vehicles nobody steers and tells them to hold; vehicle 2 obeys again when handed
+    back. The others keep d_safety from them and from each other by the truth; metrics.json counts both."""
+    r = fly_faulted(procs, tmp_path, speedup=10, timeout_s=300, arrival_ids={1, 3, 5},
+                    sim_extra=["--deaf", f"4@{FAULT_AT_S}", "--pilot", f"2@{FAULT_AT_S + 10}-{FAULT_AT_S + 40}:90,6"])
+    assert_safe_and_complete(r)
+    log = r["log"]
+    for s in (4, 2):
+        assert log.count(f"vehicle {s}: flies ") >= 1 and "uncontrolled" in log, log[-3000:]
+    assert "vehicle 2: obeys again" in log, log[-3000:]
+    spans = r["bridge"]["bridge"]["uncontrolled"]
+    assert {"2", "4"} <= set(spans) and all(until is not None for _, until in spans["2"]), spans
+    assert [s for s in spans if s not in ("2", "4")] == [], spans               # nobody else

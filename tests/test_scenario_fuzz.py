@@ -95,8 +95,9 @@ def test_target_inside_an_obstacle_is_named(tmp_path, capsys, index, dx, dy):
 def test_more_vehicles_than_listed_start_positions_is_named(tmp_path, capsys, listed, extra):
     doc = copy.deepcopy(VALID)
     doc["start"]["positions_m"] = [[100.0 * i, 0.0] for i in range(listed)]
-    assert run_check(tmp_path, doc, vehicles=listed + extra) == 2
-    assert f"start.positions_m: {listed} positions for {listed + extra} vehicles" in capsys.readouterr().err
+    vehicles = max(listed + extra, 3)                    # the smallest mesh: fewer is refused before the file
+    assert run_check(tmp_path, doc, vehicles=vehicles) == 2
+    assert f"start.positions_m: {listed} positions for {vehicles} vehicles" in capsys.readouterr().err
 
 
 @fuzz

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import liveview, rules
+from . import liveview, obedience, rules
 from ..study import formation
 from ..study import metrics, recorder, runlog
 from ..guidance.control import Scheme
@@ -127,6 +127,8 @@ class Mission(Launch):
         self.members = self.sysids                # the formation's columns: every vehicle with a position
         self.stood_down = set()                   # left out and held or disarmed (no exit action then)
         self.unguided = set()                     # in the formation but out of their guided mode
+        self.obedience = None                     # obedience.Obedience over the members, from the formation start
+        self.uncontrolled = {}                    # sysid → [[from, until or None], …] formation s: not obeying
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
@@ -256,12 +258,15 @@ class Mission(Launch):
         t = now - self.t0
         target = self._target(t)
         commandable = self._commandable()
-        guided = [s in commandable for s in self.members]
+        held = np.array([s in commandable and self.obedience.uncontrolled[k] for k, s in enumerate(self.members)])
+        guided = [s in commandable and not held[k] for k, s in enumerate(self.members)]
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
                                                         self.o.predict, guided=guided, pending=self.pending)
         fresh = tick.fresh
-        gave = (np.where(fresh, tick.heading_rad, state.heading_rad), np.where(fresh, tick.speed_m_s, state.speed_m_s))
+        hold_psi, hold_v = self._hold_setpoints(state)
+        gave = (np.where(fresh, tick.heading_rad, np.where(held, hold_psi, state.heading_rad)),
+                np.where(fresh, tick.speed_m_s, np.where(held, hold_v, state.speed_m_s)))
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
@@ -274,14 +279,38 @@ class Mission(Launch):
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
         late = self.held.tick(now)
         if late is not None:
-            log.warning("vehicle time ran %.2f s between two formation ticks (period %.2f s): the vehicles' own "
-                        "setpoint timeouts (%g s) braked them meanwhile; this machine does not keep --time-scale %g",
-                        late, self.held.dt, self.setpoint_timeout_s, self.o.time_scale)
-        self._send(tick, self.members)
+            log.warning("vehicle time ran %.2f s between two formation ticks (period %.2f s): setpoints held longer "
+                        "than the safety filter checks them (a vehicle whose setpoint timeout the bridge set braked "
+                        "at it); this machine does not keep --time-scale %g", late, self.held.dt, self.o.time_scale)
+        if self.held.late_at == now:
+            self.obedience.forget()
+        self._check_obedience(now, t, state, fresh | held, held & (hold_v == 0.0))
+        self._send(tick, self.members, (held, hold_psi, hold_v))
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
             self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
                                                 if tick.fresh[k]])
+
+    def _hold_setpoints(self, state: State):
+        """What an uncontrolled vehicle is told, and judged against, until it obeys again: a vehicle that can
+        hover a zero velocity, one that cannot the safety filter's backup loiter (ψ + π/2 at V_min)."""
+        psi, v = safety.backup_setpoint(state.heading_rad, self.s.parameters.safety_rules)
+        hovers = np.array([self.autopilots[s].hovers for s in self.members])
+        return np.where(hovers, state.heading_rad, psi), np.where(hovers, 0.0, v)
+
+    def _check_obedience(self, now: float, t: float, state: State, heard, hovering) -> None:
+        """``obedience``: a vehicle that stops flying what it is told is said once per change and counted."""
+        for k, uncontrolled, error, found in self.obedience.check(now, state, heard, self.pending, hovering):
+            s = self.members[k]
+            say = self.view.note if found == 1 else log.info           # the first time on the screen
+            if uncontrolled:
+                self.uncontrolled.setdefault(s, []).append([round(t, 2), None])
+                say(f"vehicle {s}: flies {error:.1f} m/s off what it is told (tolerance "
+                    f"{self.obedience.tolerance_m_s:.1f}): uncontrolled, avoided along its nose and told to hold"
+                    + (f" (found {found} times)" if found > 1 else ""))
+            else:
+                self.uncontrolled[s][-1][1] = round(t, 2)
+                say(f"vehicle {s}: obeys again: back in the formation")
 
     def _commandable(self) -> set:
         """The formation's vehicles that take setpoints now: not left out, and in their guided mode by their last
@@ -324,7 +353,7 @@ class Mission(Launch):
                                                     for s in flying):
             self._start_formation(now)
 
-    def _send(self, tick, ids) -> None:
+    def _send(self, tick, ids, hold=None) -> None:
         """Each fresh vehicle its setpoint. One still heard but whose telemetry froze (no trusted position) and
         that can hover is told to hold where it is, rather than fly its last setpoint blind until its guided
         timeout: a copter 40 m from an obstacle then stops 30 m short instead of braking inside it."""
@@ -333,6 +362,11 @@ class Mission(Launch):
             if tick.fresh[k]:
                 ap.send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), self.s.altitude_m,
                                  float(tick.turn_rate_rad_s[k]))
+            elif hold is not None and hold[0][k]:          # uncontrolled: told to hold until it obeys again
+                if ap.hovers:
+                    ap.send_wait(self.s.altitude_m)
+                else:
+                    ap.send_setpoint(float(hold[1][k]), float(hold[2][k]), self.s.altitude_m)
             elif self.telemetry.vehicles[s].frozen and ap.hovers and ap.guided and s not in self.left_out:
                 ap.send_wait(self.s.altitude_m)
 
@@ -360,7 +394,6 @@ class Mission(Launch):
         for ap in self.autopilots.values():
             ap.limits = params
         self.view.note(f"envelope flown: {envelope}")
-        self.view.note(self._hold_note())
         if not params.speed_min_m_s <= params.speed_ref_m_s <= params.speed_max_m_s:
             self.view.note(f"speed_ref_m_s {params.speed_ref_m_s:g} lies outside the envelope's speed band")
 
@@ -392,8 +425,10 @@ class Mission(Launch):
         self.members = [s for s in self.sysids if vs[s].position_m is not None]   # the rest never reported one
         position, _, _ = self.telemetry.arrays(self.members)
         self.topology = formation.initial_topology(self.s, self.o.scheme, position)
-        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), self.s.parameters.response_lag_s,
-                                   history_s=self.o.stale_s)
+        p = self.s.parameters
+        self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), p.response_lag_s,
+                                   history_s=max(self.o.stale_s, obedience.WINDOW_S))
+        self.obedience = obedience.Obedience(len(self.members), p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         self.recorder.start(self.s.parameters, self.o.scheme, self.members, self.members, self.o.predict,
@@ -401,6 +436,7 @@ class Mission(Launch):
         flying = [s for s in self.sysids if s not in self.left_out]
         for s in flying:
             self.phase[s] = "formation"
+        self.view.note(self._hold_note())
         self.view.note(f"formation phase: {self.o.scheme.value}, {len(flying)} vehicles"
                        + (f" (left out: {', '.join(map(str, self.left_out))})" if self.left_out else ""))
 
@@ -555,7 +591,12 @@ class Mission(Launch):
                   "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()},
                   "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                   "foreign_source_frames": self._per_vehicle(self.links.sources.foreign),
-                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3)}
+                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3),
+                  "uncontrolled": {str(s): spans for s, spans in self.uncontrolled.items()},
+                  "obedience": None if self.obedience is None else {
+                      "tolerance_m_s": round(self.obedience.tolerance_m_s, 2),
+                      "worst_error_m_s": {str(s): round(float(e), 2)
+                                          for s, e in zip(self.members, self.obedience.worst_m_s)}}}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,

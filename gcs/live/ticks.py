@@ -76,6 +76,7 @@ class HeldSetpoints:
 
     def __init__(self, rate_hz: float, hold_steps: int):
         self.dt, self.hold_steps, self.last, self.longest_s, self.late = 1.0 / rate_hz, hold_steps, None, 0.0, 0
+        self.late_at = -float("inf")              # the last late tick
 
     def tick(self, now: float) -> float | None:
         """A formation tick at now: the gap since the previous one when it is the first late one, else None."""
@@ -84,4 +85,5 @@ class HeldSetpoints:
         if gap <= self.hold_steps * self.dt + 1e-9:
             return None
         self.late += 1
+        self.late_at = now
         return gap if self.late == 1 else None

@@ -1,0 +1,83 @@
+"""Whether each vehicle flies what it is told: a vehicle that reports but does not obey (its uplink lost while
+the downlink works, a pilot flying it, a firmware that ignores the command) is found by its motion.
+
+Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given
+since (``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then
+compared with the one it reports now; never across a late formation tick (``forget``), whose setpoints the
+vehicles flew for as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the
+model misses of its autopilot; one that leaves it by more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row
+is uncontrolled, and obeys again after REJOIN_CHECKS checks within half of it, twice as many each time it was
+found again (a deaf copter hovers at its own setpoint timeout, just as one told to hold does: it would rejoin
+and be found again every few seconds). The live mission then stops trusting it to run the safety filter's rule
+(it is avoided as a vehicle nobody steers: along its nose, d_safety away, ``formation.from_telemetry``) and
+tells it to hold (a copter a zero velocity, a plane its backup loiter), the command it is judged against until
+it obeys again."""
+from collections import deque
+
+import numpy as np
+
+from ..guidance import model
+from ..guidance.envelope import Envelope
+
+WINDOW_S = 3.0                   # each check flies the model over this long
+CHECK_S = 0.5
+FLAG_CHECKS, REJOIN_CHECKS = 6, 4
+MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
+
+
+def tolerance_m_s(envelope: Envelope) -> float:
+    """How far an obeying autopilot's velocity strays from the model's after WINDOW_S: the response lag's
+    share of its acceleration (the model's dead time is only approximately the firmware's lag, a_max·τ at most)
+    and a third of its top speed, at least 3 m/s."""
+    return max(3.0, envelope.speed_max_m_s / 3.0 + 0.5 * min(envelope.max_accel_m_s2(), 5.0)
+               * envelope.response_lag_s)
+
+
+class Obedience:
+    """The checks over the formation's columns (N,); ``check`` returns what changed."""
+
+    def __init__(self, n: int, envelope: Envelope, k_psi_1_s: float, k_v_1_s: float, dt_s: float):
+        self.envelope, self.k_psi, self.k_v, self.dt = envelope, k_psi_1_s, k_v_1_s, dt_s
+        self.tolerance_m_s = tolerance_m_s(envelope)
+        self.seen = deque()                       # (t, State) every CHECK_S
+        self.off = np.zeros(n, dtype=int)         # consecutive checks beyond the tolerance
+        self.on = np.zeros(n, dtype=int)          # consecutive checks within half of it
+        self.uncontrolled = np.zeros(n, dtype=bool)
+        self.found = np.zeros(n, dtype=int)       # how often each was found uncontrolled
+        self.worst_m_s = np.zeros(n)              # the largest error of each while it counted as obeying
+
+    def forget(self) -> None:
+        """A late tick: the states seen so far are no start for a check."""
+        self.seen.clear()
+
+    def check(self, now: float, state: model.State, heard, pending: model.Delay, hovering) -> list:
+        """At a formation tick: the state seen (N,), whom it holds a fresh sample of (heard (N,)), the setpoints
+        given (pending), and whom it tells to hover (N,: an uncontrolled vehicle that can, judged by its speed,
+        which the model's band may not reach down to). → [(column, uncontrolled now, error m/s)] for those that
+        changed, and how often each was found uncontrolled."""
+        if self.seen and now - self.seen[-1][0] < CHECK_S:
+            return []
+        self.seen.append((now, state, np.asarray(heard, dtype=bool)))
+        while len(self.seen) > 1 and now - self.seen[1][0] >= WINDOW_S:
+            self.seen.popleft()
+        then, old, heard_then = self.seen[0]
+        if now - then < WINDOW_S - 1e-9:
+            return []
+        heard = heard_then & self.seen[-1][2]
+        e = self.envelope
+        flown = pending.caught_up(old, now, np.full(len(self.off), now - then), e, self.k_psi, self.k_v, self.dt)
+        error = np.where(hovering, state.speed_m_s, np.abs(speed_vector(flown) - speed_vector(state)))
+        self.worst_m_s = np.where(heard & ~self.uncontrolled, np.maximum(self.worst_m_s, error), self.worst_m_s)
+        off, on = heard & (error > self.tolerance_m_s), heard & (error <= 0.5 * self.tolerance_m_s)
+        self.off, self.on = np.where(off, self.off + 1, 0), np.where(on, self.on + 1, 0)
+        flag = ~self.uncontrolled & (self.off >= FLAG_CHECKS)
+        clear = self.uncontrolled & (self.on >= REJOIN_CHECKS * 2 ** np.clip(self.found - 1, 0, MAX_DOUBLINGS))
+        self.found += flag
+        self.uncontrolled = (self.uncontrolled | flag) & ~clear
+        return [(int(k), bool(self.uncontrolled[k]), float(error[k]), int(self.found[k]))
+                for k in np.flatnonzero(flag | clear)]
+
+
+def speed_vector(state: model.State):
+    """Velocity as x + iy (m/s)."""
+    return state.speed_m_s * np.exp(1j * state.heading_rad)
