@@ -10,7 +10,7 @@ import logging
 import numpy as np
 
 from ..guidance import departure
-from ..mavlink import autopilots
+from ..mavlink import autopilots, traffic
 from ..scenario import FAR_M
 
 STREAMS_CHECK_S = 1.0             # positions counted this long after a stream request
@@ -200,6 +200,21 @@ class Launch:
                     raise MissionError(f"vehicle {s}: no GLOBAL_POSITION_INT within --wait {self.o.wait_s:.0f} s")
                 self.view.note(f"vehicle {s}: positions at {hz:.1f} Hz, not {rate:g}: flying on")
                 return
+
+    def _on_radio(self, msg, link: int) -> None:
+        """A RADIO_STATUS from the ground radio of a link: its slowdown (``gcs.mavlink.traffic``) sets the position
+        stream of every vehicle of that link in the formation, asked anew when it moved enough; a change is noted."""
+        radio = self.links.traffic.radio_status(link, msg, self.clock.now())
+        base = 1.0 / self.o.rate_hz
+        wanted = traffic.position_interval_s(self.o.rate_hz, radio.slowdown_s)
+        moved = [s for s in self.sysids if self.phase[s] == "formation" and self.links.route.get(s) == link
+                 and traffic.retune(self.position_interval.get(s, base), wanted, base)]
+        for s in moved:
+            self.autopilots[s].position_interval(wanted)
+            self.position_interval[s] = wanted
+        if moved:
+            self.view.note(f"radio on link {link}: txbuf {radio.txbuf} %: positions every {wanted:.2f} s "
+                           f"(vehicles {', '.join(map(str, moved))})")
 
     async def _read_envelope(self, s: int, ap) -> None:
         envelope, heard = await ap.read_envelope(PARAM_READ_S)

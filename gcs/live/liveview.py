@@ -14,7 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-COLUMNS = ("sysid", "flavour", "mode", "armed", "phase", "role", "nbrs", "V m/s", "to tgt m", "age s")
+COLUMNS = ("sysid", "flavour", "mode", "armed", "phase", "role", "nbrs", "V m/s", "to tgt m", "age s", "up B/s",
+           "down B/s")
 
 
 class Row(NamedTuple):
@@ -28,6 +29,8 @@ class Row(NamedTuple):
     speed_m_s: float
     to_target_m: float
     age_s: float
+    up_b_s: float = math.nan           # what the link carried to it and from it lately
+    down_b_s: float = math.nan
 
 
 class Formation(NamedTuple):
@@ -68,7 +71,7 @@ def summary_text(f: Formation) -> str:
 
 def cells(r: Row) -> tuple:
     return (str(r.sysid), r.flavour, r.mode, "yes" if r.armed else "no", r.phase, r.role, r.neighbours or "-",
-            _num(r.speed_m_s), _num(r.to_target_m, 0), _num(r.age_s))
+            _num(r.speed_m_s), _num(r.to_target_m, 0), _num(r.age_s), _num(r.up_b_s, 0), _num(r.down_b_s, 0))
 
 
 class LiveView:

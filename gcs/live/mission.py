@@ -38,7 +38,7 @@ from ..study import metrics, recorder, runlog
 from ..guidance.control import Scheme
 from ..guidance import model, safety
 from ..guidance.envelope import Envelope
-from ..mavlink import autopilots
+from ..mavlink import autopilots, traffic
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
@@ -53,6 +53,7 @@ from .ticks import HeldSetpoints, TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+TIMESYNC_PERIOD_S = 5.0           # a TIMESYNC request this often (its best round trip of the last 8 is the delay)
 ACTIONS = ("hold", "rtl", "land")
 
 
@@ -129,6 +130,7 @@ class Mission(Launch):
         self.unguided = set()                     # in the formation but out of their guided mode
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
+        self.position_interval = {}               # sysid → the position interval last asked by the radio's back-off
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
         self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
         self.identified_at = math.inf             # vehicle clock: a second source for a sysid has shown by then
@@ -160,6 +162,9 @@ class Mission(Launch):
         if kind == "COMMAND_ACK":
             if msg.get_srcSystem() in self.telemetry.expected:
                 self.commands.on_ack(msg)
+            return False
+        if kind == "RADIO_STATUS" and msg.get_srcSystem() == traffic.RADIO_SYSID:
+            self._on_radio(msg, link_index)
             return False
         now = self.clock.now()
         v = self.telemetry.handle(msg, now)
@@ -212,7 +217,7 @@ class Mission(Launch):
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
-        due, next_heartbeat = self.clock.now(), -math.inf
+        due, next_heartbeat, next_timesync = self.clock.now(), -math.inf, -math.inf
         vs = self.telemetry.vehicles
         while True:
             self.clock.pace([(s, vs[s].time_boot_s, vs[s].position_at) for s in self.sysids])
@@ -220,8 +225,11 @@ class Mission(Launch):
             if now >= next_heartbeat:
                 self.links.broadcast(self.links.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
-                self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
+            if now >= next_timesync:
+                self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
+                next_timesync = now + TIMESYNC_PERIOD_S
+            self.links.traffic.tick(now)
             on_telemetry, waiting = self.ticks.expect(vs, now)
             self._latency = None
             started = time.perf_counter()
@@ -401,6 +409,7 @@ class Mission(Launch):
         flying = [s for s in self.sysids if s not in self.left_out]
         for s in flying:
             self.phase[s] = "formation"
+            self.autopilots[s].slow_down_streams()
         self.view.note(f"formation phase: {self.o.scheme.value}, {len(flying)} vehicles"
                        + (f" (left out: {', '.join(map(str, self.left_out))})" if self.left_out else ""))
 
@@ -409,7 +418,8 @@ class Mission(Launch):
 
     def _title(self, now) -> str:
         t = "-" if self.t0 is None else f"{now - self.t0:.1f}"
-        return f"gcs-swarm {self.o.scheme.value} | formation t={t} s | links {len(self.links.conns)}"
+        radios = "".join(f" | radio {i}: {r.text()}" for i, r in sorted(self.links.traffic.radios.items()))
+        return f"gcs-swarm {self.o.scheme.value} | formation t={t} s | links {len(self.links.conns)}{radios}"
 
     def _rows(self, now):
         rows, tick = [], self.last_tick
@@ -423,7 +433,8 @@ class Mission(Launch):
                 nbrs = ";".join(str(self.members[j]) for j in tick.neighbors[k] if j >= 0)
             dist = float(np.linalg.norm(v.position_m - target)) if v.position_m is not None else math.nan
             rows.append(liveview.Row(s, ap.name if ap else "?", ap.mode if ap else "?", v.armed, self.phase[s], role,
-                                     nbrs, v.speed_m_s, dist, v.age_s(now)))
+                                     nbrs, v.speed_m_s, dist, v.age_s(now),
+                                     *self.links.traffic.recent.get(s, (math.nan, math.nan))))
         return rows
 
     def _seen(self):
@@ -482,6 +493,7 @@ class Mission(Launch):
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
                                    Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
+        self.started_at = self.clock.now()
         self.recorder = recorder.Recorder(self.links.note, o.sysid, o.compid)
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -543,6 +555,12 @@ class Mission(Launch):
     def _per_vehicle(self, refusals) -> dict:
         return {s: refusals.counts.get(s, 0) for s in self.sysids}
 
+    def _traffic(self) -> dict:
+        """Bytes per vehicle-second each way over the whole run, and each link's radio as it last reported."""
+        t = self.links.traffic
+        return {"per_vehicle": t.per_vehicle(self.sysids, self.clock.now() - self.started_at),
+                "radios": {i: r.as_dict() for i, r in t.radios.items()}}
+
     def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:
             return None
@@ -555,7 +573,8 @@ class Mission(Launch):
                   "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()},
                   "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                   "foreign_source_frames": self._per_vehicle(self.links.sources.foreign),
-                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3)}
+                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3),
+                  "traffic": self._traffic()}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,

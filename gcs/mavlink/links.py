@@ -26,6 +26,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from . import signing  # noqa: E402
 from .sources import Sources  # noqa: E402
+from .traffic import Traffic  # noqa: E402
 
 log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_READ = 2000
@@ -157,6 +158,8 @@ class Links:
                         "pinned to its first source, but only --signing-key FILE (the same key on the vehicles) "
                         "authenticates them", ", ".join(network))
         self.sources = Sources(pin_sysids, quiet_s, self._source_name)
+        self.vehicles = set(pin_sysids)
+        self.traffic = Traffic()                 # bytes per vehicle each way, the radios' reports
         self.clock = clock
         self.tlog = TLog(tlog_path) if tlog_path else None
         self.route: dict[int, int] = {}          # sysid → index of the link it was last heard on
@@ -208,6 +211,7 @@ class Links:
                 continue
             if self.tlog:
                 self.tlog.write(msg.get_msgbuf())
+            self.traffic.received(src, len(msg.get_msgbuf()))
             self.last_heard_wall[i] = time.monotonic()
             if msg.get_srcComponent() == 1 or src not in self.route:
                 self.route[src] = i
@@ -224,9 +228,9 @@ class Links:
         return self.urls[i] if addr is None else f"{self.urls[i]} from {addr[0]}:{addr[1]}"
 
     # --- sending ---
-    def _send_on(self, i: int, msg, to=None) -> None:
+    def _send_on(self, i: int, msg, to=None, sysids=None) -> None:
         """Send on link i; on a udpin link, to the peers ``to`` (default: every peer pinned on it, or, with none
-        pinned yet, every peer heard)."""
+        pinned yet, every peer heard). Its bytes count for ``sysids`` (default: the vehicles last heard on it)."""
         conn = self.conns[i]
         if getattr(conn, "udp_server", False):
             to = to or self.sources.addresses(i)
@@ -239,6 +243,7 @@ class Links:
             return
         if self.tlog:
             self.tlog.write(msg.get_msgbuf())
+        self.traffic.sent(sysids or [s for s in self.vehicles if self.route.get(s) == i], len(msg.get_msgbuf()))
 
     def send(self, sysid: int, msg) -> bool:
         """Send to one vehicle on its link; False if it was never heard (nothing sent)."""
@@ -246,7 +251,7 @@ class Links:
         if i is None:
             return False
         _, addr = self.sources.pinned.get(sysid, (i, None))
-        self._send_on(i, msg, None if addr is None else {addr})
+        self._send_on(i, msg, None if addr is None else {addr}, [sysid])
         return True
 
     def note(self, packed: bytes) -> None:

@@ -17,7 +17,8 @@ class ArduCopter(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "GUIDED", "LOITER", "RTL", "LAND"
     setpoint_timeout_param = "GUID_TIMEOUT"          # then brakes to a hover, still in GUIDED
     timeout_brakes = True
-    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT)
+    slow_streams = Autopilot.slow_streams + (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,)
+    stops_data_streams = True
     envelope_params = ("WPNAV_SPEED", "WPNAV_ACCEL", "ANGLE_MAX", "PSC_JERK_XY", "PSC_VELXY_P")
 
     @staticmethod

@@ -53,8 +53,9 @@ class ArduPlane(Autopilot):
     heading_sent_at = speed_sent_at = -math.inf
     sent_alt_m = None
     # AIRSPEED_* and ROLL_LIMIT_DEG since 4.5; ARSPD_FBW_* and LIM_ROLL_CD (centidegrees) before
-    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
-                    mavlink.MAVLINK_MSG_ID_VFR_HUD, mavlink.MAVLINK_MSG_ID_WIND)      # its EAS2TAS
+    slow_streams = Autopilot.slow_streams + (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, mavlink.MAVLINK_MSG_ID_VFR_HUD,
+                                             mavlink.MAVLINK_MSG_ID_WIND)      # its EAS2TAS
+    stops_data_streams = True              # SRn_* default to 1 Hz for every group
     eas2tas = 1.0                          # true / equivalent airspeed, fixed once airborne (``flown``)
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")

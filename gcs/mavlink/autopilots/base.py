@@ -19,6 +19,8 @@ ALT_GAIN_1_S, CLIMB_MAX_M_S = 0.5, 1.5     # altitude hold folded into the verti
 TAKING_OFF_M = 0.5                         # above home and armed: a take-off is under way
 POLL_S = 0.1                               # how often a launch re-reads the vehicle's state while it waits
 GRAVITY_M_S2 = 9.80665
+BOOT_STREAM_HZ = 1.0                       # the slow streams while a vehicle boots and launches
+FORMATION_STREAM_HZ = 0.2                  # and once the formation flies: a lost fix still shows within 5 s
 
 
 class Step(NamedTuple):
@@ -56,7 +58,11 @@ class Autopilot:
     timeout_brakes = False
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
     flight_params: tuple = ()              # read with them: what its setpoints and take-off are shaped by
-    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,)   # at 1 Hz: its GPS fix (telemetry.waiting_for), …
+    # at BOOT_STREAM_HZ until the formation flies, then FORMATION_STREAM_HZ: what tells a usable position
+    # (telemetry.waiting_for) and the take-off (landed state), and what the flavour reads besides
+    slow_streams = (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+    unused_streams = ()                    # streamed by default, read by nobody here: stopped (interval −1)
+    stops_data_streams = False             # ArduPilot: every REQUEST_DATA_STREAM group stopped first (SRn_* = 0)
     stream_groups = {                      # REQUEST_DATA_STREAM fallback: group → what we need from it
         mavlink.MAV_DATA_STREAM_POSITION: "position",
         mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: "status",
@@ -169,22 +175,34 @@ class Autopilot:
 
     # --- telemetry ---
     async def request_streams(self, rate_hz: float) -> None:
-        """SET_MESSAGE_INTERVAL for what the guidance needs (and ``slow_streams``: what tells a usable position, and
-        what the flavour reads besides);
-        REQUEST_DATA_STREAM if that is refused."""
-        wanted = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: rate_hz, mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, **{m: 1.0 for m in self.slow_streams}}
-        results = [await self.commands.send(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id,
-                                                         1e6 / hz))
-                   for msg_id, hz in wanted.items()]
+        """Only what the bridge reads: the firmware's default groups stopped (``stops_data_streams``), then by
+        SET_MESSAGE_INTERVAL GLOBAL_POSITION_INT at rate_hz and ``slow_streams`` at BOOT_STREAM_HZ, and
+        ``unused_streams`` stopped; REQUEST_DATA_STREAM (whole groups, whole Hz) if the first is refused."""
+        if self.stops_data_streams:
+            self.links.send(self.sysid, self.links.mav.request_data_stream_encode(
+                self.sysid, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0))
+        wanted = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1e6 / rate_hz,
+                  **{m: 1e6 / BOOT_STREAM_HZ for m in self.slow_streams}, **{m: -1 for m in self.unused_streams}}
+        results = [await self.commands.send(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us))
+                   for msg_id, interval_us in wanted.items()]
         if results[0] == ACCEPTED:
             return
         log.info("vehicle %d: SET_MESSAGE_INTERVAL %s, falling back to REQUEST_DATA_STREAM", self.sysid,
                  result_name(results[0]))
         for group, need in self.stream_groups.items():
-            hz = rate_hz if need == "position" else 1.0
+            hz = rate_hz if need == "position" else BOOT_STREAM_HZ
             msg = self.links.mav.request_data_stream_encode(self.sysid, 1, group, max(1, round(hz)), 1)
             self.links.send(self.sysid, msg)
+
+    def slow_down_streams(self) -> None:
+        """Once the formation flies: ``slow_streams`` at FORMATION_STREAM_HZ (tracked, in the background)."""
+        for msg_id in self.slow_streams:
+            self.commands.fire(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / FORMATION_STREAM_HZ))
+
+    def position_interval(self, interval_s: float) -> None:
+        """GLOBAL_POSITION_INT every interval_s from now on (the radio's back-off; tracked, in the background)."""
+        self.commands.fire(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 1e6 * interval_s))
 
     # --- lifecycle (a flavour fills launch_step and send_setpoint) ---
     def believed(self) -> tuple[bool, int | None]:

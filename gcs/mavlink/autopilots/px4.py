@@ -24,6 +24,10 @@ class PX4(Autopilot):
     guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
     streams_before_guided = True
     setpoint_timeout_param = "COM_OF_LOSS_T"         # then its offboard-loss failsafe (COM_OBL_RC_ACT)
+    # PX4's own default table streams these on a telemetry link (ATTITUDE at 10 Hz on a "normal" one)
+    unused_streams = (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_VFR_HUD,
+                      mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+                      mavlink.MAVLINK_MSG_ID_SYS_STATUS)
     envelope_params = ("MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_VEL_P_ACC")
 
     @staticmethod

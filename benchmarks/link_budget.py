@@ -1,0 +1,120 @@
+"""The bridge's traffic per vehicle: bytes per vehicle-second by message and direction, from a flight.tlog.
+
+    PYTHONPATH=. python benchmarks/link_budget.py [--vehicles 7] [--flavour arducopter] [--config FILE] \
+        [--speedup 10] [--radio BITRATE] [--tlog runs/demo/flight.tlog --time-scale 10]
+
+Without ``--tlog`` it flies ``gcs-swarm demo`` (vehicle_sim, scenario 1, free leader, loopback UDP; ``--radio``
+puts vehicle_sim's SiK-like radio on the link) into a temporary run directory and reads its flight.tlog. Up:
+what the bridge sent (a frame to target_system 0 or a broadcast shared out among the vehicles); down: what it
+took from each vehicle (and, apart, RADIO_STATUS from the ground radio, sysid 51). The flight recorder's TUNNEL
+records are written to the tlog only, never sent, and are left out. Vehicle-seconds: the tlog's wall span times
+the time scale, over the whole run (boot, take-off and formation) and over the formation phase alone (from the
+first formation tick's record to the last setpoint). Prints one table per direction and the totals; exit 1 when
+both ways together exceed ``--goal`` B/s per vehicle in the formation phase.
+"""
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parents[1]
+RADIO_SYSID = 51
+SETPOINTS = ("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_INT", "COMMAND_LONG")
+
+
+def read(tlog: Path, bridge_sysid: int = 254):
+    """[(wall s, up?, type, bytes, vehicle sysid or 0 for all)] of the tlog, TUNNEL records left out."""
+    log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    out = []
+    try:
+        while (m := log.recv_match()) is not None:
+            kind = m.get_type()
+            if kind in ("TUNNEL", "BAD_DATA"):
+                continue
+            up = m.get_srcSystem() == bridge_sysid
+            who = getattr(m, "target_system", 0) if up else m.get_srcSystem()
+            out.append((m._timestamp, up, kind, len(m.get_msgbuf()), who))
+    finally:
+        log.close()
+    return out
+
+
+def budget(frames, vehicles: int, time_scale: float, start=None, end=None) -> dict:
+    """{"up"/"down"/"radio": {type: B per vehicle-second}, "seconds": vehicle s} over [start, end] (wall s)."""
+    frames = [f for f in frames if (start is None or f[0] >= start) and (end is None or f[0] <= end)]
+    seconds = (frames[-1][0] - frames[0][0]) * time_scale if len(frames) > 1 else float("nan")
+    table = {"up": defaultdict(float), "down": defaultdict(float), "radio": defaultdict(float)}
+    for _, up, kind, size, who in frames:
+        side = "up" if up else ("radio" if who == RADIO_SYSID else "down")
+        table[side][kind] += size / seconds / (vehicles if side != "radio" else 1)
+    return {"seconds": seconds, **{k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in table.items()}}
+
+
+def formation_window(frames, bridge_sysid: int = 254):
+    """(first, last) wall s of the formation phase: the first setpoint after the bridge's first TUNNEL record is
+    not seen here (left out), so: the first and last guidance setpoint or heading command."""
+    times = [f[0] for f in frames if f[1] and f[2] in SETPOINTS]
+    return (times[0], times[-1]) if times else (None, None)
+
+
+def fly_demo(tmp: Path, vehicles: int, flavour: str, speedup: float, config, radio) -> Path:
+    run = tmp / "run"
+    cmd = [sys.executable, "-m", "gcs", "demo", "--vehicles", str(vehicles), "--flavour", flavour,
+           "--speedup", str(speedup), "--log", str(run), "--no-figure", "--plain"]
+    if config:
+        cmd += ["--config", str(config)]
+    if radio:
+        cmd += ["--radio", str(radio)]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    print(done.stdout.strip().splitlines()[-2] if done.stdout.strip() else done.stderr[-2000:])
+    return run / "flight.tlog"
+
+
+def show(name: str, b: dict) -> float:
+    print(f"\n{name}: {b['seconds']:.1f} vehicle-seconds")
+    total = 0.0
+    for side in ("up", "down"):
+        rows = b[side]
+        total += sum(rows.values())
+        print(f"  {side}: {sum(rows.values()):.0f} B/s per vehicle")
+        for kind, rate in rows.items():
+            print(f"    {kind:32s} {rate:7.1f}")
+    if b["radio"]:
+        print(f"  RADIO_STATUS from the ground radio: {sum(b['radio'].values()):.1f} B/s (not per vehicle)")
+    print(f"  both ways: {total:.0f} B/s per vehicle")
+    return total
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--vehicles", type=int, default=7)
+    p.add_argument("--flavour", default="arducopter")
+    p.add_argument("--config")
+    p.add_argument("--speedup", type=float, default=10.0)
+    p.add_argument("--radio", type=int, help="vehicle_sim's --radio BITRATE on the demo's link")
+    p.add_argument("--tlog", help="read this flight.tlog instead of flying (give --time-scale and --vehicles)")
+    p.add_argument("--time-scale", type=float, help="the tlog's --time-scale (default --speedup)")
+    p.add_argument("--goal", type=float, default=400.0, help="B/s per vehicle, both ways, formation phase")
+    p.add_argument("--json", help="write the budgets here")
+    a = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        tlog = Path(a.tlog) if a.tlog else fly_demo(Path(tmp), a.vehicles, a.flavour, a.speedup, a.config, a.radio)
+        frames = read(tlog)
+    scale = a.time_scale or a.speedup
+    whole = budget(frames, a.vehicles, scale)
+    formation = budget(frames, a.vehicles, scale, *formation_window(frames))
+    show("whole run", whole)
+    total = show("formation phase", formation)
+    if a.json:
+        Path(a.json).write_text(json.dumps({"whole": whole, "formation": formation}, indent=2) + "\n")
+    print(f"\nformation phase, both ways: {total:.0f} B/s per vehicle (goal ≤ {a.goal:.0f})")
+    return 0 if total <= a.goal else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
