@@ -1,10 +1,11 @@
 """The bridge's traffic per vehicle: bytes per vehicle-second by message and direction, from a flight.tlog.
 
     PYTHONPATH=. python benchmarks/link_budget.py [--vehicles 7] [--flavour arducopter] [--config FILE] \
-        [--speedup 10] [--radio BITRATE] [--tlog runs/demo/flight.tlog --time-scale 10]
+        [--speedup 10] [--radio BITRATE] [--bridge "--rate 4"] [--tlog runs/demo/flight.tlog --time-scale 10]
 
-Without ``--tlog`` it flies ``gcs-swarm demo`` (vehicle_sim, scenario 1, free leader, loopback UDP; ``--radio``
-puts vehicle_sim's SiK-like radio on the link) into a temporary run directory and reads its flight.tlog. Up:
+Without ``--tlog`` it flies what ``gcs-swarm demo`` flies (vehicle_sim and the bridge over loopback UDP, scenario 1,
+free leader, 10×; ``--radio`` puts vehicle_sim's SiK-like radio on the link, ``--bridge`` passes more options) into
+a temporary run directory and reads its flight.tlog. Up:
 what the bridge sent (a frame to target_system 0 or a broadcast shared out among the vehicles); down: what it
 took from each vehicle (and, apart, RADIO_STATUS from the ground radio, sysid 51). The flight recorder's TUNNEL
 records are written to the tlog only, never sent, and are left out. Vehicle-seconds: the tlog's wall span times
@@ -14,9 +15,11 @@ both ways together exceed ``--goal`` B/s per vehicle in the formation phase.
 """
 import argparse
 import json
+import socket
 import subprocess
 import sys
 import tempfile
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -62,16 +65,33 @@ def formation_window(frames, bridge_sysid: int = 254):
     return (times[0], times[-1]) if times else (None, None)
 
 
-def fly_demo(tmp: Path, vehicles: int, flavour: str, speedup: float, config, radio) -> Path:
-    run = tmp / "run"
-    cmd = [sys.executable, "-m", "gcs", "demo", "--vehicles", str(vehicles), "--flavour", flavour,
-           "--speedup", str(speedup), "--log", str(run), "--no-figure", "--plain"]
-    if config:
-        cmd += ["--config", str(config)]
-    if radio:
-        cmd += ["--radio", str(radio)]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    print(done.stdout.strip().splitlines()[-2] if done.stdout.strip() else done.stderr[-2000:])
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def fly(tmp: Path, vehicles: int, flavour: str, speedup: float, config, radio, bridge_args) -> Path:
+    """vehicle_sim (``--radio`` when given) and gcs-swarm over loopback UDP, as ``gcs-swarm demo`` flies them; the
+    bridge's flight.tlog."""
+    port, run = free_port(), tmp / "run"
+    sim = subprocess.Popen([sys.executable, "-m", "vehicle_sim", "--config", str(config), "--vehicles", str(vehicles),
+                            "--flavour", flavour, "--connect", f"udpin:127.0.0.1:{port}", "--speedup", str(speedup),
+                            *(["--radio", str(radio)] if radio else [])], cwd=ROOT, stdout=subprocess.DEVNULL,
+                           stderr=open(tmp / "sim.out", "w"))
+    try:
+        time.sleep(1.0)
+        done = subprocess.run([sys.executable, "-m", "gcs", "--connect", f"udpout:127.0.0.1:{port}", "--config",
+                               str(config), "--vehicles", str(vehicles), "--time-scale", str(speedup), "--log", str(run),
+                               "--no-figure", "--plain", *bridge_args], cwd=ROOT, capture_output=True, text=True,
+                              timeout=900)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr[-2000:])
+    radio_line = [x for x in (tmp / "sim.out").read_text().splitlines() if "radio carried" in x]
+    if radio_line:
+        print(radio_line[-1].split(": ", 2)[-1])
     return run / "flight.tlog"
 
 
@@ -94,16 +114,18 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--vehicles", type=int, default=7)
     p.add_argument("--flavour", default="arducopter")
-    p.add_argument("--config")
+    p.add_argument("--config", default=str(ROOT / "configs" / "scenario1.yaml"))
     p.add_argument("--speedup", type=float, default=10.0)
-    p.add_argument("--radio", type=int, help="vehicle_sim's --radio BITRATE on the demo's link")
+    p.add_argument("--radio", type=int, help="vehicle_sim's --radio BITRATE on the link")
+    p.add_argument("--bridge", default="", help="more gcs-swarm options, one string (\"--rate 4 --position-rate 2\")")
     p.add_argument("--tlog", help="read this flight.tlog instead of flying (give --time-scale and --vehicles)")
     p.add_argument("--time-scale", type=float, help="the tlog's --time-scale (default --speedup)")
     p.add_argument("--goal", type=float, default=400.0, help="B/s per vehicle, both ways, formation phase")
     p.add_argument("--json", help="write the budgets here")
     a = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        tlog = Path(a.tlog) if a.tlog else fly_demo(Path(tmp), a.vehicles, a.flavour, a.speedup, a.config, a.radio)
+        tlog = Path(a.tlog) if a.tlog else fly(Path(tmp), a.vehicles, a.flavour, a.speedup, a.config, a.radio,
+                                               a.bridge.split())
         frames = read(tlog)
     scale = a.time_scale or a.speedup
     whole = budget(frames, a.vehicles, scale)

@@ -64,6 +64,9 @@ def add_flight_arguments(p: argparse.ArgumentParser, connect_required: bool = Tr
     who.add_argument("--vehicles", type=int, help="expect sysids 1..N (default 7)")
     who.add_argument("--sysids", type=sysid_list, help="expect exactly these sysids, e.g. 1,3,5-9")
     p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz (default 10)")
+    p.add_argument("--position-rate", type=positive, metavar="HZ",
+                   help="GLOBAL_POSITION_INT asked of each vehicle at this rate (default: --rate); on a telemetry radio "
+                        "half the formation rate halves the downlink (docs/bridge.md, the link budget)")
     p.add_argument("--log", metavar="DIR", help=log_help)
     p.add_argument("--on-arrival", choices=ACTIONS, default="hold", help="every vehicle's action once the swarm arrived")
     p.add_argument("--on-exit", choices=ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
@@ -127,7 +130,7 @@ def options(args, scenario):
     key = load_key(args.signing_key) if args.signing_key else None
     sysids = args.sysids or list(range(1, (args.vehicles or 7) + 1))
     return Options(connect=tuple(args.connect), sysids=tuple(sysids), scenario=scenario, scheme=Scheme(args.scheme),
-                   rate_hz=args.rate, time_scale=args.time_scale, sysid=args.source_system,
+                   rate_hz=args.rate, position_rate_hz=args.position_rate, time_scale=args.time_scale, sysid=args.source_system,
                    compid=args.source_component, on_arrival=args.on_arrival, on_exit=args.on_exit, wait_s=args.wait,
                    arm_timeout_s=args.arm_timeout, min_vehicles=args.min_vehicles, stale_s=args.stale, setpoint_timeout_s=args.setpoint_timeout,
                    ghost_horizon_s=args.ghost_horizon,

@@ -186,7 +186,7 @@ class Launch:
         and ACKs alike; a vehicle's default stream may already be slower), for at most wait_s; then on with a
         slower stream (noted), or MissionError if no GLOBAL_POSITION_INT came at all (one without a fix counts:
         the wait for a usable position is ``_await_position``)."""
-        ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.o.rate_hz
+        ap, v, rate = self.autopilots[s], self.telemetry.vehicles[s], self.position_rate_hz
         end = max(self.ready_by, self.clock.now() + STREAMS_CHECK_S)
         while True:
             await ap.request_streams(rate)
@@ -205,8 +205,8 @@ class Launch:
         """A RADIO_STATUS from the ground radio of a link: its slowdown (``gcs.mavlink.traffic``) sets the position
         stream of every vehicle of that link in the formation, asked anew when it moved enough; a change is noted."""
         radio = self.links.traffic.radio_status(link, msg, self.clock.now())
-        base = 1.0 / self.o.rate_hz
-        wanted = traffic.position_interval_s(self.o.rate_hz, radio.slowdown_s)
+        base = 1.0 / self.position_rate_hz
+        wanted = traffic.position_interval_s(self.position_rate_hz, radio.slowdown_s)
         moved = [s for s in self.sysids if self.phase[s] == "formation" and self.links.route.get(s) == link
                  and traffic.retune(self.position_interval.get(s, base), wanted, base)]
         for s in moved:

@@ -49,7 +49,7 @@ from ..guidance.model import State
 from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
-from .ticks import HeldSetpoints, TickSchedule
+from .ticks import HeldSetpoints, TickSchedule, checked_hold
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -64,6 +64,7 @@ class Options:
     scenario: Scenario
     scheme: Scheme = Scheme.FREE_LEADER
     rate_hz: float = 10.0
+    position_rate_hz: float | None = None     # GLOBAL_POSITION_INT asked at this rate (None: rate_hz)
     time_scale: float = 1.0           # vehicle seconds per wall second (the simulator's --speedup)
     sysid: int = 254                  # our own identity
     compid: int = 190
@@ -119,7 +120,7 @@ class Mission(Launch):
             raise ValueError(f"actions are {ACTIONS}")
         # each vehicle's own timeout bounds how long it flies one setpoint: by default the hold the filter checks
         self.setpoint_timeout_s = o.setpoint_timeout_s or safety.LIVE_HOLD_STEPS / o.rate_hz
-        self.o, self.s = o, formation.live(o.scenario)
+        self.o, self.s = o, checked_hold(formation.live(o.scenario), o.rate_hz)
         self.sysids = sorted(set(o.sysids))
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
@@ -130,6 +131,8 @@ class Mission(Launch):
         self.unguided = set()                     # in the formation but out of their guided mode
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
+        self.position_rate_hz = o.position_rate_hz or o.rate_hz
+        self.position_ages_s = []                 # of the fresh positions each formation tick guided from
         self.position_interval = {}               # sysid → the position interval last asked by the radio's back-off
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
         self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
@@ -273,6 +276,7 @@ class Mission(Launch):
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
+        self.position_ages_s += [self.telemetry.vehicles[s].sample_age_s(now) for s, f in zip(self.members, fresh) if f]
         self.last_tick = tick
         if arrived:
             self.t_arrival = t
@@ -558,8 +562,11 @@ class Mission(Launch):
     def _traffic(self) -> dict:
         """Bytes per vehicle-second each way over the whole run, and each link's radio as it last reported."""
         t = self.links.traffic
+        ages = np.array(self.position_ages_s)
         return {"per_vehicle": t.per_vehicle(self.sysids, self.clock.now() - self.started_at),
-                "radios": {i: r.as_dict() for i, r in t.radios.items()}}
+                "radios": {i: r.as_dict() for i, r in t.radios.items()},
+                "position_age_s": {q: round(float(np.percentile(ages, p)), 3) if len(ages) else None
+                                   for q, p in (("p50", 50), ("p90", 90), ("max", 100))}}
 
     def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:

@@ -1,7 +1,9 @@
 """ArduPlane: TAKEOFF mode → arm (it launches and climbs by itself; out of TAKEOFF or disarmed before it is
 airborne: back to that step) → GUIDED at altitude → GUIDED_CHANGE_HEADING
 (course over ground, compass degrees in [0, 360)) and GUIDED_CHANGE_SPEED (airspeed) as COMMAND_INT,
-tracked for their ACKs; resent when they change or once a second (the targets hold in between).
+tracked for their ACKs (a missing ACK: resent); sent when what the plane would fly changes, and every RESEND_S in
+case one was lost (the targets hold in between): a heading command is not sent again while the last one asks the
+same turn (``same_turn``), a speed command while it is within SPEED_DEADBAND_M_S.
 Hold = LOITER.
 
 The turn is asked as the guidance's model flies it (Eq. 14's u_ψ from the state the setpoint acts on), not as
@@ -18,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from ...guidance.envelope import Envelope
 from .base import GRAVITY_M_S2, Autopilot
 
-RESEND_S = 1.0
+RESEND_S = 2.0
 HEADING_DEADBAND_DEG, SPEED_DEADBAND_M_S, TURN_ACCEL_DEADBAND_M_S2 = 1.0, 0.1, 0.05
 # ArduPlane SITL 4.7 turned at ~70 % of the coordinated rate g·tanφ/V that GUIDED_CHANGE_HEADING's
 # acceleration (param3) allows: asked for 5 m/s² at 15 m/s airspeed (19.1 °/s coordinated) it turned at a
@@ -124,13 +126,44 @@ class ArduPlane(Autopilot):
         lead = min(LEAD_MAX_RAD, max(LEAD_MIN_RAD, 2.0 * math.atan(accel / GRAVITY_M_S2) / gain))
         return (psi + math.copysign(lead, u)) % (2 * math.pi), accel
 
+    def saturating_error_rad(self, accel_m_s2: float) -> float:
+        """The course error from which the plane turns at its full rate for the command: GUIDED's loop banks
+        GUIDED_P·error up to atan(a/g); without GUIDED_P (Eq. 14, ``course_command``) u_ψ = k_ψ·error saturates
+        at the envelope's rate at its speed."""
+        gain_cdeg = self.state.params.get("GUIDED_P")
+        if gain_cdeg:
+            return math.atan(accel_m_s2 / GRAVITY_M_S2) / math.radians(gain_cdeg / 100.0)
+        return self._full_rate_rad_s() / self.limits.k_psi_1_s
+
+    def _full_rate_rad_s(self) -> float:
+        return float(self.limits.envelope.turn_rate_at(max(self.state.speed_m_s, MIN_STEER_SPEED_M_S)))
+
+    def same_turn(self, course_rad: float, accel_m_s2: float) -> bool:
+        """Whether the heading command last sent makes the plane fly what (course_rad, accel_m_s2) would, for as
+        long as the safety filter holds a setpoint (``safety_hold_steps`` Δt): the same acceleration (param3, within
+        TURN_ACCEL_DEADBAND_M_S2) and both courses on the same side of the plane's own, beyond the error at which
+        it turns at its full rate (``saturating_error_rad``) by what it turns meanwhile, and within a quarter turn
+        (so that the last cannot be read as a turn the other way). The turn then is the full one either way: the
+        filter's check of the new command is the check of the old (Eq. 14 saturated)."""
+        psi = self.state.heading_rad
+        if (self.sent_heading_deg is None or not math.isfinite(psi)
+                or abs(accel_m_s2 - self.sent_turn_accel_m_s2) > TURN_ACCEL_DEADBAND_M_S2):
+            return False
+        sent = math.remainder(math.radians(90.0 - self.sent_heading_deg) - psi, 2 * math.pi)
+        new = math.remainder(course_rad - psi, 2 * math.pi)
+        held_s = self.limits.safety_hold_steps * self.limits.dt_s
+        turned = self._full_rate_rad_s() * held_s
+        beyond = self.saturating_error_rad(accel_m_s2) + turned
+        return sent * new > 0 and min(abs(sent), abs(new)) >= beyond and abs(sent) <= LEAD_MAX_RAD
+
     def _send(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s):
         now = self.clock.now()
         course_rad, accel = self.turn_command(heading_rad, speed_m_s, turn_rate_rad_s)
         heading = compass_deg(course_rad)
         if (self.sent_heading_deg is None or now - self.heading_sent_at >= RESEND_S
-                or abs(math.remainder(heading - self.sent_heading_deg, 360.0)) > HEADING_DEADBAND_DEG
-                or abs(accel - self.sent_turn_accel_m_s2) > TURN_ACCEL_DEADBAND_M_S2):
+                or abs(accel - self.sent_turn_accel_m_s2) > TURN_ACCEL_DEADBAND_M_S2
+                or (abs(math.remainder(heading - self.sent_heading_deg, 360.0)) > HEADING_DEADBAND_DEG
+                    and not self.same_turn(course_rad, accel))):
             self.commands.fire(self.command(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING,
                                             mavlink.HEADING_TYPE_COURSE_OVER_GROUND, heading, accel, as_int=True))
             self.sent_heading_deg, self.sent_turn_accel_m_s2, self.heading_sent_at = heading, accel, now
