@@ -28,6 +28,7 @@ from gcs.mavlink.commands import ACCEPTED, NO_ACK, SUPERSEDED, Command, Commands
 from gcs.mavlink.links import Links
 from gcs.mavlink.telemetry import LocalFrame, Telemetry, VehicleState
 from gcs.guidance.model import State
+from gcs.mavlink.traffic import Traffic
 
 
 def test_sysid_list_ranges_and_limits():
@@ -285,8 +286,9 @@ def test_garbage_on_the_socket_is_dropped_and_counted():
 
 
 def test_liveview_row_has_every_column():
-    assert cells(Row(3, "arducopter", "GUIDED", True, "formation", "leader", "1;2", 5.04, 812.3, 0.12)) == (
-        "3", "arducopter", "GUIDED", "yes", "formation", "leader", "1;2", "5.0", "812", "0.1")
+    assert cells(Row(3, "arducopter", "GUIDED", True, "formation", "leader", "1;2", 5.04, 812.3, 0.12, 650.4, 311.0)) == (
+        "3", "arducopter", "GUIDED", "yes", "formation", "leader", "1;2", "5.0", "812", "0.1", "650/311")
+    assert cells(Row(3, "px4", "?", False, "wait", "", "", 0.0, 1.0, 0.1))[-1] == "-"    # nothing counted yet
 
 
 def _gcs(*args, timeout=60):
@@ -352,6 +354,7 @@ class _QuietLinks:
 
     conns = [None]
     mav = mavlink.MAVLink(None, 254, 190)
+    traffic = Traffic()
 
     def broadcast(self, msg):
         pass

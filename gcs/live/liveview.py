@@ -14,8 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-COLUMNS = ("sysid", "flavour", "mode", "armed", "phase", "role", "nbrs", "V m/s", "to tgt m", "age s", "up B/s",
-           "down B/s")
+COLUMNS = ("sysid", "flavour", "mode", "armed", "phase", "role", "nbrs", "V m/s", "to tgt m", "age s", "B/s up/dn")
 
 
 class Row(NamedTuple):
@@ -71,7 +70,8 @@ def summary_text(f: Formation) -> str:
 
 def cells(r: Row) -> tuple:
     return (str(r.sysid), r.flavour, r.mode, "yes" if r.armed else "no", r.phase, r.role, r.neighbours or "-",
-            _num(r.speed_m_s), _num(r.to_target_m, 0), _num(r.age_s), _num(r.up_b_s, 0), _num(r.down_b_s, 0))
+            _num(r.speed_m_s), _num(r.to_target_m, 0), _num(r.age_s),
+            "-" if not math.isfinite(r.up_b_s) else f"{r.up_b_s:.0f}/{r.down_b_s:.0f}")
 
 
 class LiveView:
