@@ -38,7 +38,7 @@ from ..study import metrics, recorder, runlog
 from ..guidance.control import Scheme
 from ..guidance import model, safety
 from ..guidance.envelope import Envelope
-from ..mavlink import autopilots
+from ..mavlink import autopilots, traffic
 from ..mavlink.clock import Clock
 from ..mavlink.commands import Commands
 from ..mavlink.links import LinkError, Links
@@ -49,10 +49,11 @@ from ..guidance.model import State
 from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
-from .ticks import HeldSetpoints, TickSchedule
+from .ticks import HeldSetpoints, TickSchedule, checked_hold
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+TIMESYNC_PERIOD_S = 5.0           # a TIMESYNC request this often (its best round trip of the last 8 is the delay)
 ACTIONS = ("hold", "rtl", "land")
 
 
@@ -63,6 +64,7 @@ class Options:
     scenario: Scenario
     scheme: Scheme = Scheme.FREE_LEADER
     rate_hz: float = 10.0
+    position_rate_hz: float | None = None     # GLOBAL_POSITION_INT asked at this rate (None: rate_hz)
     time_scale: float = 1.0           # vehicle seconds per wall second (the simulator's --speedup)
     sysid: int = 254                  # our own identity
     compid: int = 190
@@ -118,7 +120,7 @@ class Mission(Launch):
             raise ValueError(f"actions are {ACTIONS}")
         # each vehicle's own timeout bounds how long it flies one setpoint: by default the hold the filter checks
         self.setpoint_timeout_s = o.setpoint_timeout_s or safety.LIVE_HOLD_STEPS / o.rate_hz
-        self.o, self.s = o, formation.live(o.scenario)
+        self.o, self.s = o, checked_hold(formation.live(o.scenario), o.rate_hz)
         self.sysids = sorted(set(o.sysids))
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
@@ -131,6 +133,9 @@ class Mission(Launch):
         self.uncontrolled = {}                    # sysid → [[from, until or None], …] formation s: not obeying
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
+        self.position_rate_hz = o.position_rate_hz or o.rate_hz
+        self.position_ages_s = []                 # of the fresh positions each formation tick guided from
+        self.position_interval = {}               # sysid → the position interval last asked by the radio's back-off
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
         self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
         self.identified_at = math.inf             # vehicle clock: a second source for a sysid has shown by then
@@ -162,6 +167,9 @@ class Mission(Launch):
         if kind == "COMMAND_ACK":
             if msg.get_srcSystem() in self.telemetry.expected:
                 self.commands.on_ack(msg)
+            return False
+        if kind == "RADIO_STATUS" and msg.get_srcSystem() == traffic.RADIO_SYSID:
+            self._on_radio(msg, link_index)
             return False
         now = self.clock.now()
         v = self.telemetry.handle(msg, now)
@@ -214,7 +222,7 @@ class Mission(Launch):
 
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
-        due, next_heartbeat = self.clock.now(), -math.inf
+        due, next_heartbeat, next_timesync = self.clock.now(), -math.inf, -math.inf
         vs = self.telemetry.vehicles
         while True:
             self.clock.pace([(s, vs[s].time_boot_s, vs[s].position_at) for s in self.sysids])
@@ -222,8 +230,11 @@ class Mission(Launch):
             if now >= next_heartbeat:
                 self.links.broadcast(self.links.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                                                      0, 0, mavlink.MAV_STATE_ACTIVE))
-                self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
                 next_heartbeat = now + 1.0
+            if now >= next_timesync:
+                self.links.broadcast(self.links.mav.timesync_encode(*self.telemetry.timesync_request(now)))
+                next_timesync = now + TIMESYNC_PERIOD_S
+            self.links.traffic.tick(now)
             on_telemetry, waiting = self.ticks.expect(vs, now)
             self._latency = None
             started = time.perf_counter()
@@ -270,6 +281,7 @@ class Mission(Launch):
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
+        self.position_ages_s += [self.telemetry.vehicles[s].sample_age_s(now) for s, f in zip(self.members, fresh) if f]
         self.last_tick = tick
         if arrived:
             self.t_arrival = t
@@ -436,6 +448,7 @@ class Mission(Launch):
         flying = [s for s in self.sysids if s not in self.left_out]
         for s in flying:
             self.phase[s] = "formation"
+            self.autopilots[s].slow_down_streams()
         self.view.note(self._hold_note())
         self.view.note(f"formation phase: {self.o.scheme.value}, {len(flying)} vehicles"
                        + (f" (left out: {', '.join(map(str, self.left_out))})" if self.left_out else ""))
@@ -445,7 +458,8 @@ class Mission(Launch):
 
     def _title(self, now) -> str:
         t = "-" if self.t0 is None else f"{now - self.t0:.1f}"
-        return f"gcs-swarm {self.o.scheme.value} | formation t={t} s | links {len(self.links.conns)}"
+        radios = "".join(f" | radio {i}: {r.text()}" for i, r in sorted(self.links.traffic.radios.items()))
+        return f"gcs-swarm {self.o.scheme.value} | formation t={t} s | links {len(self.links.conns)}{radios}"
 
     def _rows(self, now):
         rows, tick = [], self.last_tick
@@ -459,7 +473,8 @@ class Mission(Launch):
                 nbrs = ";".join(str(self.members[j]) for j in tick.neighbors[k] if j >= 0)
             dist = float(np.linalg.norm(v.position_m - target)) if v.position_m is not None else math.nan
             rows.append(liveview.Row(s, ap.name if ap else "?", ap.mode if ap else "?", v.armed, self.phase[s], role,
-                                     nbrs, v.speed_m_s, dist, v.age_s(now)))
+                                     nbrs, v.speed_m_s, dist, v.age_s(now),
+                                     *self.links.traffic.recent.get(s, (math.nan, math.nan))))
         return rows
 
     def _seen(self):
@@ -518,6 +533,7 @@ class Mission(Launch):
         self.telemetry = Telemetry(self.sysids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"),
                                    Limits(self.s.parameters.envelope.speed_max_m_s), clock=self.clock.unpaced)
         self.telemetry.on_statustext = self._on_statustext
+        self.started_at = self.clock.now()
         self.recorder = recorder.Recorder(self.links.note, o.sysid, o.compid)
         self.commands = Commands(self.links, self.clock)
         self.links.attach(loop, self._on_message)
@@ -579,6 +595,15 @@ class Mission(Launch):
     def _per_vehicle(self, refusals) -> dict:
         return {s: refusals.counts.get(s, 0) for s in self.sysids}
 
+    def _traffic(self) -> dict:
+        """Bytes per vehicle-second each way over the whole run, and each link's radio as it last reported."""
+        t = self.links.traffic
+        ages = np.array(self.position_ages_s)
+        return {"per_vehicle": t.per_vehicle(self.sysids, self.clock.now() - self.started_at),
+                "radios": {i: r.as_dict() for i, r in t.radios.items()},
+                "position_age_s": {q: round(float(np.percentile(ages, p)), 3) if len(ages) else None
+                                   for q, p in (("p50", 50), ("p90", 90), ("max", 100))}}
+
     def _write_logs(self, log_dir, flight, code, exit_modes, verdict):
         if flight is None:
             return None
@@ -596,7 +621,8 @@ class Mission(Launch):
                   "obedience": None if self.obedience is None else {
                       "tolerance_m_s": round(self.obedience.tolerance_m_s, 2),
                       "worst_error_m_s": {str(s): round(float(e), 2)
-                                          for s, e in zip(self.members, self.obedience.worst_m_s)}}}
+                                          for s, e in zip(self.members, self.obedience.worst_m_s)}},
+                  "traffic": self._traffic()}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
