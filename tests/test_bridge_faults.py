@@ -175,7 +175,7 @@ def test_a_deaf_vehicle_and_a_pilot_flown_one_are_found_avoided_and_the_pilots_r
     hovers) and a pilot flies vehicle 2 east at 6 m/s for 30 s: the bridge finds both by their motion, says so
     once each, avoids them as vehicles nobody steers and tells them to hold; vehicle 2 obeys again when handed
     back. The others keep d_safety from them and from each other by the truth; metrics.json counts both."""
-    r = fly_faulted(procs, tmp_path, speedup=10, timeout_s=300, arrival_ids={1, 3, 5},
+    r = fly_faulted(procs, tmp_path, speedup=10, timeout_s=300, arrival_ids={1, 2, 3, 5},
                     sim_extra=["--deaf", f"4@{FAULT_AT_S}", "--pilot", f"2@{FAULT_AT_S + 10}-{FAULT_AT_S + 40}:90,6"])
     assert_safe_and_complete(r)
     log = r["log"]

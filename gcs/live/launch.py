@@ -66,11 +66,9 @@ class Launch:
                                f"--min-vehicles {self.min_vehicles}")
         self.view.note(f"left out: {reason}; the formation flies without it ({can_fly} vehicles)")
 
-    async def _launch(self, s: int) -> None:
-        ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
-        self.phase[s] = "streams"
-        await self._request_streams(s)
-        await self._read_envelope(s, ap)
+    async def _set_setpoint_timeout(self, s: int, ap) -> None:
+        """The vehicle's own setpoint timeout: the hold the filter checks where it brakes at it (ArduCopter), or
+        --setpoint-timeout where given."""
         if ap.timeout_brakes or self.o.setpoint_timeout_s is not None:
             name = await ap.set_setpoint_timeout(self.setpoint_timeout_s, self.o.arm_timeout_s)
             if name:
@@ -78,12 +76,20 @@ class Launch:
                     f"vehicle {s}: {name} set to {self.setpoint_timeout_s:g} s")
             else:
                 self.view.note(f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
+
+    async def _launch(self, s: int) -> None:
+        ap, v, alt = self.autopilots[s], self.telemetry.vehicles[s], self.s.altitude_m
+        self.phase[s] = "streams"
+        await self._request_streams(s)
+        await self._read_envelope(s, ap)
         self.phase[s] = "position"
         await self._await_position(s)
         if v.armed and ap.climbed(alt):           # a restarted bridge: attach to the airborne vehicle as it is
             self.view.note(f"vehicle {s}: airborne and armed ({ap.mode}): attaching without take-off")
+            await self._set_setpoint_timeout(s, ap)
         else:
             await self._check_identity(s)
+            await self._set_setpoint_timeout(s, ap)   # one aircraft answers: its own value echoes
             if not ap.hovers:
                 self.phase[s] = "departure"
                 if not await ap.until(lambda: self._clear_to_depart(s), self.o.arm_timeout_s):

@@ -43,7 +43,7 @@ from pymavlink import mavutil
 
 from . import formation, metrics, recorder, runlog
 from .simulate import Flight
-from ..guidance import geofence
+from ..guidance import geofence, safety
 from ..guidance.control import Scheme
 from ..guidance.model import State
 from ..mavlink import autopilots
@@ -367,7 +367,8 @@ def replay(path, s: Scenario, scheme: Scheme | None = None, sysids=None, predict
             raise LogError(f"{path}: flown {logged_scheme.value} (its tick records), not {scheme.value} (--scheme)")
         return replay_recorded(path, logged, recording, s, time_scale(logged) if scale is None else scale)
     scheme = Scheme.FREE_LEADER if scheme is None else scheme
-    ghost_horizon_s = formation.ghost_horizon_s() if ghost_horizon_s is None else ghost_horizon_s
+    if ghost_horizon_s is None:                  # the bridge's default: its setpoint timeout of two periods
+        ghost_horizon_s = formation.ghost_horizon_s(safety.LIVE_HOLD_STEPS * s.parameters.dt_s, stale_s)
     scale = time_scale(logged) if scale is None else scale
     ticks = bursts(logged)
     telemetry = Telemetry(logged.vehicles, frame, Limits(s.parameters.envelope.speed_max_m_s))   # gated as live
