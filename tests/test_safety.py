@@ -3,12 +3,15 @@
 Every scene flies the filter on every vehicle (as guidance.step does), with the paper's command replaced by a
 blunt one (straight at each other, into the obstacle, out of the fence), and judges the whole flight.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 
 from gcs.guidance import Params, geofence, model, neighbourhood, safety, tracking
 from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
+from gcs.mavlink.autopilots.arducopter import ArduCopter
 
 PARAMS = {"table1": dict(d_safety_m=10.0),                            # V 2–12 m/s, 60 °/s, no acceleration limit
           "copter": dict(d_safety_m=10.0, speed_min_m_s=0.0, lateral_accel_max_m_s2=2.5,
@@ -41,11 +44,11 @@ def closest_pair_m(p):
     return d.min()
 
 
-def toward(points):
-    """A command: every vehicle straight at its own goal point (N, 2), at V_max."""
+def toward(points, speed_m_s=1e3):
+    """A command: every vehicle straight at its own goal point (N, 2), at speed_m_s (default: V_max)."""
     def command(state):
         d = points - state.position_m
-        return np.arctan2(d[:, 1], d[:, 0]) % (2 * np.pi), np.full(len(points), 1e3)
+        return np.arctan2(d[:, 1], d[:, 0]) % (2 * np.pi), np.full(len(points), speed_m_s)
     return command
 
 
@@ -114,9 +117,9 @@ def test_far_apart_the_command_passes_unchanged():
     assert not report.changed.any() and not report.heading_change_rad.any()
 
 
-def test_boxed_in_copter_stops_short_of_the_obstacle():
+def test_copter_sent_into_an_obstacle_between_hovering_neighbours_goes_round_it():
     """A multirotor (V_min = 0, 2.5 m/s²) sent at V_max into an obstacle with hovering neighbours on both sides:
-    it brakes to a hold instead of entering."""
+    it never enters, and it slides round the obstacle (counter-clockwise) rather than hold in front of it."""
     state = State(np.array([[0.0, 0.0], [0.0, 15.0], [0.0, -15.0]]), np.zeros(3), np.array([12.0, 0.0, 0.0]))
     obstacles = (np.array([[90.0, 0.0]]), np.array([40.0]))
 
@@ -125,8 +128,56 @@ def test_boxed_in_copter_stops_short_of_the_obstacle():
     p, v, _, reports = fly(state, command, COPTER, obstacles, seconds=30)
     clearance = np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1) - 40.0
     assert clearance.min() > 0.0 and closest_pair_m(p) >= COPTER.d_safety_m
-    assert v[-1, 0] < 0.5                                            # holding
-    assert not any(r.boxed_in.any() for r in reports)
+    assert p[-1, 0, 0] > 200.0 and p[-1, 0, 1] < -40.0                # past it, round its right-hand side
+    assert not any(r.boxed_in.any() or r.held_still.any() for r in reports)
+
+
+def test_copter_in_a_pocket_is_held_still_and_reported_so():
+    """A multirotor at rest in the middle of a ring of touching obstacles, sent out through one: no step of any
+    setpoint leaves it room to brake, so the filter holds it still, and says so every step."""
+    n, clear_m = 8, COPTER.margin_m + 0.2
+    radius = clear_m * np.sin(np.pi / n) / (1.0 - np.sin(np.pi / n))          # touching, clear_m from the middle
+    a = np.arange(n) * 2 * np.pi / n
+    obstacles = ((radius + clear_m) * np.column_stack((np.cos(a), np.sin(a))), np.full(n, radius))
+    state = State(np.zeros((1, 2)), np.zeros(1), np.zeros(1))
+    p, v, _, reports = fly(state, lambda s: (np.zeros(1), np.full(1, 5.0)), COPTER, obstacles, seconds=10)
+    assert (np.linalg.norm(p[:, 0, None] - obstacles[0], axis=-1) - radius).min() > COPTER.margin_m
+    assert (v < safety.STILL_M_S).all() and all(r.held_still[0] for r in reports)
+
+
+def firmware_copter():
+    """The safety rules of a swarm of firmware-like copters (ArduCopter's defaults: 10 m/s, 2.5 m/s² as 1.77 each
+    way, 60 °/s from Table 1) that hovers, without the lag, and the lag (1.5 s)."""
+    p = Params(d_safety_m=10.0, hovers=True)
+    envelope = p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5, 1))
+    return p.within(dataclasses.replace(envelope, response_lag_s=0.0)).safety_rules, envelope.response_lag_s
+
+
+@pytest.mark.parametrize("incidence_deg", [0, 15, 30, 45])
+def test_copter_head_on_to_an_obstacle_goes_round_and_arrives(incidence_deg):
+    """A firmware-like copter told straight at a goal behind an obstacle (r 40 m; its line meets the surface at
+    the incidence angle, 0: through the centre), as by a guidance that does not see it (a keep-out round a
+    silent vehicle): the filter takes it round, never into it, and it arrives (measured 59-66 s; a stop
+    backup's copter used to hold in front of it for good, up to 45°)."""
+    rules, lag_s = firmware_copter()
+    centre = np.array([[150.0, 40.0 * np.sin(np.radians(incidence_deg))]])
+    goal = np.array([[300.0, 0.0]])
+    p = fly_lagging(State(np.zeros((1, 2)), np.zeros(1), np.full(1, 5.0)), toward(goal, 5.0), rules, lag_s,
+                    seconds=90, obstacles=(centre, np.array([40.0])))
+    assert (np.linalg.norm(p[:, 0] - centre, axis=-1) - 40.0).min() > 0.0
+    assert np.linalg.norm(p[:, 0] - goal, axis=-1).min() < 5.0
+
+
+def test_copters_head_on_pass_each_other_the_same_way_round():
+    """Two firmware-like copters told straight at each other's start: each leaves round the other (counter-
+    clockwise round the pair) instead of both holding face to face for good, and both get past."""
+    rules, lag_s = firmware_copter()
+    state = State(np.array([[-80.0, 0.0], [80.0, 0.0]]), np.array([0.0, np.pi]), np.full(2, 5.0))
+    goals = np.array([[80.0, 0.0], [-80.0, 0.0]])
+    p = fly_lagging(state, toward(goals, 5.0), rules, lag_s, seconds=50)
+    assert closest_pair_m(p) >= rules.d_safety_m
+    assert (np.linalg.norm(p - goals, axis=-1).min(axis=0) < 5.0).all()
+    assert p[len(p) // 4:, 0, 1].min() < -2.0 and p[len(p) // 4:, 1, 1].max() > 2.0     # each to its right
 
 
 def test_boxed_in_plane_loiters_out():
@@ -242,7 +293,8 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
     from gcs.study import metrics
     changed = np.array([[True, False], [False, False], [True, True]])
     report = safety.Report(changed, np.radians([[30.0, 5.0], [0.0, 0.0], [10.0, 20.0]]),
-                           np.array([[-2.0, 0.0], [0.0, 0.0], [1.0, 0.0]]), np.zeros((3, 2), bool))
+                           np.array([[-2.0, 0.0], [0.0, 0.0], [1.0, 0.0]]), np.zeros((3, 2), bool),
+                           np.zeros((3, 2), bool))
     got = metrics.filter_summary(report)
     assert got["changed_vehicle_steps"] == 3 and got["changed_fraction"] == pytest.approx(0.5)
     assert got["heading_change_deg_mean"] == pytest.approx(20.0) and got["heading_change_deg_max"] == pytest.approx(30.0)
@@ -251,7 +303,7 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
     assert metrics.filter_summary(None) is None
 
 
-def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0):
+def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0, obstacles=NONE_M):
     """``fly`` with vehicles that answer τ = lag_s late (``model.Delay``): the filter is given the state at
     which its command takes effect (``Delay.ahead``) or, with predict False, the state now. → positions."""
     env = Envelope(*(getattr(rules.envelope, f) for f in ("speed_min_m_s", "speed_max_m_s", "turn_rate_max_rad_s",
@@ -264,7 +316,7 @@ def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0):
         seen = delay.ahead(state, t, env, rules.k_psi_1_s, rules.k_v_1_s, rules.dt_s) if predict else state
         psi_c, v_c = command(seen)
         near = neighbourhood.find(seen.position_m, safety.sensing_radius_m(rules))
-        psi, speed, _ = safety.apply(seen, psi_c, v_c, near, *NONE_M, None, rules)
+        psi, speed, _ = safety.apply(seen, psi_c, v_c, near, *obstacles, None, rules)
         delay.give(t, psi, speed)
         psi, speed = delay.in_effect(t)
         u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,

@@ -131,6 +131,15 @@ def signed_distance_m(position_m, polygon_m):
     return np.where(inside(p, polygon), d, -d)
 
 
+def nearest_boundary_m(position_m, polygon_m):
+    """The nearest point (..., 2) m of the polygon's boundary to each point (..., 2) m."""
+    p = np.asarray(position_m, dtype=float)
+    distance, direction = _edges(p[..., None, :], np.asarray(polygon_m, dtype=float))
+    nearest = np.argmin(distance[..., 0, :], axis=-1)[..., None]
+    d = np.take_along_axis(distance[..., 0, :], nearest, axis=-1)
+    return p - d * np.take_along_axis(direction[..., 0, :, :], nearest[..., None], axis=-2)[..., 0, :]
+
+
 def keep_in(position_m, heading_rad, psi_setpoint, fence: Fence):
     """The heading setpoints (..., N) rad, [0, 2π), with the fence rule of the module docstring applied.
 

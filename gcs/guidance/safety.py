@@ -74,6 +74,7 @@ STRIDE = 2                      # the checks sample every STRIDE-th step of it (
 # turn rate (ψ̇_max / k_ψ, at most π/2): a larger error turns the same way at the full rate over the one step
 # that counts
 CANDIDATE_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+STILL_M_S = 0.5                 # a stop backup's vehicle given a setpoint slower than this is held still
 
 
 class Rules(NamedTuple):
@@ -101,11 +102,13 @@ class Report(NamedTuple):
     heading_change_rad: np.ndarray  # |ψ_out − ψ_paper|, [0, π]
     speed_change_m_s: np.ndarray    # V_out − V_paper
     boxed_in: np.ndarray           # bool: even the backup misses a constraint by more than the margin
+    held_still: np.ndarray         # bool: slower than STILL_M_S and given a setpoint slower than it
 
     @classmethod
     def nothing(cls, shape) -> "Report":
         """A report of no change, arrays of ``shape``."""
-        return cls(np.zeros(shape, bool), np.zeros(shape), np.zeros(shape), np.zeros(shape, bool))
+        return cls(np.zeros(shape, bool), np.zeros(shape), np.zeros(shape), np.zeros(shape, bool),
+                   np.zeros(shape, bool))
 
 
 class Path(NamedTuple):
@@ -373,7 +376,8 @@ def _screen(state: model.State, near: Neighbours, obstacle_center_m, obstacle_ra
 def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, rules: Rules):
     """The gaps g (``_pair_gaps`` and its twins for obstacles and fence) of the rows (U,) flying the plans
     ``paths`` (U, C, ...), for their screened constraints: → list of (owner (P,) index into rows, g (P, C),
-    static: obstacles and fence, which do not answer).
+    static: obstacles and fence, which do not answer, the constraint's point (P,) x + iy: the neighbour now,
+    the obstacle's centre, the fence's nearest boundary point).
     theirs: the backups of the rows theirs_at maps to (R,) → index into theirs."""
     at = np.full(theirs_at.size, -1)
     at[rows] = np.arange(rows.size)
@@ -384,16 +388,20 @@ def _gaps(rows, paths: Path, screen: _Screen, theirs: Path, theirs_at, fence, ru
     if keep.any():
         other = theirs.take((theirs_at[screen.pair_other[keep]], None))
         out.append((u[keep], _pair_gaps(paths.take(u[keep]), other, rules.d_safety_m + rules.margin_m, 2 * step),
-                    False))
+                    False, other.points[:, 0, 0]))
     u = at[screen.obstacle_own]
     keep = u >= 0
     if keep.any():
-        out.append((u[keep], _obstacle_gaps(paths.take(u[keep]), _z(screen.obstacle_center_m[keep])[:, None],
-                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m, step), True))
+        centre = _z(screen.obstacle_center_m[keep])
+        out.append((u[keep], _obstacle_gaps(paths.take(u[keep]), centre[:, None],
+                                            screen.obstacle_radius_m[keep][:, None], rules.margin_m, step), True,
+                    centre))
     u = at[screen.fence_own]
     keep = u >= 0
     if keep.any():
-        out.append((u[keep], _fence_gaps(paths.take(u[keep]), fence, rules.margin_m), True))
+        start = paths.points[u[keep], 0, 0]
+        edge = geofence.nearest_boundary_m(np.stack((start.real, start.imag), axis=-1), fence.polygon_m)
+        out.append((u[keep], _fence_gaps(paths.take(u[keep]), fence, rules.margin_m), True, _z(edge)))
     return out
 
 
@@ -403,22 +411,36 @@ def _held_gaps(rows, wide: model.State, psi, v, screen: _Screen, theirs, theirs_
     out = None
     for hold, paths in plans(wide, psi, v, rules, STRIDE):
         gaps = _gaps(rows, paths, screen, theirs[hold - 1], theirs_at, fence, rules)
-        out = gaps if out is None else [(o, np.minimum(g, h), st) for (o, g, st), (_, h, _) in zip(out, gaps)]
+        out = gaps if out is None else [(o, np.minimum(g, h), st, c) for (o, g, st, c), (_, h, _, _) in zip(out, gaps)]
     return out
 
 
-def _candidates(state: model.State, psi_paper, v_paper, rules: Rules):
-    """Setpoints tried (U, C): index 0 the backup, then the paper's heading and the heading offsets (``CANDIDATE_
-    OFFSETS``) each with the paper's speed, the current speed, V_min and V_max."""
+def _candidates(state: model.State, psi_paper, v_paper, rules: Rules, tangent_rad=None):
+    """Setpoints tried (U, C): index 0 the backup, then the paper's heading, the heading offsets (``CANDIDATE_
+    OFFSETS``) and the tangent (U,) if given, each with the paper's speed, the current speed, V_min and V_max."""
     env = rules.envelope
     offsets = np.asarray(CANDIDATE_OFFSETS) * min(env.turn_rate_max_rad_s / rules.k_psi_1_s, 0.5 * np.pi)
-    headings = np.concatenate((psi_paper[:, None], state.heading_rad[:, None] + offsets), axis=-1)    # (U, H)
+    headings = np.concatenate((psi_paper[:, None], state.heading_rad[:, None] + offsets)
+                              + (() if tangent_rad is None else (tangent_rad[:, None],)), axis=-1)  # (U, H)
     speeds = np.stack((v_paper, np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s),
                        np.full_like(v_paper, env.speed_min_m_s), np.full_like(v_paper, env.speed_max_m_s)), axis=-1)
     psi = np.repeat(headings, speeds.shape[-1], axis=-1)
     v = np.tile(speeds, headings.shape[-1])
     b_psi, b_v = backup_setpoint(state.heading_rad, rules)
     return np.concatenate((b_psi[:, None], wrap_2pi(psi)), axis=-1), np.concatenate((b_v[:, None], v), axis=-1)
+
+
+def _tangents_rad(position_m, gaps, rows):
+    """The heading counter-clockwise round what binds each of the rows (U,) (index into the gaps' owners): of
+    its constraints (``_gaps`` of its command), the one its command misses most → (U,) rad."""
+    owner = np.concatenate([o for o, *_ in gaps])
+    missed = np.concatenate([g[:, 0] for _, g, *_ in gaps])
+    point = np.concatenate([c for *_, c in gaps])
+    order = np.lexsort((missed, owner))
+    first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]            # each owner's least gap
+    at = np.full(int(owner.max()) + 1, -1)
+    at[owner[first]] = first
+    return np.angle(1j * (_z(position_m) - point[at[rows]]))
 
 
 def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_center_m, obstacle_radius_m,
@@ -444,27 +466,35 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
         theirs = [backup_now(them, rules, STRIDE, hold) for hold in range(1, rules.hold_steps + 1)]
         first = model.State(*(a[check][:, None] for a in s))
         fails = np.zeros(check.size, dtype=bool)
-        for owner, gap, _ in _held_gaps(check, first, psi_in[check, None], v_in[check, None], screen, theirs,
-                                        theirs_at, fence, rules):
+        paper = _held_gaps(check, first, psi_in[check, None], v_in[check, None], screen, theirs, theirs_at, fence,
+                           rules)
+        for owner, gap, _, _ in paper:
             fails[owner[gap[:, 0] < 0.0]] = True
         rows = check[fails]
         changed[rows] = True
         if rows.size:
             sub = model.State(*(a[rows] for a in s))
-            psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules)                   # (U, C)
+            stop = not _turning_backup(rules)
+            tangent = _tangents_rad(sub.position_m, paper, np.flatnonzero(fails)) if stop else None
+            psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules, tangent)          # (U, C)
             wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
             worst = np.full(psi_c.shape, np.inf)          # per candidate: its least slack over the constraints
-            for owner, gap, static in _held_gaps(rows, wide, psi_c, v_c, screen, theirs, theirs_at, fence, rules):
+            for owner, gap, static, _ in _held_gaps(rows, wide, psi_c, v_c, screen, theirs, theirs_at, fence, rules):
                 need = np.minimum(gap.max(axis=1, keepdims=True) if static else gap[:, :1], 0.0)  # relaxed if broken
                 np.minimum.at(worst, owner, gap - need)
                 boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True
             env = rules.envelope
             cost = (np.abs(wrap_pi(psi_c - psi_in[rows, None])) / np.pi
                     + np.abs(v_c - v_in[rows, None]) / max(env.speed_max_m_s - env.speed_min_m_s, 1e-9))
+            if stop:                  # a stop makes no progress: after every move, nearest the tangent first
+                still = (v_c < STILL_M_S) & (v_in[rows, None] >= STILL_M_S)
+                cost = np.where(still, 3.0 + np.abs(wrap_pi(psi_c - tangent[:, None])) / np.pi, cost)
             ok = worst >= 0.0
             pick = np.where(ok.any(axis=-1), np.argmin(np.where(ok, cost, np.inf), axis=-1), np.argmax(worst, axis=-1))
             psi_out[rows] = psi_c[np.arange(rows.size), pick]
             v_out[rows] = v_c[np.arange(rows.size), pick]
+    held = (changed & (v_out < STILL_M_S) & (s.speed_m_s < STILL_M_S) if not _turning_backup(rules)
+            else np.zeros_like(changed))
     report = Report(changed.reshape(shape), np.abs(wrap_pi(psi_out - psi_in)).reshape(shape),
-                    (v_out - v_in).reshape(shape), boxed.reshape(shape))
+                    (v_out - v_in).reshape(shape), boxed.reshape(shape), held.reshape(shape))
     return wrap_2pi(psi_out).reshape(shape), v_out.reshape(shape), report
