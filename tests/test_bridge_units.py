@@ -19,7 +19,7 @@ from gcs import guidance, scenario
 from gcs.guidance.control import Scheme
 from gcs.live.flyargs import sysid_list
 from gcs.live.liveview import Row, cells
-from gcs.live.ticks import HeldSetpoints
+from gcs.live.ticks import HeldSetpoints, HeldStill
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4, from_heartbeat
 from gcs.mavlink.autopilots.arduplane import compass_deg
 from gcs.mavlink.autopilots.base import compass_rad
@@ -409,3 +409,17 @@ def test_held_setpoints_counts_ticks_two_periods_apart_and_says_the_first():
     said = [held.tick(t) for t in (0.0, 0.1, 0.225, 0.5, 0.6, 1.0, 1.1)]
     assert said == [None, None, None, pytest.approx(0.275), None, None, None]   # 0.4 s late too, not said again
     assert held.late == 2 and held.longest_s == pytest.approx(0.4)
+
+
+def test_a_vehicle_held_still_longer_than_a_few_seconds_is_said_once_per_hold():
+    """HeldStill (the bridge's "vehicle k held still for X s by the safety filter"): vehicle 2 held from t = 1 s
+    is said once past 3 s, not again while the hold lasts; it moves at 6 s, and a new hold is said anew."""
+    still = HeldStill(note_s=3.0)
+    said = {}
+    for k in range(120):
+        t = 0.1 * k
+        held = [False, 1.0 <= t < 6.0 or t >= 7.0, False]
+        for s, held_s in still.tick(t, [1, 2, 3], held):
+            said.setdefault(s, []).append((round(t, 1), round(held_s, 1)))
+    assert said == {2: [(4.1, 3.1), (10.1, 3.1)]}
+    assert still.longest_s == {2: pytest.approx(4.9)}

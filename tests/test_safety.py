@@ -407,3 +407,45 @@ def test_setpoints_held_up_to_hold_steps_keep_d_safety():
             closest[rules.hold_steps].append(closest_pair_m(fly_late(state, command, rules, rng)))
     assert min(closest[2]) >= two.d_safety_m, closest
     assert sum(d < one.d_safety_m for d in closest[1]) >= 1, closest
+
+
+def chase_backup_gaps(rules, runs=20, n=12, seconds=60.0, spacing_m=60.0):
+    """``runs`` seeded runs side by side of n vehicles (a jittered grid spacing_m apart: room for every backup), each
+    told at V_max straight at its nearest neighbour. → the smallest gap of every pair's backups (``_pair_gaps`` of
+    the backups from each state, against d_safety + margin, as the filter checks a backup) after the start, and
+    the smallest separation (m)."""
+    rng, env = np.random.default_rng(0), rules.envelope
+    grid = np.stack(np.divmod(np.arange(n), int(np.ceil(np.sqrt(n)))), axis=-1) * spacing_m
+    state = State(grid + rng.uniform(-3.0, 3.0, (runs, n, 2)), rng.uniform(0, 2 * np.pi, (runs, n)),
+                  np.full((runs, n), env.speed_min_m_s))
+    i, j = np.triu_indices(n, 1)
+    row_i, row_j = (np.arange(runs)[:, None] * n + i).ravel(), (np.arange(runs)[:, None] * n + j).ravel()
+    need, step = rules.d_safety_m + rules.margin_m, 2 * safety.STRIDE * env.speed_max_m_s * rules.dt_s
+    gaps, apart, sensing = [], [], safety.sensing_radius_m(rules)
+    for k in range(int(seconds / rules.dt_s)):
+        d = np.linalg.norm(state.position_m[:, :, None] - state.position_m[:, None], axis=-1)
+        d[:, np.arange(n), np.arange(n)] = np.inf
+        apart.append(d.min())
+        close = d[:, i, j].ravel() < sensing
+        if k and close.any():
+            flat = State(state.position_m.reshape(-1, 2), state.heading_rad.ravel(), state.speed_m_s.ravel())
+            backups = safety.backup_now(flat, rules, safety.STRIDE)
+            gaps.append(safety._pair_gaps(backups.take(row_i[close]), backups.take(row_j[close]), need, step).min())
+        nearest = np.take_along_axis(state.position_m, d.argmin(axis=-1)[..., None], axis=1) - state.position_m
+        near = neighbourhood.find(state.position_m, sensing)
+        psi, speed, _ = safety.apply(state, np.arctan2(nearest[..., 1], nearest[..., 0]) % (2 * np.pi),
+                                     np.full((runs, n), env.speed_max_m_s), near, *NONE_M, None, rules)
+        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
+                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        state = model.step(state, u_psi, u_v, rules.dt_s, env)
+    return min(gaps), min(apart)
+
+
+def test_chasing_never_erodes_the_backups_below_one_divergence():
+    """Twelve vehicles (Table 1) each chasing its nearest neighbour, 20 runs of 60 s: the pairs' backups (what the
+    filter falls back on) never come closer than d_safety + margin − δ (δ: ``divergence_m``, 2.38 m), the bound
+    that keeps the backup itself admissible; measured −1.41 m, separation ≥ 11.0 m. (Accepting any candidate no
+    worse than the backup, the gap came to −1.62 m, separation 10.8 m: nothing bounded it.)"""
+    rules = TABLE1
+    gap, apart = chase_backup_gaps(rules)
+    assert gap >= -safety.divergence_m(rules) and apart >= rules.d_safety_m

@@ -49,7 +49,7 @@ from ..guidance.model import State
 from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
-from .ticks import HeldSetpoints, TickSchedule
+from .ticks import HeldSetpoints, HeldStill, TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -149,6 +149,7 @@ class Mission(Launch):
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
         self.held = HeldSetpoints(o.rate_hz, safety.LIVE_HOLD_STEPS)   # how long the formation's setpoints were held
+        self.still = HeldStill()                  # how long the safety filter held each vehicle still
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
                                 formation.ghost_horizon_s(self.setpoint_timeout_s, o.stale_s))
 
@@ -266,6 +267,8 @@ class Mission(Launch):
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
         self.last_tick = tick
+        for s, held_s in self.still.tick(t, self.members, () if tick.filtered is None else tick.filtered.held_still):
+            log.warning("vehicle %d held still for %.1f s by the safety filter", s, held_s)
         if arrived:
             self.t_arrival = t
             self.arrival.set_result(t)
@@ -555,7 +558,8 @@ class Mission(Launch):
                   "vehicle_envelopes": {s: e and e.as_dict() for s, e in self.vehicle_envelopes.items()},
                   "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                   "foreign_source_frames": self._per_vehicle(self.links.sources.foreign),
-                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3)}
+                  "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3),
+                  "held_still_max_s": {s: round(v, 3) for s, v in self.still.longest_s.items()}}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,

@@ -85,3 +85,27 @@ class HeldSetpoints:
             return None
         self.late += 1
         return gap if self.late == 1 else None
+
+
+class HeldStill:
+    """How long the safety filter has held each vehicle still (``safety.Report.held_still``: slower than
+    ``safety.STILL_M_S`` and told to stay so), vehicle time. A vehicle held longer than ``note_s`` is returned once,
+    to be said; it starts again when it moves."""
+
+    def __init__(self, note_s: float = 3.0):
+        self.note_s, self.since, self.noted, self.longest_s = note_s, {}, set(), {}
+
+    def tick(self, t_s: float, sysids, held) -> list[tuple[int, float]]:
+        """A formation tick at t_s: each vehicle's held_still flag (bool, as sysids) → (sysid, seconds held) of the
+        vehicles held longer than note_s for the first time this hold."""
+        out = []
+        for s, h in zip(sysids, held):
+            if not h:
+                self.since.pop(s, None), self.noted.discard(s)
+                continue
+            held_s = t_s - self.since.setdefault(s, t_s)
+            self.longest_s[s] = max(self.longest_s.get(s, 0.0), held_s)
+            if held_s > self.note_s and s not in self.noted:
+                self.noted.add(s)
+                out.append((s, held_s))
+        return out
