@@ -1,6 +1,7 @@
 """Cost of one guidance step against swarm size: k-nearest neighbourhood vs the all-pairs baseline.
 
     python benchmarks/guidance_step.py [--sizes 10,100,1000,10000] [--scheme free-leader] [--cluster] [--filter]
+                                       [--hovers]
 
 Vehicles on a jittered hexagonal mesh at d̄ (the formation the guidance keeps), a few obstacles, the
 target far ahead. Each figure is the best of several repeats on one core; the ratio is the baseline's
@@ -8,7 +9,8 @@ time over ours, measured in the same run. The baseline is skipped where its N×N
 --cluster also times the same mesh with 40 of its vehicles packed within 20 m of each other (as they
 bunch around an obstacle in flight: 39 others inside each one's threat radius), against the spread mesh.
 --filter times the step with the safety filter on (the scenario files' setting) beside it off: the filter's
-cost per step is the difference; the baseline column is then skipped. These figures are CPU time of the
+cost per step is the difference; the baseline column is then skipped. --hovers flies a swarm that can hover
+(``Params.hovers``: the filter's backup a stop, its tangent candidates and ranking). These figures are CPU time of the
 process (time.process_time), not wall clock: on a shared machine the wall clock counts the neighbours.
 """
 import argparse
@@ -60,11 +62,12 @@ def main() -> None:
     parser.add_argument("--scheme", default=Scheme.FREE_LEADER.value, choices=[s.value for s in Scheme])
     parser.add_argument("--cluster", action="store_true", help="also time a dense cluster of 40 in the mesh")
     parser.add_argument("--filter", action="store_true", help="time the step with the safety filter on and off")
+    parser.add_argument("--hovers", action="store_true", help="a swarm that can hover (the filter's backup a stop)")
     args = parser.parse_args()
     scheme = Scheme(args.scheme)
     params = Params(avoid_distance_m=30.0, vehicle_radius_m=15.0, obstacles_all_around=True,
                     obstacle_slowdown=True, vehicles_closing_only=True, topology_two_neighbours=True,
-                    obstacle_pairs=True)
+                    obstacle_pairs=True, hovers=args.hovers)
     if args.filter:
         return compare_filter([int(x) for x in args.sizes.split(",")], scheme, params, args.cluster)
     obstacles = Obstacles(np.array([[300.0, 300.0], [900.0, 500.0], [500.0, 1200.0]]), np.array([60.0, 90.0, 40.0]))

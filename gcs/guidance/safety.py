@@ -20,17 +20,24 @@ or the braking's remaining stopping distance.
   · from each neighbour j's backup B(x_j), time-aligned, at least d_safety + margin (reciprocal: j checks its
     own plan against i's backup; each takes its share, and neither needs the other's command);
   · at least margin from every obstacle's surface, and margin inside the fence.
-A constraint the backup already misses (a state the filter did not make: the start, a neighbour that broke the
-rule, a vehicle nobody guided, e.g. while a ground station restarted) is relaxed: for a neighbour to "no worse
-than the backup" (both sides of a pair relax alike, so neither outguesses the other); for an obstacle or the
-fence, which do not move, to the best any candidate does: never deeper than now (every plan starts here), and
-where only the future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate
-that misses its thresholds least.
+A pair whose backups miss the threshold (their gap g, distance less d_safety + margin, < 0: by at most δ, below,
+in a state the filter made) is relaxed so that it cannot erode: the backup itself is admissible against it, any
+other candidate needs a gap of min(g + δ, 0) (after a step of any command, its backup may lie δ nearer the
+neighbour's). Both sides of a pair relax alike, so neither outguesses the other. A pair missing by more than δ (a
+state the filter did not make: the start, a neighbour that broke the rule, a vehicle nobody guided, e.g. while a
+ground station restarted) relaxes by the same rule, so it gets no worse. An obstacle or the fence, which do not
+move, relax to the best any candidate does: never deeper than now (every plan starts here), and where only the
+future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate that misses its
+thresholds least.
 
 *Invariance.* If every vehicle flies an admissible setpoint, each one's backup at the next step is the tail of
 the plan it checked, so it stays clear of obstacles and fence exactly (same model) and clear of every
 neighbour's old backup; a neighbour's new backup differs from its old one by at most δ (the divergence of one
-step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
+step of any command, ``divergence_m``). So a pair's backups miss by g' ≥ −δ when both flew another candidate
+(each cleared the other's backup), g' ≥ 0 when one flew its backup, g' ≥ g when both did (each flies exactly the
+tail of what it had): g never falls below min(g, −δ), the backup stays admissible, and pairs stay d_safety +
+margin − δ apart: margin ≥ δ keeps d_safety (tests/test_safety.py: 20 chasing runs, the backups' gap ≥ −1.41 m,
+δ 2.38 m).
 Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
 envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind
 or a stale state eat the margin); obstacles do not move or grow; the swarm starts with room
@@ -52,6 +59,16 @@ unchanged, shifted by τ: the pending setpoints were admissible when given, and 
 one the previous step planned from. Offline it is exact (tests/test_safety.py: a lagging ring keeps d_safety
 only so). A real autopilot answers like Eq. 1 delayed by τ only approximately; the default margin adds
 ``lag_margin_m`` = a_max·τ² for that (1.8 m for ArduCopter's defaults; docs/bridge.md measures what is left).
+
+*A vehicle that can hover* (the stop backup) may leave in any direction, else a stop in front of a keep-out holds
+it there for good (its headings lie within ±ψ̇_max/k_ψ of its own): it is also offered the tangent to what binds
+it (of its constraints, the one its command misses most: the neighbour, the obstacle's centre, the fence's
+nearest point), always counter-clockwise round it, so a pair both turn the same way round each other and no
+vehicle dithers between sides. And while its command moves, a setpoint slower than ``STILL_M_S`` (a stop) ranks
+after every admissible one that moves, the stops among themselves by how far their heading lies from the tangent:
+it slides round what binds it at speed, or turns on the spot towards the tangent until it can. One held still
+anyway (nothing that moves is admissible) is reported (``Report.held_still``; the bridge logs a hold over 3 s). A
+loiter backup's vehicle (V_min > 0) is offered and ranked as before.
 
 Cost: only vehicles with something within reach of their plan are checked, and only those whose command fails
 search the candidates (``CANDIDATE_OFFSETS`` × speeds); no Python loop over vehicles or pairs.
