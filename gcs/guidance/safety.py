@@ -496,9 +496,8 @@ def apply(state: model.State, psi_paper, v_paper, near: Neighbours, obstacle_cen
             psi_c, v_c = _candidates(sub, psi_in[rows], v_in[rows], rules, tangent)          # (U, C)
             wide = model.State(*(np.repeat(a[:, None], psi_c.shape[-1], axis=1) for a in sub))
             worst = np.full(psi_c.shape, np.inf)          # per candidate: its least slack over the constraints
-            erodes = np.where(np.arange(psi_c.shape[-1]) == 0, 0.0, divergence_m(rules))   # a pair's, but the backup
             for owner, gap, static, _ in _held_gaps(rows, wide, psi_c, v_c, screen, theirs, theirs_at, fence, rules):
-                need = np.minimum(gap.max(axis=1, keepdims=True) if static else gap[:, :1] + erodes, 0.0)  # relaxed
+                need = np.minimum(gap.max(axis=1, keepdims=True) if static else gap[:, :1], 0.0)  # relaxed if broken
                 np.minimum.at(worst, owner, gap - need)
                 boxed[rows[owner[gap[:, 0] < -rules.margin_m]]] = True
             env = rules.envelope
