@@ -441,11 +441,10 @@ def chase_backup_gaps(rules, runs=20, n=12, seconds=60.0, spacing_m=60.0):
     return min(gaps), min(apart)
 
 
-def test_chasing_never_erodes_the_backups_below_one_divergence():
+def test_chasing_keeps_the_backups_within_one_divergence():
     """Twelve vehicles (Table 1) each chasing its nearest neighbour, 20 runs of 60 s: the pairs' backups (what the
-    filter falls back on) never come closer than d_safety + margin − δ (δ: ``divergence_m``, 2.38 m), the bound
-    that keeps the backup itself admissible; measured −1.41 m, separation ≥ 11.0 m. (Accepting any candidate no
-    worse than the backup, the gap came to −1.62 m, separation 10.8 m: nothing bounded it.)"""
+    filter falls back on) come no closer than d_safety + margin − δ (δ: ``divergence_m``, 2.38 m) and separation
+    holds. Measured, not proven (safety.py's docstring, "the gap"): the backups' gap −1.62 m, separation 10.77 m."""
     rules = TABLE1
     gap, apart = chase_backup_gaps(rules)
     assert gap >= -safety.divergence_m(rules) and apart >= rules.d_safety_m

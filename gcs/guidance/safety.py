@@ -20,24 +20,23 @@ or the braking's remaining stopping distance.
   · from each neighbour j's backup B(x_j), time-aligned, at least d_safety + margin (reciprocal: j checks its
     own plan against i's backup; each takes its share, and neither needs the other's command);
   · at least margin from every obstacle's surface, and margin inside the fence.
-A pair whose backups miss the threshold (their gap g, distance less d_safety + margin, < 0: by at most δ, below,
-in a state the filter made) is relaxed so that it cannot erode: the backup itself is admissible against it, any
-other candidate needs a gap of min(g + δ, 0) (after a step of any command, its backup may lie δ nearer the
-neighbour's). Both sides of a pair relax alike, so neither outguesses the other. A pair missing by more than δ (a
-state the filter did not make: the start, a neighbour that broke the rule, a vehicle nobody guided, e.g. while a
-ground station restarted) relaxes by the same rule, so it gets no worse. An obstacle or the fence, which do not
-move, relax to the best any candidate does: never deeper than now (every plan starts here), and where only the
-future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate that misses its
-thresholds least.
+A constraint the backup already misses (a state the filter did not make: the start, a neighbour that broke the
+rule, a vehicle nobody guided, e.g. while a ground station restarted) is relaxed: for a neighbour to "no worse
+than the backup" (both sides of a pair relax alike, so neither outguesses the other); for an obstacle or the
+fence, which do not move, to the best any candidate does: never deeper than now (every plan starts here), and
+where only the future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate
+that misses its thresholds least.
 
 *Invariance.* If every vehicle flies an admissible setpoint, each one's backup at the next step is the tail of
 the plan it checked, so it stays clear of obstacles and fence exactly (same model) and clear of every
 neighbour's old backup; a neighbour's new backup differs from its old one by at most δ (the divergence of one
-step of any command, ``divergence_m``). So a pair's backups miss by g' ≥ −δ when both flew another candidate
-(each cleared the other's backup), g' ≥ 0 when one flew its backup, g' ≥ g when both did (each flies exactly the
-tail of what it had): g never falls below min(g, −δ), the backup stays admissible, and pairs stay d_safety +
-margin − δ apart: margin ≥ δ keeps d_safety (tests/test_safety.py: 20 chasing runs, the backups' gap ≥ −1.41 m,
-δ 2.38 m).
+step of any command, ``divergence_m``), so pairs stay d_safety + margin − δ apart: margin ≥ δ keeps d_safety.
+The gap: that backup is only within δ of admissible, and the relaxation for a neighbour then accepts any
+candidate no worse than it, so two vehicles' backups may erode by up to δ a step; nothing bounds it but the
+geometry. Measured (tests/test_safety.py, 12 vehicles each chasing its nearest neighbour, 20 runs of 60 s):
+the backups' gap came to −1.62 m against δ = 2.38 m, separation ≥ 10.77 m. Requiring every candidate but the
+backup to clear by min(g + δ, 0) (g the backups' gap) bounds it at −δ, but holds two copters head-on still for
+good (each tangent gains less than δ), so it is not the rule.
 Assumptions (where it can fail): every neighbour within the sensing radius runs the same rule on the same
 envelope and its state is known (position, heading, speed); the vehicle flies Eq. 1 within the envelope (a wind
 or a stale state eat the margin); obstacles do not move or grow; the swarm starts with room
