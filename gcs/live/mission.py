@@ -49,7 +49,7 @@ from ..guidance.model import State
 from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
-from .ticks import HeldSetpoints, TickSchedule, checked_hold
+from .ticks import HeldSetpoints, HeldStill, TickSchedule, checked_hold
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -156,6 +156,7 @@ class Mission(Launch):
         self._latency = None                      # the last formation tick's latencies (vehicle s), for stats
         self.ticks = None                         # TickSchedule, with the clock
         self.held = HeldSetpoints(o.rate_hz, safety.LIVE_HOLD_STEPS)   # how long the formation's setpoints were held
+        self.still = HeldStill()                  # how long the safety filter held each vehicle still
         self.ghost_horizon_s = (o.ghost_horizon_s if o.ghost_horizon_s is not None else
                                 formation.ghost_horizon_s(self.setpoint_timeout_s, o.stale_s))
 
@@ -269,20 +270,22 @@ class Mission(Launch):
         t = now - self.t0
         target = self._target(t)
         commandable = self._commandable()
-        held = np.array([s in commandable and self.obedience.uncontrolled[k] for k, s in enumerate(self.members)])
-        guided = [s in commandable and not held[k] for k, s in enumerate(self.members)]
+        holding = np.array([s in commandable and self.obedience.uncontrolled[k] for k, s in enumerate(self.members)])
+        guided = [s in commandable and not holding[k] for k, s in enumerate(self.members)]
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
                                                         self.o.predict, guided=guided, pending=self.pending)
         fresh = tick.fresh
         hold_psi, hold_v = self._hold_setpoints(state)
-        gave = (np.where(fresh, tick.heading_rad, np.where(held, hold_psi, state.heading_rad)),
-                np.where(fresh, tick.speed_m_s, np.where(held, hold_v, state.speed_m_s)))
+        gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, state.heading_rad)),
+                np.where(fresh, tick.speed_m_s, np.where(holding, hold_v, state.speed_m_s)))
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target)
         self.position_ages_s += [self.telemetry.vehicles[s].sample_age_s(now) for s, f in zip(self.members, fresh) if f]
         self.last_tick = tick
+        for s, held_s in self.still.tick(t, self.members, () if tick.filtered is None else tick.filtered.held_still):
+            log.warning("vehicle %d held still for %.1f s by the safety filter", s, held_s)
         if arrived:
             self.t_arrival = t
             self.arrival.set_result(t)
@@ -296,8 +299,8 @@ class Mission(Launch):
                         "at it); this machine does not keep --time-scale %g", late, self.held.dt, self.o.time_scale)
         if self.held.late_at == now:
             self.obedience.forget()
-        self._check_obedience(now, t, state, fresh | held, held & (hold_v == 0.0))
-        self._send(tick, self.members, (held, hold_psi, hold_v))
+        self._check_obedience(now, t, state, fresh | holding, holding & (hold_v == 0.0))
+        self._send(tick, self.members, (holding, hold_psi, hold_v))
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
             self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
@@ -622,7 +625,8 @@ class Mission(Launch):
                       "tolerance_m_s": round(self.obedience.tolerance_m_s, 2),
                       "worst_error_m_s": {str(s): round(float(e), 2)
                                           for s, e in zip(self.members, self.obedience.worst_m_s)}},
-                  "traffic": self._traffic()}
+                  "traffic": self._traffic(),
+                  "held_still_max_s": {s: round(v, 3) for s, v in self.still.longest_s.items()}}
         if log_dir is None:
             return {**metrics.summary(flight, self.s, self.o.scheme, self.o.seed), "bridge": bridge}
         summary = runlog.write_run(log_dir, flight, self.s, self.o.scheme, self.o.seed, figure=self.o.figure,
