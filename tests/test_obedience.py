@@ -14,7 +14,7 @@ def fly(seconds: float, deaf_from_s=np.inf, hover_at_s=np.inf):
     """Two vehicles flying east told to turn north at 20 s; vehicle 1 flies it (the model), vehicle 2 too until
     deaf_from_s, then holds its velocity; from hover_at_s both are told to hover and do. → changes, the checks."""
     start = model.State(np.zeros((2, 2)), np.zeros(2), np.full(2, 6.0))
-    pending, o = model.Delay(start, ENV.response_lag_s, history_s=5.0), obedience.Obedience(2, ENV, K_PSI, K_V, DT)
+    pending, o = model.Delay(start, ENV.response_lag_s, history_s=5.0), obedience.Obedience(ENV, K_PSI, K_V, DT, np.ones(2, bool))
     truth, changes = start, []
     for k in range(int(seconds / DT)):
         t = k * DT
@@ -31,13 +31,13 @@ def fly(seconds: float, deaf_from_s=np.inf, hover_at_s=np.inf):
 
 def test_a_vehicle_flying_its_setpoints_is_never_found():
     changes, o = fly(60.0, hover_at_s=40.0)
-    assert changes == [] and o.worst_m_s.max() < 0.5 * o.tolerance_m_s
+    assert changes == [] and (o.worst_m_s < 0.5 * o.tolerance_m_s).all()
 
 
 def test_a_deaf_vehicle_is_found_within_a_few_seconds_of_its_first_ignored_turn_and_rejoins_when_it_obeys():
     changes, o = fly(60.0, deaf_from_s=15.0, hover_at_s=40.0)
     (t_found, k, uncontrolled, error, found), *rest = changes
     assert k == 1 and uncontrolled and found == 1 and 20.0 < t_found < 20.0 + 6.0, changes   # its turn at 20 s
-    assert error > o.tolerance_m_s
+    assert error > o.tolerance_m_s[1]
     assert [c[1:3] for c in rest] == [(1, False)] and rest[0][0] > 40.0, changes             # hovering as told
 

@@ -321,7 +321,7 @@ class Mission(Launch):
             if uncontrolled:
                 self.uncontrolled.setdefault(s, []).append([round(t, 2), None])
                 say(f"vehicle {s}: flies {error:.1f} m/s off what it is told (tolerance "
-                    f"{self.obedience.tolerance_m_s:.1f}): uncontrolled, avoided along its nose and told to hold"
+                    f"{self.obedience.tolerance_m_s[k]:.1f}): uncontrolled, avoided along its nose and told to hold"
                     + (f" (found {found} times)" if found > 1 else ""))
             else:
                 self.uncontrolled[s][-1][1] = round(t, 2)
@@ -443,7 +443,8 @@ class Mission(Launch):
         p = self.s.parameters
         self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), p.response_lag_s,
                                    history_s=max(self.o.stale_s, obedience.WINDOW_S))
-        self.obedience = obedience.Obedience(len(self.members), p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
+        self.obedience = obedience.Obedience(p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s,
+                                             [self.autopilots[s].hovers for s in self.members])
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         self.recorder.start(self.s.parameters, self.o.scheme, self.members, self.members, self.o.predict,
@@ -622,7 +623,8 @@ class Mission(Launch):
                   "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3),
                   "uncontrolled": {str(s): spans for s, spans in self.uncontrolled.items()},
                   "obedience": None if self.obedience is None else {
-                      "tolerance_m_s": round(self.obedience.tolerance_m_s, 2),
+                      "tolerance_m_s": {str(s): round(float(x), 2)
+                                        for s, x in zip(self.members, self.obedience.tolerance_m_s)},
                       "worst_error_m_s": {str(s): round(float(e), 2)
                                           for s, e in zip(self.members, self.obedience.worst_m_s)}},
                   "traffic": self._traffic(),

@@ -25,20 +25,25 @@ FLAG_CHECKS, REJOIN_CHECKS = 6, 4
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
-def tolerance_m_s(envelope: Envelope) -> float:
+def tolerance_m_s(envelope: Envelope, stops):
     """How far an obeying autopilot's velocity strays from the model's after WINDOW_S: the response lag's
     share of its acceleration (the model's dead time is only approximately the firmware's lag, a_max·τ at most)
-    and a third of its top speed, at least 3 m/s."""
-    return max(3.0, envelope.speed_max_m_s / 3.0 + 0.5 * min(envelope.max_accel_m_s2(), 5.0)
-               * envelope.response_lag_s)
+    and a third of its top speed (half for an aircraft that cannot stop: the model's turn drifts from a plane's
+    bank-limited one by up to 20 m/s on ArduPlane SITL over 3 s, at single checks), at least 3 m/s; per vehicle,
+    stops (N,) saying which can."""
+    share = np.where(stops, 1.0 / 3.0, 0.5)
+    return np.maximum(3.0, share * envelope.speed_max_m_s + 0.5 * min(envelope.max_accel_m_s2(), 5.0)
+                      * envelope.response_lag_s)
 
 
 class Obedience:
     """The checks over the formation's columns (N,); ``check`` returns what changed."""
 
-    def __init__(self, n: int, envelope: Envelope, k_psi_1_s: float, k_v_1_s: float, dt_s: float):
+    def __init__(self, envelope: Envelope, k_psi_1_s: float, k_v_1_s: float, dt_s: float, stops):
+        """stops (N,): which of the columns can stop (a multirotor)."""
         self.envelope, self.k_psi, self.k_v, self.dt = envelope, k_psi_1_s, k_v_1_s, dt_s
-        self.tolerance_m_s = tolerance_m_s(envelope)
+        self.tolerance_m_s = tolerance_m_s(envelope, np.asarray(stops, dtype=bool))
+        n = len(self.tolerance_m_s)
         self.seen = deque()                       # (t, State) every CHECK_S
         self.off = np.zeros(n, dtype=int)         # consecutive checks beyond the tolerance
         self.on = np.zeros(n, dtype=int)          # consecutive checks within half of it
