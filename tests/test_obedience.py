@@ -37,7 +37,7 @@ def test_a_vehicle_flying_its_setpoints_is_never_found():
 def test_a_deaf_vehicle_is_found_within_a_few_seconds_of_its_first_ignored_turn_and_rejoins_when_it_obeys():
     changes, o = fly(60.0, deaf_from_s=15.0, hover_at_s=40.0)
     (t_found, k, uncontrolled, error, found), *rest = changes
-    assert k == 1 and uncontrolled and found == 1 and 20.0 < t_found < 20.0 + 6.0, changes   # its turn at 20 s
+    assert k == 1 and uncontrolled and found == 1 and 20.0 < t_found < 20.0 + 8.0, changes   # its turn at 20 s
     assert error > o.tolerance_m_s[1]
     assert [c[1:3] for c in rest] == [(1, False)] and rest[0][0] > 40.0, changes             # hovering as told
 

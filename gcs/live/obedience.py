@@ -21,7 +21,7 @@ from ..guidance.envelope import Envelope
 
 WINDOW_S = 3.0                   # each check flies the model over this long
 CHECK_S = 0.5
-FLAG_CHECKS, REJOIN_CHECKS = 6, 4
+FLAG_CHECKS, REJOIN_CHECKS = 10, 4
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
