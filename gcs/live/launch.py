@@ -228,6 +228,8 @@ class Launch:
         if envelope is not None:
             self.telemetry.vehicles[s].speed_max_m_s = float(envelope.speed_max_m_s)
         said = ", ".join(f"{k} {v:g}" for k, v in heard.items())
-        self.view.note(f"vehicle {s}: envelope {envelope} ({said})" if envelope is not None else
-                       f"vehicle {s}: its envelope parameters were not all heard ({said or 'none'}): "
-                       "the scenario's envelope stands for it")
+        text = (f"envelope {envelope} ({said})" if envelope is not None else
+                f"its envelope parameters were not all heard ({said or 'none'}): the scenario's envelope stands for it")
+        # what several vehicles say alike is shown once, for the first of them; the rest go to the log
+        (log.info if text in self.envelope_noted else self.view.note)(f"vehicle {s}: {text}")
+        self.envelope_noted.add(text)

@@ -137,6 +137,7 @@ class Mission(Launch):
         self.position_ages_s = []                 # of the fresh positions each formation tick guided from
         self.position_interval = {}               # sysid → the position interval last asked by the radio's back-off
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
+        self.envelope_noted = set()               # envelope reads noted (one several vehicles give: once)
         self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
         self.identified_at = math.inf             # vehicle clock: a second source for a sysid has shown by then
         self.min_vehicles = min(o.min_vehicles or MIN_VEHICLES, len(self.sysids))
