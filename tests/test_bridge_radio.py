@@ -1,6 +1,6 @@
 """A swarm on one telemetry radio: 10 copters through scenario 1 on one emulated 57.6 kbit/s SiK radio
 (vehicle_sim --radio), the bridge fitting its traffic to it (--rate 4 --position-rate 2: docs/bridge.md, the link
-budget). Judged from the ground truth over the whole flight; the radio drops nothing; the positions the guidance
+budget). Judged from the ground truth over the whole flight; the radio drops at most a frame or two; the positions the guidance
 used were young; what the bridge counted of the traffic and of the radio is in metrics.json."""
 import re
 from pathlib import Path
