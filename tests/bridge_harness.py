@@ -67,16 +67,9 @@ class Processes:
 
 
 def terminate(procs):
-    """End these processes by PID: SIGTERM, then SIGKILL after 10 s."""
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=10)
+    """End these processes by PID: SIGTERM, then SIGKILL after 10 s (the demo's own ``stop``)."""
+    from gcs.live import demo
+    demo.stop(procs)
 
 
 def hovering(config: Path, tmp: Path) -> Path:
