@@ -5,8 +5,10 @@ vehicles still reachable at the target), and every setpoint the bridge sent (its
 within the limits. Fault times count from each vehicle's first arming (``--faults-from-arming``): the
 formation phase starts ~20 s after it and lasts ~150 s; each test checks, from the boot time the simulator
 logged for the fault, that the fault fell inside it.
-Numbers over repeated runs: docs/reliability.md.
+Numbers over repeated runs: docs/reliability.md; the stalled-ground and deaf-vehicle flights take their seed
+from ``RUN_INDEX`` (benchmarks/reliability.py sets it), so that repeated runs fly further starts.
 """
+import os
 import signal
 import time
 
@@ -18,6 +20,7 @@ from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_fau
 
 LOITER, GUIDED = 5, 4
 FAULT_AT_S = 60.0                 # after arming
+SEED = int(os.environ.get("RUN_INDEX", "0"))
 
 
 def roles(run, sysid):
@@ -128,7 +131,7 @@ def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rule
             bridge.send_signal(signal.SIGCONT)
         return bridge
 
-    r = fly_faulted(procs, tmp_path, during=pause)
+    r = fly_faulted(procs, tmp_path, during=pause, seed=SEED)
     assert_safe_and_complete(r)
     assert r["log"].count("between two formation ticks") == 1, r["log"][-3000:]
     bridge = r["bridge"]["bridge"]
@@ -177,7 +180,7 @@ def test_a_deaf_vehicle_is_found_avoided_and_told_to_hold(procs, tmp_path):
     metrics.json counts it to the end (another found meanwhile, as a neighbour dodging it may be on a busy host, has
     obeyed again by then)."""
     r = fly_faulted(procs, tmp_path, speedup=10, timeout_s=300, arrival_ids={1, 2, 3, 5},
-                    sim_extra=["--deaf", f"4@{FAULT_AT_S}"])
+                    sim_extra=["--deaf", f"4@{FAULT_AT_S}"], seed=SEED)
     assert_safe_and_complete(r)
     assert r["log"].count("vehicle 4: flies ") == 1 and "uncontrolled" in r["log"], r["log"][-3000:]
     spans = r["bridge"]["bridge"]["uncontrolled"]
