@@ -108,6 +108,20 @@ def wait_for_formation(bridge, timeout_s: float = 90.0) -> None:
         time.sleep(0.1)
 
 
+def stalls(stalls_s, speedup, gap_s: float = 0.5):
+    """A ``fly_faulted`` ``during``: once the formation flies, the bridge SIGSTOPped for each of ``stalls_s``
+    (vehicle s), ``gap_s`` wall s apart, then let go on."""
+    def during(sim, bridge, url, start):
+        wait_for_formation(bridge)
+        for stall_s in stalls_s:
+            time.sleep(gap_s)
+            bridge.send_signal(signal.SIGSTOP)
+            time.sleep(stall_s / speedup)
+            bridge.send_signal(signal.SIGCONT)
+        return bridge
+    return during
+
+
 def vehicle_modes(url, sysids, timeout_s=20.0) -> dict:
     """custom_mode of each sysid as the simulator now reports it: our own connection, fresh heartbeats."""
     from pymavlink import mavutil

@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_faulted, read_tlog, vehicle_modes,
-                            wait_exit, wait_for_formation)
+from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_faulted, read_tlog, stalls,
+                            vehicle_modes, wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
 FAULT_AT_S = 60.0                 # after arming
@@ -122,16 +122,7 @@ def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rule
     the bridge set to the hold its safety filter checks (two periods), then brakes: the filter's backup. The rules
     hold by the truth; the flight goes on; the log says it once and the summary and metrics.json count it (as
     the bridge's clock saw it: paced by the telemetry's backlog, it sees less of the stall than the vehicles)."""
-    def pause(sim, bridge, url, start):
-        wait_for_formation(bridge)
-        for stall_s in STALLS_S:
-            time.sleep(0.5)
-            bridge.send_signal(signal.SIGSTOP)
-            time.sleep(stall_s / 20)
-            bridge.send_signal(signal.SIGCONT)
-        return bridge
-
-    r = fly_faulted(procs, tmp_path, during=pause, seed=SEED)
+    r = fly_faulted(procs, tmp_path, during=stalls(STALLS_S, 20), seed=SEED)
     assert_safe_and_complete(r)
     assert r["log"].count("between two formation ticks") == 1, r["log"][-3000:]
     bridge = r["bridge"]["bridge"]
