@@ -68,11 +68,20 @@ def test_offboard_needs_proof_of_life_then_follows_velocity_and_fails_safe_on_lo
             last = m
     assert last.vx == pytest.approx(200, abs=20)
     assert modes == {OFFBOARD}
-    assert sim.recv("STATUSTEXT", 1, lambda m: "offboard" in m.text.lower(), sim_s=5) is not None
+    assert sim.recv("STATUSTEXT", 1, lambda m: m.text == "Failsafe activated", sim_s=5) is not None
     lost = sim.heartbeat(1, lambda m: m.custom_mode != OFFBOARD, sim_s=5)          # COM_OF_LOSS_T 1 s
     assert lost.custom_mode == AUTO_LOITER                                         # COM_OBL_RC_ACT 0, no RC
     t0 = sim.position(1).time_boot_ms
     assert speed_m_s(sim.recv("GLOBAL_POSITION_INT", 1, lambda m: m.time_boot_ms > t0 + 4000)) < 0.3
+    # a mode fallback: OFFBOARD is still the mode intended, so setpoints again resume it
+    send_velocity(sim, 1, 0.0, 0.0)
+    assert sim.heartbeat(1, lambda m: m.custom_mode == OFFBOARD, sim_s=3) is not None
+    # lost again, then a mode asked for (Hold) is the one intended: setpoints no longer resume OFFBOARD
+    assert sim.heartbeat(1, lambda m: m.custom_mode == AUTO_LOITER, sim_s=5) is not None
+    assert sim.command(1, mavlink.MAV_CMD_DO_SET_MODE, CUSTOM, 4, 3) == ACCEPTED
+    for _ in range(5):
+        send_velocity(sim, 1, 0.0, 0.0)
+        assert sim.heartbeat(1).custom_mode == AUTO_LOITER
 
 
 def test_manual_modes_without_rc_and_arming_before_position_are_temporarily_rejected():
@@ -99,6 +108,9 @@ def test_int_parameters_are_encoded_bytewise(sim):
     sim.mav.param_set_send(4, 1, b"COM_OBL_RC_ACT", raw, mavlink.MAV_PARAM_TYPE_INT32)
     echo = sim.recv("PARAM_VALUE", 4, lambda m: m.param_id == "COM_OBL_RC_ACT")
     assert struct.unpack("<i", struct.pack("<f", echo.param_value))[0] == 3
+    sim.mav.param_set_send(4, 1, b"COM_OBL_RC_ACT", 5.0, mavlink.MAV_PARAM_TYPE_REAL32)     # not its type: refused
+    assert sim.recv("STATUSTEXT", 4, lambda m: m.text == "[pm] param types mismatch param: COM_OBL_RC_ACT")
+    assert struct.unpack("<i", struct.pack("<f", sim.param(4, "COM_OBL_RC_ACT").param_value))[0] == 3
     assert sim.param(4, "COM_OF_LOSS_T").param_value == pytest.approx(1.0)
 
 

@@ -1,6 +1,7 @@
 """PX4 multicopter: main/sub custom modes, offboard with proof of life and its loss failsafe, AUTO.TAKEOFF,
-bytewise int parameters, its own geodesy (azimuthal equidistant) and default stream table; velocity
+bytewise int parameters of the declared type only, its own geodesy (azimuthal equidistant) and default stream table; velocity
 answered from its documented defaults (MPC_XY_VEL_MAX, MPC_ACC_HOR, MPC_JERK_AUTO, MPC_XY_VEL_P_ACC)."""
+import logging
 import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -8,10 +9,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from .. import telemetry as tm
 from ..boot import Timeline
 from ..inner_loops import VelocitySlew
-from ..params import INT32, Spec
+from ..params import INT32, INT_TYPES, REAL32, Spec
 from ..vehicle import ACCEPTED, CRITICAL, FORCE_DISARM, TEMP_REJECTED, Vehicle
 from .multirotor import Multirotor
 
+log = logging.getLogger(__name__)
 
 def px4_mode(main: int, sub: int = 0) -> int:
     return (main << 16) | (sub << 24)
@@ -19,7 +21,7 @@ def px4_mode(main: int, sub: int = 0) -> int:
 
 MANUAL_INPUT = {"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED"}     # need RC, which the sim lacks
 NOT_ARMABLE = {"AUTO.RTL", "AUTO.LAND", "AUTO.MISSION"}
-OFFBOARD_LOSS = {3: "AUTO.RTL", 4: "AUTO.LAND"}                          # else Hold (no RC for Position)
+OFFBOARD_LOSS = {3: "AUTO.RTL", 4: "AUTO.LAND", 5: "AUTO.LOITER"}      # else Hold (no RC for Position)
 DATALINK_LOSS = {2: "AUTO.RTL", 3: "AUTO.LAND", 5: "AUTO.LAND", 6: "AUTO.LAND"}   # 1 and the rest: Hold
 
 
@@ -134,7 +136,10 @@ class PX4(Multirotor, Vehicle):
         if not self.position_ok(t_s) or (name == "OFFBOARD" and not self.offboard_signal(t_s)):
             self.statustext(f"Switching to {name} is currently not available", CRITICAL)
             return TEMP_REJECTED
-        return super().set_mode(custom_mode, t_s)
+        result = super().set_mode(custom_mode, t_s)
+        if result == ACCEPTED:
+            self.offboard_fallback = False        # a mode asked for is the one intended from now on
+        return result
 
     def enter_auto_loiter(self, t_s):
         self.hover()
@@ -209,6 +214,30 @@ class PX4(Multirotor, Vehicle):
                 self.takeoff_alt_m = None
                 self.set_mode(self.modes["AUTO.LOITER"], t_s)
         elif mode == "OFFBOARD" and not self.offboard_signal(t_s):
-            self.statustext("Failsafe: offboard control lost", CRITICAL)
-            action = OFFBOARD_LOSS.get(int(self.params["COM_OBL_RC_ACT"]), "AUTO.LOITER")
-            self.set_mode(self.modes[action], t_s)
+            self.offboard_lost(t_s)
+        if self.offboard_fallback and self.armed and self.offboard_signal(t_s):
+            log.warning("vehicle %d: setpoints again at %.2f s: back to OFFBOARD", self.sysid, t_s)
+            self.set_mode(self.modes["OFFBOARD"], t_s)
+
+    offboard_fallback = False     # in COM_OBL_RC_ACT's mode for want of setpoints: OFFBOARD is still intended
+
+    def offboard_lost(self, t_s):
+        """Commander's mode fallback (failsafe.cpp checkModeFallback): no setpoint within COM_OF_LOSS_T → the
+        COM_OBL_RC_ACT mode at once (no COM_FAIL_ACT_T delay), "Failsafe activated"; the mode intended stays
+        OFFBOARD, so the fallback clears and OFFBOARD resumes at the first setpoint again (WhenConditionClears),
+        unless a mode was asked for meanwhile."""
+        action = OFFBOARD_LOSS.get(int(self.params["COM_OBL_RC_ACT"]), "AUTO.LOITER")
+        log.warning("vehicle %d: no setpoint since %.2f s (COM_OF_LOSS_T): %s at %.2f s", self.sysid,
+                    self.setpoint_heard_s, action, t_s)
+        self.statustext("Failsafe activated", CRITICAL)
+        self.set_mode(self.modes[action], t_s)
+        self.offboard_fallback = True
+
+    def on_param_set(self, msg, t_s):
+        """MavlinkParametersManager: only an INT32 for an int parameter, a REAL32 for a float one; else
+        nothing set, nothing echoed."""
+        spec = self.params.specs.get(msg.param_id)
+        if spec is not None and msg.param_type != (INT32 if spec.type in INT_TYPES else REAL32):
+            self.statustext(f"[pm] param types mismatch param: {msg.param_id}")
+            return
+        super().on_param_set(msg, t_s)
