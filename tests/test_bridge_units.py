@@ -6,6 +6,7 @@ import asyncio
 import math
 import os
 import socket
+import struct
 import subprocess
 import sys
 
@@ -19,6 +20,7 @@ from gcs import guidance, scenario
 from gcs.guidance.control import Scheme
 from gcs.live.flyargs import sysid_list
 from gcs.live.liveview import Row, cells
+from gcs.live.regain import Regain
 from gcs.live.ticks import HeldSetpoints, HeldStill
 from gcs.mavlink.autopilots import ArduCopter, ArduPlane, PX4, from_heartbeat
 from gcs.mavlink.autopilots.arduplane import compass_deg
@@ -426,3 +428,37 @@ def test_a_vehicle_held_still_longer_than_a_few_seconds_is_said_once_per_hold():
             said.setdefault(s, []).append((round(t, 1), round(held_s, 1)))
     assert said == {2: [(4.1, 3.1), (10.1, 3.1)]}
     assert still.longest_s == {2: pytest.approx(4.9)}
+
+
+def test_px4_int_parameters_are_read_bytewise():
+    tel = Telemetry([1], LocalFrame(-35.363261, 149.165230))
+    tel.vehicles[1].autopilot = mavlink.MAV_AUTOPILOT_PX4
+    raw = struct.unpack("<f", struct.pack("<i", 5))[0]
+    tel.handle(_from(mavlink.MAVLink_param_value_message(b"COM_OBL_RC_ACT", raw, mavlink.MAV_PARAM_TYPE_INT32, 9, 2)),
+               1.0)
+    assert tel.vehicles[1].params == {"COM_OBL_RC_ACT": 5.0}
+
+
+def test_offboard_lost_for_hold_after_a_gap_in_the_setpoints_is_the_grounds_doing_and_put_back():
+    """Regain.lost: a PX4 in AUTO.LOITER whose setpoints had a 0.4 s gap (COM_OF_LOSS_T 0.2 s) within the last
+    2 s is put back and counted; one whose setpoints came every 0.1 s (a pilot's Hold), or one in POSCTL after a
+    gap, is not."""
+    hold, posctl = PX4.modes["AUTO.LOITER"], PX4.modes["POSCTL"]
+    regained = Regain(timeout_s=0.2, retry_s=1.0)
+
+    def px4(sysid, mode, sent_at):
+        ap = PX4(sysid, VehicleState(sysid), None, None, None, None)
+        ap.state.custom_mode = mode
+        ap.setpoints_at.extend(sent_at)
+        return ap
+
+    steady = [round(0.1 * k, 1) for k in range(50)]
+    late = [t for t in steady if not 3.0 < t < 3.4]
+    assert regained.lost(px4(1, hold, late), 4.9) == ("vehicle 1: offboard lost after 0.4 s without a setpoint: "
+                                                       "holding, back to OFFBOARD")
+    assert regained.lost(px4(2, hold, steady), 4.9) is None
+    assert regained.lost(px4(3, posctl, late), 4.9) is None
+    later = late + [round(5.0 + 0.1 * k, 1) for k in range(6)]
+    assert regained.lost(px4(4, hold, later), 5.6) is None                # that gap ended 2.2 s before: not it
+    assert regained.count == {1: 1} and regained.since == {1: (4.9, 5.9)} # asked for OFFBOARD after 1 s of stops
+    assert regained.back(1) and not regained.back(1)

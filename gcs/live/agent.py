@@ -236,6 +236,7 @@ class Agent(Mission):
         if t > self.s.arrival.time_limit_s:
             raise MissionError(f"time limit: no arrival within {self.s.arrival.time_limit_s:.0f} s")
         self._send_own(tick)
+        self._regain_guided(now)
 
     def _send_own(self, tick) -> None:
         if tick.fresh[self.me]:
@@ -272,6 +273,7 @@ class Agent(Mission):
                              "formation_start_boot_s": self.start_boot_s.get(self.sysid), "t_arrival": self.t_arrival,
                              "rules_broken": list(verdict.broken) if verdict is not None else [],
                              "commands_sent": self.commands.sent, "bus": self.bus.stats(),
+                             "guided_regained": self.regain.count.get(self.sysid, 0),
                              "implausible_states": self.implausible.counts,
                              "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                              "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}}

@@ -67,13 +67,14 @@ class Launch:
         self.view.note(f"left out: {reason}; the formation flies without it ({can_fly} vehicles)")
 
     async def _set_setpoint_timeout(self, s: int, ap) -> None:
-        """The vehicle's own setpoint timeout: the hold the filter checks where it brakes at it (ArduCopter), or
-        --setpoint-timeout where given."""
+        """The vehicle's own setpoint timeout: the hold the filter checks where it brakes at it (ArduCopter; PX4
+        with its offboard loss set to Hold), or --setpoint-timeout where given."""
         if ap.timeout_brakes or self.o.setpoint_timeout_s is not None:
-            name = await ap.set_setpoint_timeout(self.setpoint_timeout_s, self.o.arm_timeout_s)
-            if name:
+            params = await ap.set_setpoint_timeout(self.setpoint_timeout_s, self.o.arm_timeout_s)
+            if params:
                 (self.view.note if self.o.setpoint_timeout_s else log.info)(
-                    f"vehicle {s}: {name} set to {self.setpoint_timeout_s:g} s")
+                    f"vehicle {s}: {params[0][0]} set to {self.setpoint_timeout_s:g} s"
+                    + "".join(f", {name} to {value:g}" for name, value in params[1:]))
             else:
                 self.view.note(f"vehicle {s}: {ap.name} has no setpoint timeout: --setpoint-timeout not applied")
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from . import liveview, obedience, rules
+from . import liveview, obedience, regain, rules
 from ..study import formation
 from ..study import metrics, recorder, runlog
 from ..guidance.control import Scheme
@@ -129,6 +129,7 @@ class Mission(Launch):
         self.members = self.sysids                # the formation's columns: every vehicle with a position
         self.stood_down = set()                   # left out and held or disarmed (no exit action then)
         self.unguided = set()                     # in the formation but out of their guided mode
+        self.regain = regain.Regain(self.setpoint_timeout_s, retry_s=1.0)   # those the ground's lateness put out
         self.obedience = None                     # obedience.Obedience over the members, from the formation start
         self.uncontrolled = {}                    # sysid → [[from, until or None], …] formation s: not obeying
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
@@ -302,6 +303,7 @@ class Mission(Launch):
             self.obedience.forget()
         self._check_obedience(now, t, state, fresh | holding, holding & (hold_v == 0.0))
         self._send(tick, self.members, (holding, hold_psi, hold_v))
+        self._regain_guided(now)
         if self.stats is not None:
             sent_at, vs = self.clock.now(), self.telemetry.vehicles
             self._latency = sent_at - np.array([vs[s].position_at for k, s in enumerate(self.members)
@@ -330,21 +332,30 @@ class Mission(Launch):
 
     def _commandable(self) -> set:
         """The formation's vehicles that take setpoints now: not left out, and in their guided mode by their last
-        heartbeat. One that leaves it (a failsafe, PX4's offboard loss; a pilot) is not fought for: it gets no
-        setpoint, is avoided where it is and counts for no arrival until it is back, noted both ways."""
+        heartbeat. One that leaves it gets no setpoint, is avoided where it is and counts for no arrival until it
+        is back, noted both ways; if the ground's lateness put it out (PX4's offboard loss) it is put back
+        (``regain``), else (a pilot, another failsafe) it is not fought for."""
         ours = set()
         for s in self.members:
             if s in self.left_out:
                 continue
-            guided = self.autopilots[s].guided
-            if guided != (s not in self.unguided):
-                self.view.note(f"vehicle {s}: back in {self.autopilots[s].mode}: guided again" if guided else
-                               f"vehicle {s}: in {self.autopilots[s].mode}, not {self.autopilots[s].guided_mode}: "
-                               "no setpoints, avoided where it is")
-                (self.unguided.discard if guided else self.unguided.add)(s)
-            if guided:
+            ap = self.autopilots[s]
+            if ap.guided != (s not in self.unguided):
+                if ap.guided:
+                    say = log.info if self.regain.back(s) else self.view.note
+                    say(f"vehicle {s}: back in {ap.mode}: guided again")
+                else:
+                    self.view.note(self.regain.lost(ap, self.clock.now()) or
+                                   f"vehicle {s}: in {ap.mode}, not {ap.guided_mode}: no setpoints, avoided where it is")
+                (self.unguided.discard if ap.guided else self.unguided.add)(s)
+            if ap.guided:
                 ours.add(s)
         return ours
+
+    def _regain_guided(self, now: float) -> None:
+        """``regain.Regain.tick``: the stop setpoint to each vehicle being put back, and its guided mode asked for."""
+        self.regain.tick(now, self.autopilots, self.s.altitude_m,
+                         lambda ap: self.commands.fire(ap.mode_step(ap.guided_mode).command))
 
     def _wait_tick(self, now: float) -> None:
         """Before the formation: a ready vehicle that can hover hovers; one that cannot (a plane) flies the
@@ -420,9 +431,10 @@ class Mission(Launch):
         for s, ap in sorted(self.autopilots.items()):
             if s not in self.left_out:
                 set_here = ap.setpoint_timeout_param and (ap.timeout_brakes or self.o.setpoint_timeout_s)
-                timed.setdefault((ap.name, ap.setpoint_timeout_param, bool(set_here)), []).append(str(s))
+                key = (ap.name, ap.setpoint_timeout_param, bool(set_here), ap.timeout_action)
+                timed.setdefault(key, []).append(str(s))
         text = f"each setpoint checked held up to {checked_s:g} s"
-        for (name, param, set_here), ids in timed.items():
+        for (name, param, set_here, action), ids in timed.items():
             text += f"; {name} {', '.join(ids)}: "
             if not param:
                 text += "no setpoint timeout (it flies its last command until told otherwise)"
@@ -432,7 +444,7 @@ class Mission(Launch):
                 text += (f"{param} {self.setpoint_timeout_s:g} s (a setpoint held longer than {checked_s:g} s is "
                          f"flown unchecked)")
             else:
-                text += f"{param} {self.setpoint_timeout_s:g} s, then it brakes"
+                text += f"{param} {self.setpoint_timeout_s:g} s, then it {action}"
         return text
 
     def _start_formation(self, now: float) -> None:
@@ -623,6 +635,7 @@ class Mission(Launch):
                   "foreign_source_frames": self._per_vehicle(self.links.sources.foreign),
                   "late_ticks": self.held.late, "setpoint_held_max_s": round(self.held.longest_s, 3),
                   "uncontrolled": {str(s): spans for s, spans in self.uncontrolled.items()},
+                  "guided_regained": {str(s): n for s, n in self.regain.count.items()},
                   "obedience": None if self.obedience is None else {
                       "tolerance_m_s": {str(s): round(float(x), 2)
                                         for s, x in zip(self.members, self.obedience.tolerance_m_s)},

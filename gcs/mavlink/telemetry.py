@@ -33,6 +33,7 @@ since it arrived. Only replies to requests we sent, with a round trip within ``T
 """
 import logging
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -261,9 +262,12 @@ class Telemetry:
 
     def _param_value(self, v, msg, now):
         name = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
-        if not math.isfinite(msg.param_value):
-            raise ValueError(f"{name} = {msg.param_value}")
-        v.params[name.rstrip("\x00")] = float(msg.param_value)
+        value = msg.param_value
+        if v.autopilot == mavlink.MAV_AUTOPILOT_PX4 and msg.param_type == mavlink.MAV_PARAM_TYPE_INT32:
+            value = struct.unpack("<i", struct.pack("<f", value))[0]     # PX4: an int's bytes in the float
+        if not math.isfinite(value):
+            raise ValueError(f"{name} = {value}")
+        v.params[name.rstrip("\x00")] = float(value)
 
     def _gps_raw_int(self, v, msg, now):
         fixed = msg.fix_type >= GPS_FIX_3D

@@ -6,6 +6,8 @@ out on the wire: compass (clockwise from North). Every setpoint is made finite a
 """
 import logging
 import math
+import struct
+from collections import deque
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -21,6 +23,7 @@ POLL_S = 0.1                               # how often a launch re-reads the veh
 GRAVITY_M_S2 = 9.80665
 BOOT_STREAM_HZ = 1.0                       # the slow streams while a vehicle boots and launches
 FORMATION_STREAM_HZ = 0.2                  # and once the formation flies: a lost fix still shows within 5 s
+SETPOINTS_KEPT_S = 5.0                     # the setpoints sent this long back are kept (their gaps: gcs.live.regain)
 
 
 class Step(NamedTuple):
@@ -51,11 +54,16 @@ class Autopilot:
     modes: dict = {}                       # name → custom_mode
     guided_mode = hold_mode = rtl_mode = land_mode = ""
     streams_before_guided = False          # PX4: setpoints must flow before OFFBOARD is accepted
+    proof_of_life_s = 0.0                  # this long
     hovers = True                          # waits for the swarm in place (a plane flies the guidance meanwhile)
     setpoint_timeout_param = None          # the vehicle's own timeout on guidance setpoints, if it has one
-    # it brakes to a hover at that timeout and stays guided (the safety filter's backup): the bridge sets it to
-    # the hold its filter checks; otherwise (PX4 leaves offboard) only --setpoint-timeout sets it
+    # it brakes to a hover at that timeout (the safety filter's backup), with ``timeout_params`` set: the bridge
+    # sets it to the hold its filter checks; otherwise only --setpoint-timeout sets it
     timeout_brakes = False
+    timeout_params: dict = {}              # int parameters set with the timeout: what it does at it
+    timeout_action = "brakes"              # what it does then, as the formation start says it
+    lost_guided_mode = None                # the mode its setpoint timeout leaves it in (PX4: out of OFFBOARD)
+    int_params_bytewise = False            # PX4: an int parameter's bytes in PARAM_SET's float, typed INT32
     envelope_params: tuple = ()            # what ``envelope`` reads; a tuple of names is one value's names, newest first
     flight_params: tuple = ()              # read with them: what its setpoints and take-off are shaped by
     # at BOOT_STREAM_HZ until the formation flies, then FORMATION_STREAM_HZ: what tells a usable position
@@ -74,6 +82,7 @@ class Autopilot:
         self.limits = limits                       # guidance.Params: the speed band and turn rate
         self.retry_s = retry_s
         self.assumed = {}                          # "armed" | "mode" → (value, ground time of its ACCEPTED ACK)
+        self.setpoints_at = deque()                # ground times of the velocity setpoints sent lately
 
     # --- modes ---
     def mode_name(self, custom_mode) -> str:
@@ -110,20 +119,26 @@ class Autopilot:
                 raise RefusedError(f"vehicle {self.sysid}: {what} refused ({result_name(result)}): {reason}")
             await self.clock.sleep(self.retry_s)
 
-    async def set_setpoint_timeout(self, value_s: float, deadline_s: float) -> str | None:
-        """Set the vehicle's own timeout on guidance setpoints (``set_param``); its name, or None when the
-        flavour has none."""
-        if self.setpoint_timeout_param is not None:
-            await self.set_param(self.setpoint_timeout_param, value_s, deadline_s)
-        return self.setpoint_timeout_param
+    async def set_setpoint_timeout(self, value_s: float, deadline_s: float) -> list:
+        """Set the vehicle's own timeout on guidance setpoints and ``timeout_params`` (``set_param``); the
+        (name, value) set, none when the flavour has no timeout."""
+        if self.setpoint_timeout_param is None:
+            return []
+        await self.set_param(self.setpoint_timeout_param, value_s, deadline_s)
+        for name, value in self.timeout_params.items():
+            await self.set_param(name, value, deadline_s, as_int=True)
+        return [(self.setpoint_timeout_param, value_s), *self.timeout_params.items()]
 
-    async def set_param(self, name: str, value: float, deadline_s: float) -> None:
-        """PARAM_SET (REAL32), resent once per retry_s until the vehicle's PARAM_VALUE echoes the value;
-        RefusedError at the deadline."""
+    async def set_param(self, name: str, value: float, deadline_s: float, as_int: bool = False) -> None:
+        """PARAM_SET (REAL32; an int parameter ``as_int`` INT32, bytewise where the flavour says so), resent once
+        per retry_s until the vehicle's PARAM_VALUE echoes the value; RefusedError at the deadline."""
         end = self.clock.now() + deadline_s
+        kind, raw = mavlink.MAV_PARAM_TYPE_REAL32, value
+        if as_int:
+            kind = mavlink.MAV_PARAM_TYPE_INT32
+            raw = struct.unpack("<f", struct.pack("<i", int(value)))[0] if self.int_params_bytewise else value
         while True:
-            self.links.send(self.sysid, self.links.mav.param_set_encode(self.sysid, 1, name.encode(), value,
-                                                                        mavlink.MAV_PARAM_TYPE_REAL32))
+            self.links.send(self.sysid, self.links.mav.param_set_encode(self.sysid, 1, name.encode(), raw, kind))
             retry_at = min(self.clock.now() + self.retry_s, end)
             while self.clock.now() < retry_at:
                 if math.isclose(self.state.params.get(name, math.nan), value, rel_tol=1e-6):
@@ -332,3 +347,7 @@ class Autopilot:
             0, self.sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, VEL_YAW_MASK, 0.0, 0.0, 0.0, vn, ve,
             -self.climb_m_s(alt_m), 0.0, 0.0, 0.0, yaw, 0.0)
         self.links.send(self.sysid, msg)
+        sent, now = self.setpoints_at, self.clock.now()
+        sent.append(now)
+        while len(sent) > 1 and sent[1] < now - SETPOINTS_KEPT_S:    # the last before a long gap stays
+            sent.popleft()

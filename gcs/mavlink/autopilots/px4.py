@@ -22,8 +22,12 @@ class PX4(Autopilot):
              "AUTO.RTL": px4_mode(4, 5), "AUTO.LAND": px4_mode(4, 6), "ACRO": px4_mode(5),
              "OFFBOARD": px4_mode(6), "STABILIZED": px4_mode(7)}
     guided_mode, hold_mode, rtl_mode, land_mode = "OFFBOARD", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND"
-    streams_before_guided = True
-    setpoint_timeout_param = "COM_OF_LOSS_T"         # then its offboard-loss failsafe (COM_OBL_RC_ACT)
+    streams_before_guided, proof_of_life_s = True, PROOF_OF_LIFE_S
+    # at COM_OF_LOSS_T its offboard-loss mode fallback: COM_OBL_RC_ACT 5, Hold (a multicopter brakes and holds its
+    # position), left for OFFBOARD again at the next setpoint (commander failsafe.cpp) or when asked
+    setpoint_timeout_param, timeout_params = "COM_OF_LOSS_T", {"COM_OBL_RC_ACT": 5}
+    timeout_brakes, timeout_action, lost_guided_mode = True, "holds", "AUTO.LOITER"
+    int_params_bytewise = True
     # PX4's own default table streams these on a telemetry link (ATTITUDE at 10 Hz on a "normal" one)
     unused_streams = (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_VFR_HUD,
                       mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
@@ -51,7 +55,7 @@ class PX4(Autopilot):
                                             home_amsl_m + alt_m))
 
     async def enter_guided(self, deadline_s, on_refusal=None):
-        await self.clock.sleep(PROOF_OF_LIFE_S)
+        await self.clock.sleep(self.proof_of_life_s)
         await super().enter_guided(deadline_s, on_refusal)
 
     def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):

@@ -1,0 +1,61 @@
+"""A vehicle the ground's own lateness dropped out of its guided mode is put back (PX4's offboard loss).
+
+At preflight PX4 gets COM_OF_LOSS_T = the hold the safety filter checks and COM_OBL_RC_ACT = 5: a setpoint not
+followed by another within that time and it falls back to Hold, braking to hold its position (the filter's stop
+backup). Where the ground caused it — it left OFFBOARD for Hold while the setpoints sent to it had a gap of about
+COM_OF_LOSS_T (a late tick, a stalled or starved bridge, a vehicle gone stale meanwhile) — it is streamed the stop
+setpoint (zero velocity at its altitude) and, after its proof of life (``proof_of_life_s``) of them, asked for OFFBOARD again, once per
+``retry_s`` until it is back. PX4's fallback clears by itself at the first setpoint again (its mode intended is still
+OFFBOARD: commander failsafe.cpp), the request covers a firmware that does not. A drop while the setpoints came in
+time, or into another mode, is a pilot's or another failsafe's and is left as it is (``Mission._commandable``).
+"""
+import logging
+
+log = logging.getLogger(__name__)
+LATE_FRACTION = 0.75      # a gap of this share of the setpoint timeout or more: the ground was late
+SEEN_WITHIN_S = 2.0       # a gap that ended this long before the drop was heard of still explains it (1 Hz heartbeats)
+
+
+def longest_gap_s(sent_at, now: float, within_s: float = SEEN_WITHIN_S) -> float:
+    """The longest time without a setpoint among those sent (ground times, oldest first: ``setpoints_at``) that
+    lasted until now or ended within_s before it."""
+    times = [*sent_at, now]
+    return max((b - a for a, b in zip(times, times[1:]) if b >= now - within_s), default=0.0)
+
+
+class Regain:
+    """The vehicles being put back in their guided mode, and how often each was."""
+
+    def __init__(self, timeout_s: float, retry_s: float):
+        self.timeout_s, self.retry_s = timeout_s, retry_s
+        self.since = {}                     # sysid → (ground time it was found out, when to ask next)
+        self.count = {}                     # sysid → times it was
+
+    def lost(self, ap, now: float) -> str | None:
+        """``ap`` just left its guided mode: the note if the ground caused it (it is then put back), else None."""
+        gap_s = longest_gap_s(ap.setpoints_at, now)
+        if ap.lost_guided_mode is None or ap.mode != ap.lost_guided_mode or gap_s < LATE_FRACTION * self.timeout_s:
+            return None
+        self.since[ap.sysid] = (now, now + ap.proof_of_life_s)
+        self.count[ap.sysid] = self.count.get(ap.sysid, 0) + 1
+        return (f"vehicle {ap.sysid}: {ap.guided_mode.lower()} lost after {gap_s:.1f} s without a setpoint: "
+                f"holding, back to {ap.guided_mode}")
+
+    def back(self, sysid: int) -> bool:
+        """It is in its guided mode again: True if it was being put back."""
+        return self.since.pop(sysid, None) is not None
+
+    def tick(self, now: float, autopilots: dict, alt_m: float, ask) -> None:
+        """Each one still in the mode its timeout left it in: the stop setpoint, and once the proof of life is
+        streamed ``ask(ap)`` for its guided mode again every retry_s. One moved to another mode meanwhile (a pilot)
+        is left there."""
+        for sysid, (found, ask_at) in list(self.since.items()):
+            ap = autopilots[sysid]
+            if ap.mode != ap.lost_guided_mode:
+                log.info("vehicle %d: in %s, no longer put back in %s", sysid, ap.mode, ap.guided_mode)
+                del self.since[sysid]
+                continue
+            ap.send_wait(alt_m)
+            if now >= ask_at:
+                ask(ap)
+                self.since[sysid] = (found, now + self.retry_s)
