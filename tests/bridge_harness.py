@@ -347,7 +347,7 @@ def fly_faulted(procs, tmp, sim_extra=(), bridge_extra=(), scheme="free-leader",
     sent, nan, outside = setpoint_faults(run / "flight.tlog", s)
     result.update(code=code, log=log, modes=modes, setpoints=sent, nan_setpoints=nan, outside_limits=outside,
                   d_safety=s.parameters.d_safety_m, scenario=s, run=run, truth=truth, events=events, brakes=brakes,
-                  unreachable=unreachable)
+                  unreachable=unreachable, sim_log=sim.log_path.read_text())
     return result
 
 
@@ -362,14 +362,15 @@ def fault_events(sim_log) -> dict:
 
 
 def guided_timeouts(sim_log) -> dict:
-    """{sysid: (boot s of its last velocity setpoint, boot s it braked)} for the longest GUID_TIMEOUT of each
-    vehicle vehicle_sim logged (until its next velocity setpoint; one never followed by any, as at the end when
-    the hold's mode change comes after the timeout, counts as ending where it braked)."""
+    """{sysid: (boot s of its last velocity setpoint, boot s it braked)} for the longest GUID_TIMEOUT (PX4:
+    COM_OF_LOSS_T, then it holds) of each vehicle vehicle_sim logged (until its next velocity setpoint; one never
+    followed by any, as at the end when the hold's mode change comes after the timeout, counts as ending where it
+    braked)."""
     text = Path(sim_log).read_text()
-    found = re.findall(r"vehicle (\d+): no velocity setpoint since ([\d.]+) s \(GUID_TIMEOUT\): brakes at ([\d.]+) s",
-                       text)
+    found = re.findall(r"vehicle (\d+): no (?:velocity )?setpoint since ([\d.]+) s \((?:GUID_TIMEOUT|COM_OF_LOSS_T)\): "
+                       r"(?:brakes|holds) at ([\d.]+) s", text)
     again = {}
-    for sysid, at in re.findall(r"vehicle (\d+): velocity setpoints again at ([\d.]+) s", text):
+    for sysid, at in re.findall(r"vehicle (\d+): (?:velocity )?setpoints again at ([\d.]+) s", text):
         again.setdefault(int(sysid), []).append(float(at))
     longest = {}
     for sysid, last, at in found:

@@ -17,6 +17,7 @@ from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_fau
                             wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
+HOLD = {"arducopter": LOITER, "px4": (4 << 16) | (3 << 24)}      # LOITER, AUTO.LOITER
 FAULT_AT_S = 60.0                 # after arming
 
 
@@ -113,12 +114,15 @@ STALLS_S = (0.5, 1.0, 3.0)        # vehicle time: a stalled ground, the bridge S
 
 
 @pytest.mark.slow
-def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rules(procs, tmp_path):
+@pytest.mark.parametrize("flavour", ["arducopter", "px4"])
+def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rules(procs, tmp_path, flavour):
     """A machine too slow for its --time-scale, or a ground that stalls: the bridge stopped (SIGSTOP) for 0.5,
-    1 and 3 s of vehicle time in the formation. Each copter flies its last setpoint until its GUID_TIMEOUT, which
-    the bridge set to the hold its safety filter checks (two periods), then brakes: the filter's backup. The rules
-    hold by the truth; the flight goes on; the log says it once and the summary and metrics.json count it (as
-    the bridge's clock saw it: paced by the telemetry's backlog, it sees less of the stall than the vehicles)."""
+    1 and 3 s of vehicle time in the formation. Each copter flies its last setpoint until its own timeout, which
+    the bridge set to the hold its safety filter checks (two periods), then brakes: the filter's backup
+    (ArduCopter GUID_TIMEOUT, in GUIDED; PX4 COM_OF_LOSS_T, then Hold, COM_OBL_RC_ACT 5, and the bridge puts it
+    back in OFFBOARD). The rules hold by the truth; the flight goes on; the log says it once and the summary
+    and metrics.json count it (as the bridge's clock saw it: paced by the telemetry's backlog, it sees less of
+    the stall than the vehicles)."""
     def pause(sim, bridge, url, start):
         wait_for_formation(bridge)
         for stall_s in STALLS_S:
@@ -128,13 +132,21 @@ def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rule
             bridge.send_signal(signal.SIGCONT)
         return bridge
 
-    r = fly_faulted(procs, tmp_path, during=pause)
+    r = fly_faulted(procs, tmp_path, during=pause, flavour=flavour)
     assert_safe_and_complete(r)
     assert r["log"].count("between two formation ticks") == 1, r["log"][-3000:]
     bridge = r["bridge"]["bridge"]
     assert bridge["late_ticks"] >= 1 and bridge["setpoint_held_max_s"] > 0.2, bridge
     assert "late formation ticks: " in r["log"].splitlines()[-1], r["log"][-500:]
     assert len(r["brakes"]) == 5 and all(braked - last < 0.45 for last, braked in r["brakes"].values()), r["brakes"]
+    assert r["modes"] == {i: HOLD[flavour] for i in range(1, 6)}
+    if flavour == "px4":
+        # each held in the stalls and flew OFFBOARD again; the bridge put back those it saw in Hold (a 0.5 s
+        # stall may end before a 1 Hz heartbeat tells of it), the first time on the screen, and counted them
+        assert all(f"vehicle {i}: setpoints again at" in r["sim_log"] for i in range(1, 6)), r["sim_log"][-3000:]
+        regained = bridge["guided_regained"]
+        assert regained and r["log"].count(": holding, back to OFFBOARD") == len(regained), regained
+        print("regained:", regained, "holds:", r["sim_log"].count("(COM_OF_LOSS_T): holds at"))
 
 
 @pytest.mark.slow

@@ -87,13 +87,15 @@ def test_copters_that_disarm_before_their_take_off_are_armed_again(procs, tmp_pa
 
 
 @pytest.mark.slow
-def test_a_px4_out_of_offboard_in_flight_gets_no_setpoints_and_the_others_arrive(procs, tmp_path):
-    """Vehicle 3 falls silent 25 s after arming for 5 s (in the formation phase): its offboard failsafe puts it
-    in AUTO.LOITER. Heard again, it is not put back in OFFBOARD (a failsafe or a pilot is not fought): no
-    setpoints, avoided where it hovers; the other four arrive."""
+def test_a_px4_out_of_offboard_while_silent_is_put_back_and_all_arrive(procs, tmp_path):
+    """Vehicle 3 falls silent 25 s after arming for 5 s (in the formation phase): no setpoint reaches it, so at
+    COM_OF_LOSS_T (set at preflight) its offboard failsafe holds it (COM_OBL_RC_ACT 5: AUTO.LOITER). Heard again,
+    its loss was the silence's, not a pilot's: the bridge streams it the stop setpoint and puts it back in
+    OFFBOARD; it rejoins and all five arrive."""
     r = fly_faulted(procs, tmp_path, flavour="px4", sim_extra=["--silent", "3@25-30"], bridge_extra=LINK_TIMEOUT,
-                    config=SHORT, vehicles=N, seed=2, arrival_ids={1, 2, 4, 5}, timeout_s=150)
+                    config=SHORT, vehicles=N, seed=2, timeout_s=150)
     assert_safe_and_complete(r, min_setpoints=300)
     assert r["t0"] < r["events"][3, "heard"] < r["t0"] + r["t_arrival"], (r["t0"], r["events"])
-    assert "vehicle 3: in AUTO.LOITER, not OFFBOARD: no setpoints, avoided where it is" in r["log"], r["log"][-3000:]
-    assert r["modes"][3] == HOLD["px4"]
+    assert "vehicle 3: offboard lost after " in r["log"], r["log"][-3000:]
+    assert r["bridge"]["bridge"]["guided_regained"].get("3", 0) >= 1
+    assert "vehicle 3: setpoints again at" in r["sim_log"] and r["modes"][3] == HOLD["px4"]

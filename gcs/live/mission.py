@@ -138,6 +138,7 @@ class Mission(Launch):
         self.position_ages_s = []                 # of the fresh positions each formation tick guided from
         self.position_interval = {}               # sysid → the position interval last asked by the radio's back-off
         self.refusal_noted = {}                   # sysid → the last refusal noted (each new one is noted once)
+        self.warned = {}                          # sysid → what it said last on the screen (a repeat: the log)
         self.envelope_noted = set()               # envelope reads noted (one several vehicles give: once)
         self.ready_by = math.inf                  # vehicle clock: --wait's end (set at preflight)
         self.identified_at = math.inf             # vehicle clock: a second source for a sysid has shown by then
@@ -201,13 +202,16 @@ class Mission(Launch):
 
     def _on_statustext(self, sysid, severity, text) -> None:
         """The autopilot's own words: its refusals (PreArm, Arm, Preflight Fail) once each while they change
-        (in the launch, with the refused step: ``_on_refusal``), warnings, and what it says in the launch; the
-        chatter of a boot (INFO and below) only in the log."""
+        (in the launch, with the refused step: ``_on_refusal``), warnings, and what it says in the launch, each
+        unless it is what the vehicle said last (PX4's "Failsafe activated" at each offboard loss); the chatter of
+        a boot (INFO and below) and the repeats only in the log."""
         refusal = text.startswith(REFUSAL_TEXTS)
         if refusal and self.phase[sysid] != "launch":
             self._on_refusal(sysid, text, retrying=False)
-        elif not refusal and (severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] == "launch"):
+        elif (not refusal and (severity <= mavlink.MAV_SEVERITY_WARNING or self.phase[sysid] == "launch")
+              and self.warned.get(sysid) != text):
             self.view.note(f"vehicle {sysid}: {text}")
+            self.warned[sysid] = text
         else:
             log.info("vehicle %d: %s", sysid, text)
 
@@ -344,9 +348,11 @@ class Mission(Launch):
                 if ap.guided:
                     say = log.info if self.regain.back(s) else self.view.note
                     say(f"vehicle {s}: back in {ap.mode}: guided again")
+                elif note := self.regain.lost(ap, self.clock.now()):
+                    n = self.regain.count[s]                     # the first time on the screen, the rest in the log
+                    (self.view.note if n == 1 else log.info)(note + (f" ({n} times)" if n > 1 else ""))
                 else:
-                    self.view.note(self.regain.lost(ap, self.clock.now()) or
-                                   f"vehicle {s}: in {ap.mode}, not {ap.guided_mode}: no setpoints, avoided where it is")
+                    self.view.note(f"vehicle {s}: in {ap.mode}, not {ap.guided_mode}: no setpoints, avoided where it is")
                 (self.unguided.discard if ap.guided else self.unguided.add)(s)
             if ap.guided:
                 ours.add(s)

@@ -227,8 +227,8 @@ class PX4(Multirotor, Vehicle):
         OFFBOARD, so the fallback clears and OFFBOARD resumes at the first setpoint again (WhenConditionClears),
         unless a mode was asked for meanwhile."""
         action = OFFBOARD_LOSS.get(int(self.params["COM_OBL_RC_ACT"]), "AUTO.LOITER")
-        log.warning("vehicle %d: no setpoint since %.2f s (COM_OF_LOSS_T): %s at %.2f s", self.sysid,
-                    self.setpoint_heard_s, action, t_s)
+        log.warning("vehicle %d: no setpoint since %.2f s (COM_OF_LOSS_T): holds at %.2f s (%s)", self.sysid,
+                    self.setpoint_heard_s, t_s, action)
         self.statustext("Failsafe activated", CRITICAL)
         self.set_mode(self.modes[action], t_s)
         self.offboard_fallback = True
