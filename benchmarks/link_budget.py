@@ -10,8 +10,8 @@ what the bridge sent (a frame to target_system 0 or a broadcast shared out among
 took from each vehicle (and, apart, RADIO_STATUS from the ground radio, sysid 51). The flight recorder's TUNNEL
 records are written to the tlog only, never sent, and are left out. Vehicle-seconds: the tlog's wall span times
 the time scale, over the whole run (boot, take-off and formation) and over the formation phase alone (from the
-first formation tick's record to the last setpoint). Prints one table per direction and the totals; exit 1 when
-both ways together exceed ``--goal`` B/s per vehicle in the formation phase.
+flight recorder's first record, at the formation's start, to the last setpoint). Prints one table per direction
+and the totals; exit 1 when both ways together exceed ``--goal`` B/s per vehicle in the formation phase.
 """
 import argparse
 import json
@@ -31,12 +31,15 @@ SETPOINTS = ("SET_POSITION_TARGET_LOCAL_NED", "COMMAND_INT", "COMMAND_LONG")
 
 
 def read(tlog: Path, bridge_sysid: int = 254):
-    """[(wall s, up?, type, bytes, vehicle sysid or 0 for all)] of the tlog, TUNNEL records left out."""
+    """([(wall s, up?, type, bytes, vehicle sysid or 0 for all)] of the tlog, TUNNEL records left out; wall s of the
+    first TUNNEL record, the formation's start, or None)."""
     log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
-    out = []
+    out, started = [], None
     try:
         while (m := log.recv_match()) is not None:
             kind = m.get_type()
+            if kind == "TUNNEL" and started is None:
+                started = m._timestamp
             if kind in ("TUNNEL", "BAD_DATA"):
                 continue
             up = m.get_srcSystem() == bridge_sysid
@@ -44,7 +47,7 @@ def read(tlog: Path, bridge_sysid: int = 254):
             out.append((m._timestamp, up, kind, len(m.get_msgbuf()), who))
     finally:
         log.close()
-    return out
+    return out, started
 
 
 def budget(frames, vehicles: int, time_scale: float, start=None, end=None) -> dict:
@@ -58,11 +61,12 @@ def budget(frames, vehicles: int, time_scale: float, start=None, end=None) -> di
     return {"seconds": seconds, **{k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in table.items()}}
 
 
-def formation_window(frames, bridge_sysid: int = 254):
-    """(first, last) wall s of the formation phase: the first setpoint after the bridge's first TUNNEL record is
-    not seen here (left out), so: the first and last guidance setpoint or heading command."""
+def formation_window(frames, started):
+    """(first, last) wall s of the formation phase: from its start (the flight recorder's first record, written at
+    the formation's start) to the last guidance setpoint or heading command (the hover setpoints of the climb
+    before it are the launch's)."""
     times = [f[0] for f in frames if f[1] and f[2] in SETPOINTS]
-    return (times[0], times[-1]) if times else (None, None)
+    return (started, times[-1]) if times and started is not None else (None, None)
 
 
 def free_port() -> int:
@@ -126,10 +130,10 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tlog = Path(a.tlog) if a.tlog else fly(Path(tmp), a.vehicles, a.flavour, a.speedup, a.config, a.radio,
                                                a.bridge.split())
-        frames = read(tlog)
+        frames, started = read(tlog)
     scale = a.time_scale or a.speedup
     whole = budget(frames, a.vehicles, scale)
-    formation = budget(frames, a.vehicles, scale, *formation_window(frames))
+    formation = budget(frames, a.vehicles, scale, *formation_window(frames, started))
     show("whole run", whole)
     total = show("formation phase", formation)
     if a.json:

@@ -1,6 +1,9 @@
 """``gcs-swarm demo``: the bundled vehicle simulator (7 ArduCopter-like vehicles on loopback UDP) flown by
 the bridge through scenario 1 with the free-leader scheme, sped up so it ends in about a minute.
 
+``--radio BITRATE``: the same flight on one emulated SiK telemetry radio (vehicle_sim ``--radio``), the bridge at
+the rates that fit one (``RADIO_RATES``: docs/bridge.md, the link budget).
+
 ``--agents``: the same swarm flown by one ``gcs-swarm agent`` process per vehicle (vehicle_sim ``--listen tcp``,
 one port each), watched in this process by ``gcs-swarm watch``, which writes the run directory.
 
@@ -22,6 +25,11 @@ from .. import scenario
 
 log = logging.getLogger(__name__)
 AGENTS_END_WALL_S = 30.0          # after the watch saw the arrival: each agent's hold, its confirmation, its logs
+RATE_HZ = 10.0                    # the formation rate without --radio; positions at it
+# with --radio: (formation rate, position rate) Hz per flavour. A copter's setpoint goes out every tick (its
+# setpoint timeout is two periods) and is 65 B, its position 40 B: 4 Hz and 2 Hz keep a copter near 380 B/s both
+# ways; a plane's heading command holds, so its loop stays at 10 Hz, positions at 5 Hz
+RADIO_RATES = {"arducopter": (4.0, 2.0), "px4": (4.0, 2.0), "arduplane": (10.0, 5.0)}
 
 
 def embedded_scenario() -> Path:
@@ -34,16 +42,25 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def simulator_command(config, vehicles, seed, flavour, connect, speedup, truth_csv) -> list[str]:
+def simulator_command(config, vehicles, seed, flavour, connect, speedup, truth_csv, radio_bps=None) -> list[str]:
     return [sys.executable, "-m", "vehicle_sim", "--config", str(config), "--vehicles", str(vehicles),
             "--seed", str(seed), "--flavour", flavour, "--connect", connect, "--speedup", str(speedup),
-            "--log", str(truth_csv)]
+            "--log", str(truth_csv), *(["--radio", f"{radio_bps:g}"] if radio_bps else [])]
+
+
+def rates(args) -> tuple[float, float | None]:
+    """(formation rate, position rate or None: the formation rate) Hz: as given, else by ``--radio``."""
+    rate, position = RADIO_RATES[args.flavour] if args.radio else (RATE_HZ, None)
+    return args.rate or rate, args.position_rate or (position if not args.rate else None)
 
 
 def run(args) -> int:
     why = swarmbus.missing() if args.agents else None
     if why is not None:
         print(f"gcs-swarm demo --agents: error: {why}", file=sys.stderr)
+        return mission.EXIT_CONFIG
+    if args.agents and args.radio:
+        print("gcs-swarm demo: error: --radio is for one bridge on one radio, not --agents", file=sys.stderr)
         return mission.EXIT_CONFIG
     config = Path(args.config) if args.config else embedded_scenario()
     s = scenario.load(config)
@@ -55,14 +72,18 @@ def run(args) -> int:
     port = free_udp_port()
     n = args.vehicles or 7
     cmd = simulator_command(config, n, args.seed, args.flavour, f"udpout:127.0.0.1:{port}", args.speedup,
-                            out / "truth.csv")
-    print(f"demo: vehicle_sim with {n} {args.flavour} vehicles at {args.speedup:g}x on udp {port}; "
+                            out / "truth.csv", args.radio)
+    rate_hz, position_hz = rates(args)
+    radio = (f" through one {args.radio:g} bit/s radio (--rate {rate_hz:g} --position-rate {position_hz or rate_hz:g})"
+             if args.radio else "")
+    print(f"demo: vehicle_sim with {n} {args.flavour} vehicles at {args.speedup:g}x on udp {port}{radio}; "
           f"run directory {out}", flush=True)
     with open(out / "vehicle_sim.log", "w") as sim_log:
         sim = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT)
         try:
             o = mission.Options(connect=(f"udpin:127.0.0.1:{port}",), sysids=tuple(range(1, n + 1)), scenario=s,
-                                scheme=mission.Scheme(args.scheme), rate_hz=args.rate, time_scale=args.speedup,
+                                scheme=mission.Scheme(args.scheme), rate_hz=rate_hz, position_rate_hz=position_hz,
+                                time_scale=args.speedup,
                                 on_arrival=args.on_arrival, on_exit=args.on_exit, log_dir=str(out),
                                 figure=not args.no_figure, seed=args.seed, tty=False if args.plain else None)
             code = mission.fly(o)
@@ -114,6 +135,7 @@ def stop(procs) -> None:
 def run_agents(args, config, s, out) -> int:
     """vehicle_sim with one TCP port per vehicle, one agent process per vehicle, the watch here."""
     n, name = args.vehicles or 7, f"demo-{os.getpid()}"
+    rate_hz, position_hz = rates(args)
     cmd = simulator_command(config, n, args.seed, args.flavour, "", args.speedup, out / "truth.csv")
     cmd[cmd.index("--connect"):cmd.index("--connect") + 2] = ["--listen", "tcp", "--base-port", "0"]
     print(f"demo: vehicle_sim with {n} {args.flavour} vehicles at {args.speedup:g}x, one TCP port each, and {n} "
@@ -131,11 +153,12 @@ def run_agents(args, config, s, out) -> int:
             logs.append(open(out / f"agent{sysid}.log", "w"))
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "gcs", "agent", "--connect", f"tcp:{host}:{port}", "--sysid", str(sysid),
-                 "--vehicles", str(n), "--config", str(config), "--scheme", args.scheme, "--rate", str(args.rate),
+                 "--vehicles", str(n), "--config", str(config), "--scheme", args.scheme, "--rate", str(rate_hz),
+                 *(["--position-rate", str(position_hz)] if position_hz else []),
                  "--swarm-name", name, "--time-scale", str(args.speedup), "--on-arrival", args.on_arrival,
                  "--on-exit", args.on_exit, "--log", str(out / f"agent{sysid}"), "--plain"],
                 stdout=logs[-1], stderr=subprocess.STDOUT))
-        code = watch.Watch(watch.Options(s, mission.Scheme(args.scheme), n, name, rate_hz=args.rate,
+        code = watch.Watch(watch.Options(s, mission.Scheme(args.scheme), n, name, rate_hz=rate_hz,
                                          time_scale=args.speedup, log_dir=str(out), figure=not args.no_figure,
                                          tty=False if args.plain else None)).run()
         codes = wait_agents(procs[1:], AGENTS_END_WALL_S if code == mission.EXIT_OK else
@@ -204,7 +227,13 @@ def add_arguments(p) -> None:
                    help="the autopilot vehicle_sim speaks as")
     p.add_argument("--speedup", type=float, default=10.0, help="simulated seconds per wall second")
     p.add_argument("--seed", type=int, default=0, help="the start positions' seed")
-    p.add_argument("--rate", type=float, default=10.0, help="formation loop rate, Hz of vehicle time")
+    p.add_argument("--rate", type=flyargs.positive, help=f"formation loop rate, Hz of vehicle time (default "
+                   f"{RATE_HZ:g}; with --radio: 4 for copters)")
+    p.add_argument("--position-rate", type=flyargs.positive, metavar="HZ", help="GLOBAL_POSITION_INT asked at this "
+                   "rate (default: --rate; with --radio and no --rate: 2 Hz for copters, 5 for planes)")
+    p.add_argument("--radio", type=flyargs.positive, metavar="BITRATE", help="fly on one emulated SiK telemetry "
+                   "radio of this air rate (vehicle_sim --radio 57600), the bridge at the rates that fit one "
+                   "(docs/bridge.md, the link budget)")
     p.add_argument("--on-arrival", choices=mission.ACTIONS, default="hold", help="every vehicle's action on arrival")
     p.add_argument("--on-exit", choices=mission.ACTIONS, default="hold", help="on Ctrl-C, a lost link or an error")
     p.add_argument("--log", metavar="DIR", default="runs/demo",
