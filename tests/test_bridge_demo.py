@@ -73,3 +73,15 @@ def test_the_demo_agents_last_lines_name_every_file_with_each_agents_as_one_patt
         "  agentN/, N = 1-3, 5: agent.json, flight.tlog, metrics.json (N = 1-2, 5)"]
     demo.clear(tmp_path)
     assert demo.listing(tmp_path) == f"in {tmp_path}/: agent.log, agent2x.log, notes.txt"
+
+
+def test_demo_radio_flies_at_the_rates_that_fit_one_radio_unless_told_otherwise():
+    import argparse
+    from gcs.live import demo
+    p = argparse.ArgumentParser()
+    demo.add_arguments(p)
+    assert demo.rates(p.parse_args([])) == (10.0, None)                       # the bridge's: positions at 10 Hz
+    assert demo.rates(p.parse_args(["--radio", "57600"])) == (4.0, 2.0)      # a copter's setpoint every tick
+    assert demo.rates(p.parse_args(["--radio", "57600", "--flavour", "arduplane"])) == (10.0, 5.0)
+    assert demo.rates(p.parse_args(["--radio", "57600", "--rate", "6"])) == (6.0, None)
+    assert demo.rates(p.parse_args(["--radio", "57600", "--position-rate", "3"])) == (4.0, 3.0)
