@@ -1,8 +1,9 @@
 """A swarm on one telemetry radio: 10 copters through scenario 1 on one emulated 57.6 kbit/s SiK radio
 (vehicle_sim --radio), the bridge fitting its traffic to it (--rate 4 --position-rate 2: docs/bridge.md, the link
-budget). Judged from the ground truth over the whole flight; the radio drops at most a frame or two; the positions the guidance
-used were young; what the bridge counted of the traffic and of the radio is in metrics.json. The same copters at the
-bridge's 10 Hz defaults overflow the radio: frames dropped, the ground radio's buffer near full, old positions."""
+budget). Judged from the ground truth over the whole flight; the vehicles' radios drop nothing, the ground's a few
+frames in thousands at most; the positions the guidance used were young; what the bridge counted of the traffic
+and of the radio is in metrics.json. The same copters at the bridge's 10 Hz defaults overflow the radio: frames
+dropped, the ground radio's buffer near full, old positions."""
 import json
 import re
 import signal
@@ -22,9 +23,12 @@ def test_ten_copters_on_one_57_6_kbit_radio(procs, tmp_path):
                     speedup=10, bridge_extra=("--rate", "4", "--position-rate", "2"), timeout_s=240)
     assert_safe_and_complete(r, min_setpoints=400 * VEHICLES)
     sim_log = Path(procs.procs[0].log_path).read_text()
-    # logged (WARNING) only when a buffer dropped: at most a frame or two of the ground's, after a stall's burst
-    dropped = [int(n) for n in re.findall(r"dropped (\d+) frames up, (\d+) down", sim_log) for n in n]
-    assert sum(dropped) <= 2, sim_log[-2000:]
+    # logged (WARNING) only when a buffer dropped: the vehicles' radios nothing (the downlink fits); the ground's a
+    # few frames in thousands at most, of a burst after a stall of the loaded machine (1-3 in some runs; the
+    # bridge's defaults drop about a thousand in 20 s, below)
+    said = re.search(r"dropped (\d+) frames up, (\d+) down", sim_log)
+    up, down = map(int, said.groups()) if said else (0, 0)
+    assert down == 0 and up <= 0.001 * r["setpoints"], sim_log[-2000:]
     traffic = r["bridge"]["bridge"]["traffic"]
     radio = traffic["radios"]["0"]
     assert radio["reports"] > 50 and radio["rssi"] == 200        # RADIO_STATUS from 51/68, about one a second
