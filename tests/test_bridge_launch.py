@@ -28,9 +28,6 @@ PLANE_LOITER_RADIUS_M = 30
 # On a loaded machine vehicle_sim stalls: one run's longest gap was 7.8 simulated s (0.4 s of wall time at 20×),
 # and the bridge, whose clock runs on at full scale while nothing is heard, took it for a lost link (5 s).
 LINK_TIMEOUT = ["--link-timeout", "10"]
-# ... and a bridge starved for 50 ms of wall time sends no setpoint for 1 s of flight: PX4's COM_OF_LOSS_T
-# (1 s) then fails offboard (one benchmark run's PX4 swarm never arrived so); 3 s, as ArduCopter's GUID_TIMEOUT.
-SETPOINT_TIMEOUT = {"px4": ["--setpoint-timeout", "3"]}
 CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
 
 
@@ -49,7 +46,7 @@ def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path,
     loiter = (["--param", f"WP_LOITER_RAD={PLANE_LOITER_RADIUS_M}", "--dynamics", "paper"] if flavour == "arduplane"
               else [])
     r = fly_faulted(procs, tmp_path, sim_extra=FAULTS[fault] + loiter, from_arming=False,
-                    bridge_extra=LINK_TIMEOUT + SETPOINT_TIMEOUT.get(flavour, []),
+                    bridge_extra=LINK_TIMEOUT,
                     flavour=flavour, config=SHORT, scheme=SCHEMES[k % len(SCHEMES)], vehicles=N, seed=seed,
                     timeout_s=120)
     plane = flavour == "arduplane"

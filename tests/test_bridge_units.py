@@ -462,3 +462,21 @@ def test_offboard_lost_for_hold_after_a_gap_in_the_setpoints_is_the_grounds_doin
     assert regained.lost(px4(4, hold, later), 5.6) is None                # that gap ended 2.2 s before: not it
     assert regained.count == {1: 1} and regained.since == {1: (4.9, 5.9)} # asked for OFFBOARD after 1 s of stops
     assert regained.back(1) and not regained.back(1)
+
+
+def test_every_px4_of_the_formation_in_hold_gets_the_stop_setpoint_and_only_the_grounds_drops_a_mode_request():
+    """Regain.tick: the stop setpoint to each unguided PX4 in AUTO.LOITER (one the link's losses put there flies
+    OFFBOARD again by itself at the first; a pilot's Hold ignores it), none to one in POSCTL; OFFBOARD asked
+    only of the one the ground's lateness put out, once its proof of life is streamed, then every retry_s."""
+    hold, posctl = PX4.modes["AUTO.LOITER"], PX4.modes["POSCTL"]
+    regained, stops, asked = Regain(timeout_s=0.2, retry_s=1.0), [], []
+    aps = {}
+    for sysid, mode in ((1, hold), (2, hold), (3, posctl)):
+        ap = aps[sysid] = PX4(sysid, VehicleState(sysid), None, None, None, None)
+        ap.state.custom_mode = mode
+        ap.send_wait = lambda alt_m, sysid=sysid: stops.append(sysid)
+    regained.since[1] = (4.9, 5.9)
+    for now in (5.0, 6.0, 6.5, 7.0):
+        regained.tick(now, aps, {1, 2, 3}, 10.0, lambda ap: asked.append((now, ap.sysid)))
+    assert sorted(set(stops)) == [1, 2] and len(stops) == 8
+    assert asked == [(6.0, 1), (7.0, 1)]

@@ -280,7 +280,8 @@ class Mission(Launch):
         guided = [s in commandable and not holding[k] for k, s in enumerate(self.members)]
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
-                                                        self.o.predict, guided=guided, pending=self.pending)
+                                                        self.o.predict, guided=guided, pending=self.pending,
+                                                        returning=[s in self.regain.since for s in self.members])
         fresh = tick.fresh
         hold_psi, hold_v = self._hold_setpoints(state)
         gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, state.heading_rad)),
@@ -352,7 +353,9 @@ class Mission(Launch):
                     n = self.regain.count[s]                     # the first time on the screen, the rest in the log
                     (self.view.note if n == 1 else log.info)(note + (f" ({n} times)" if n > 1 else ""))
                 else:
-                    self.view.note(f"vehicle {s}: in {ap.mode}, not {ap.guided_mode}: no setpoints, avoided where it is")
+                    self.view.note(f"vehicle {s}: in {ap.mode}, not {ap.guided_mode}: avoided where it is" +
+                                   (" (the stop setpoint streamed)" if ap.mode == ap.lost_guided_mode else
+                                    ", no setpoints"))
                 (self.unguided.discard if ap.guided else self.unguided.add)(s)
             if ap.guided:
                 ours.add(s)
@@ -360,7 +363,7 @@ class Mission(Launch):
 
     def _regain_guided(self, now: float) -> None:
         """``regain.Regain.tick``: the stop setpoint to each vehicle being put back, and its guided mode asked for."""
-        self.regain.tick(now, self.autopilots, self.s.altitude_m,
+        self.regain.tick(now, self.autopilots, self.unguided - set(self.left_out), self.s.altitude_m,
                          lambda ap: self.commands.fire(ap.mode_step(ap.guided_mode).command))
 
     def _wait_tick(self, now: float) -> None:

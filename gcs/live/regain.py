@@ -4,10 +4,12 @@ At preflight PX4 gets COM_OF_LOSS_T = the hold the safety filter checks and COM_
 followed by another within that time and it falls back to Hold, braking to hold its position (the filter's stop
 backup). Where the ground caused it — it left OFFBOARD for Hold while the setpoints sent to it had a gap of about
 COM_OF_LOSS_T (a late tick, a stalled or starved bridge, a vehicle gone stale meanwhile) — it is streamed the stop
-setpoint (zero velocity at its altitude) and, after its proof of life (``proof_of_life_s``) of them, asked for OFFBOARD again, once per
-``retry_s`` until it is back. PX4's fallback clears by itself at the first setpoint again (its mode intended is still
-OFFBOARD: commander failsafe.cpp), the request covers a firmware that does not. A drop while the setpoints came in
-time, or into another mode, is a pilot's or another failsafe's and is left as it is (``Mission._commandable``).
+setpoint (zero velocity at its altitude) and, after its proof of life (``proof_of_life_s``) of them, asked for OFFBOARD
+again, once per ``retry_s`` until it is back. PX4's fallback clears by itself at the first setpoint again (its mode
+intended is still OFFBOARD: commander failsafe.cpp), so every vehicle of the formation in Hold gets the stop setpoint:
+one the link's losses put there (the ground was in time, the setpoints were lost) is back at the first that arrives,
+one a pilot put there stays (a mode asked for is the one intended). The request covers a firmware that does not
+clear by itself; a drop while the setpoints were sent in time, or into another mode, is never fought with one.
 """
 import logging
 
@@ -45,17 +47,21 @@ class Regain:
         """It is in its guided mode again: True if it was being put back."""
         return self.since.pop(sysid, None) is not None
 
-    def tick(self, now: float, autopilots: dict, alt_m: float, ask) -> None:
-        """Each one still in the mode its timeout left it in: the stop setpoint, and once the proof of life is
-        streamed ``ask(ap)`` for its guided mode again every retry_s. One moved to another mode meanwhile (a pilot)
-        is left there."""
+    def tick(self, now: float, autopilots: dict, unguided, alt_m: float, ask) -> None:
+        """Every vehicle of ``unguided`` in the mode its timeout leaves it in gets the stop setpoint: one that fell
+        there for want of setpoints (the ground late, or the link losing them) flies its guided mode again by
+        itself at the first (PX4: the mode intended is still OFFBOARD), one put there by a pilot ignores it. Those
+        the ground's lateness put out are, once the proof of life is streamed, also asked for their guided mode,
+        every retry_s until they are back; one moved to another mode meanwhile (a pilot) is left there."""
+        for sysid in unguided:
+            ap = autopilots[sysid]
+            if ap.lost_guided_mode is not None and ap.mode == ap.lost_guided_mode:
+                ap.send_wait(alt_m)
         for sysid, (found, ask_at) in list(self.since.items()):
             ap = autopilots[sysid]
             if ap.mode != ap.lost_guided_mode:
                 log.info("vehicle %d: in %s, no longer put back in %s", sysid, ap.mode, ap.guided_mode)
                 del self.since[sysid]
-                continue
-            ap.send_wait(alt_m)
-            if now >= ask_at:
+            elif now >= ask_at:
                 ask(ap)
                 self.since[sysid] = (found, now + self.retry_s)

@@ -164,7 +164,7 @@ def live(s: Scenario) -> Scenario:
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
                    fresh=None, guided=None, pending: model.Delay | None = None,
-                   grounded=None) -> tuple[State, Tick, bool]:
+                   grounded=None, returning=None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
     (vehicle clock): (the state seen, the tick, whether the swarm has arrived). The state seen is what the
     record and its rules judge: the telemetry, predicted (below) over its age and the uplink delay, never
@@ -182,14 +182,18 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     they are ``pending`` (``model.Delay.caught_up``: at 200 ms latency a braking plane flown on straight came
     out inside an obstacle the truth kept clear of), else at their last velocity (``predict``); then through
     the setpoints still pending in the autopilots' response lag, for the lag (``model.Delay.ahead``), as the
-    offline simulator does. Arrival is judged on the measured positions of the fresh."""
+    offline simulator does. Arrival is judged on the measured positions of the fresh, and of those heard that
+    ``returning`` (N,) says are out of their guided mode only until the ground catches up (PX4 held at its offboard
+    timeout): without them, the few still guided in a flicker of holds could arrive for the swarm."""
     position, heading, speed = telemetry.arrays(sysids)
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])
     if fresh is None:
         fresh = (age <= stale_s) & ~np.array([v.frozen for v in vs])
     ours = np.ones(len(vs), dtype=bool) if guided is None else np.asarray(guided, dtype=bool)
-    fresh = np.asarray(fresh, dtype=bool) & ours
+    fresh = np.asarray(fresh, dtype=bool)
+    counted = fresh & (ours | (False if returning is None else np.asarray(returning, dtype=bool)))
+    fresh = fresh & ours
     state = State(position, heading, speed)
     nose = np.where(ours, speed, np.maximum(speed, s.parameters.speed_ref_m_s))
     ahead = state._replace(speed_m_s=nose if grounded is None else np.where(grounded, 0.0, nose))
@@ -208,7 +212,7 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     guided_from = state
     if predicted and pending is not None:
         guided_from = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
-    return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, fresh, target_m)
+    return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, counted, target_m)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:
