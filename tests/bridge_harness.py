@@ -381,7 +381,7 @@ def guided_timeouts(sim_log) -> dict:
     longest = {}
     for sysid, last, at in found:
         sysid, last, at = int(sysid), float(last), float(at)
-        until = next((t for t in again.get(sysid, ()) if t > at), at)
+        until = next((t for t in again.get(sysid, ()) if t >= at), at)       # again at the brake: a late tick
         if until - last > longest.get(sysid, (-np.inf,))[0]:
             longest[sysid] = (until - last, last, at)
     return {sysid: (last, at) for sysid, (_, last, at) in longest.items()}
