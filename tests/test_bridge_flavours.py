@@ -25,7 +25,7 @@ FIXED_WING = ROOT / "configs" / "fixed-wing.yaml"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader"])
+@pytest.mark.parametrize("scheme", ["fixed-leader"])     # one plane flight (~65 s): the other schemes in benchmarks
 def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
     s = scenario.load(FIXED_WING)
     envelope = s.parameters.envelope.tighter(plane_envelope()).as_dict()
