@@ -232,3 +232,13 @@ def test_arduplane_that_reports_no_guided_p_gets_the_course_itself():
     course, accel = firmware.turn_command(math.radians(170), 15.0, -0.1)
     assert accel == pytest.approx(15.0 * 0.1 / TURN_EFFICIENCY)
     assert -math.pi / 2 <= math.remainder(course, 2 * math.pi) < 0.0
+
+
+def test_a_swarm_with_a_vehicle_that_has_no_setpoint_timeout_is_checked_holding_one_period_longer():
+    """ArduCopter and PX4 brake at the timeout the bridge sets (two periods, ``safety.LIVE_HOLD_STEPS``); ArduPlane
+    has none and flies a late tick's setpoint on, so a swarm with a plane is checked holding each setpoint three."""
+    from gcs.study import formation
+    assert formation.hold_periods([ArduCopter, PX4]) == safety.LIVE_HOLD_STEPS == 2
+    assert formation.hold_periods([ArduCopter, ArduPlane]) == safety.UNTIMED_HOLD_STEPS == 3
+    s = scenario.load(ROOT / "configs" / "fixed-wing.yaml")
+    assert formation.live(s, formation.hold_periods([ArduPlane])).parameters.safety_rules.hold_steps == 3

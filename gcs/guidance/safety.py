@@ -85,6 +85,7 @@ from .neighbourhood import NONE, Neighbours
 
 HORIZON_S = 2.0                 # backup rolled out this long before its closing disc
 LIVE_HOLD_STEPS = 2             # a live loop checks each setpoint held up to this many periods (gcs.live.ticks)
+UNTIMED_HOLD_STEPS = 3          # ... and this many where a vehicle has no setpoint timeout (ArduPlane) to bound it
 STRIDE = 2                      # the checks sample every STRIDE-th step of it (segments in between)
 # heading setpoints tried, relative to the vehicle's heading, in units of the heading error that saturates the
 # turn rate (ψ̇_max / k_ψ, at most π/2): a larger error turns the same way at the full rate over the one step

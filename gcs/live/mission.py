@@ -413,10 +413,11 @@ class Mission(Launch):
         scenario's ``hovers`` is for the offline study). At the formation start, and before it as soon as a plane
         flies the guidance."""
         known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
-        hovers = all(ap.hovers for s, ap in self.autopilots.items() if s not in self.left_out)
-        if (tuple(sorted(known.items())), hovers) == self.envelopes_flown:
+        flying = [ap for s, ap in self.autopilots.items() if s not in self.left_out]
+        hovers, periods = all(ap.hovers for ap in flying), max(formation.hold_periods(flying), self.held.hold_steps)
+        if (tuple(sorted(known.items())), hovers, periods) == self.envelopes_flown:
             return
-        self.envelopes_flown = (tuple(sorted(known.items())), hovers)
+        self.envelopes_flown = (tuple(sorted(known.items())), hovers, periods)
         envelope = replace(self.s.parameters, hovers=hovers).envelope
         for s, e in known.items():
             try:
@@ -425,8 +426,9 @@ class Mission(Launch):
                 raise MissionError(f"vehicle {s} flies {e.speed_min_m_s:g}-{e.speed_max_m_s:g} m/s: no speed in "
                                    f"the band flown so far, {envelope.speed_min_m_s:g}-{envelope.speed_max_m_s:g} m/s"
                                    ) from None
-        params = self.s.parameters.within(envelope)
-        self.s = replace(self.s, parameters=params)
+        self.s = checked_hold(replace(self.s, parameters=self.s.parameters.within(envelope)), self.o.rate_hz, periods)
+        self.held.hold_steps = periods
+        params = self.s.parameters
         for ap in self.autopilots.values():
             ap.limits = params
         self.view.note(f"envelope flown: {envelope}")
@@ -435,7 +437,7 @@ class Mission(Launch):
 
     def _hold_note(self) -> str:
         """What bounds how long a vehicle flies one setpoint, against the hold the filter checks."""
-        checked_s = safety.LIVE_HOLD_STEPS / self.o.rate_hz
+        checked_s = self.held.hold_steps / self.o.rate_hz
         timed = {}
         for s, ap in sorted(self.autopilots.items()):
             if s not in self.left_out:

@@ -71,13 +71,12 @@ class TickSchedule:
         return max(floor, min(self._positions_at, fallback))
 
 
-def checked_hold(s, rate_hz: float):
-    """The scenario s with its safety filter checking each setpoint held for ``safety.LIVE_HOLD_STEPS`` periods of a
-    loop at rate_hz (the vehicles' own timeout, set to those periods, brakes them after), counted in the filter's
-    steps of Δt: 2 at 10 Hz and Δt 0.1 s, 5 at 4 Hz (a loop slower than 1/Δt holds each setpoint longer than one
-    step)."""
+def checked_hold(s, rate_hz: float, periods: int = safety.LIVE_HOLD_STEPS):
+    """The scenario s with its safety filter checking each setpoint held for ``periods`` periods of a loop at
+    rate_hz (the vehicles' own timeout, set to those periods, brakes them after), counted in the filter's steps of
+    Δt: 2 at 10 Hz and Δt 0.1 s, 5 at 4 Hz (a loop slower than 1/Δt holds each setpoint longer than one step)."""
     p = s.parameters
-    steps = math.ceil(safety.LIVE_HOLD_STEPS / (rate_hz * p.dt_s) - 1e-9)
+    steps = math.ceil(periods / (rate_hz * p.dt_s) - 1e-9)
     return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, steps)))
 
 

@@ -153,12 +153,21 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
 
 
-def live(s: Scenario) -> Scenario:
-    """s as a live loop flies it: the safety filter checks each setpoint held for up to
-    ``safety.LIVE_HOLD_STEPS`` periods, as long as a vehicle whose setpoint timeout the bridge sets flies one
-    before its failsafe brakes it (``gcs.live.launch``; offline every setpoint is held exactly one)."""
+def live(s: Scenario, periods: int = safety.LIVE_HOLD_STEPS) -> Scenario:
+    """s as a live loop flies it: the safety filter checks each setpoint held for up to ``periods`` periods
+    (``hold_periods``), as long as a vehicle whose setpoint timeout the bridge sets flies one before its failsafe
+    brakes it (``gcs.live.launch``; offline every setpoint is held exactly one)."""
     p = s.parameters
-    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, safety.LIVE_HOLD_STEPS)))
+    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, periods)))
+
+
+def hold_periods(kinds) -> int:
+    """The periods the filter checks each setpoint held for a swarm of these autopilots (adapters or their
+    classes): ``safety.LIVE_HOLD_STEPS``, whose end each vehicle's own timeout brakes, or
+    ``safety.UNTIMED_HOLD_STEPS`` if one has no timeout (ArduPlane flies its last heading on, so a late tick's
+    setpoint is flown longer: one more period covers ticks up to 0.3 s apart at 10 Hz)."""
+    untimed = any(k.setpoint_timeout_param is None for k in kinds)
+    return safety.UNTIMED_HOLD_STEPS if untimed else safety.LIVE_HOLD_STEPS
 
 
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,

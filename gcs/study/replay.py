@@ -251,7 +251,7 @@ def vehicle_envelope(v):
 def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
     """s as the bridge flies it from its formation start (``gcs.live.mission``): live (``formation.live``), and
     within the tighter of the scenario's envelope and each vehicle's, as the parameters it reported in the log
-    say (its flavour from its HEARTBEAT)."""
+    say (its flavour from its HEARTBEAT), its setpoints checked held as long as the bridge checks them (10 Hz)."""
     kinds = {sysid: _kind(telemetry.vehicles[sysid]) for sysid in sysids}
     envelope = replace(s.parameters, hovers=all(k is not None and k.hovers for k in kinds.values())).envelope
     for sysid in sysids:
@@ -262,7 +262,8 @@ def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
             except ValueError:
                 raise LogError(f"vehicle {sysid}'s speed band {own.speed_min_m_s:g}-{own.speed_max_m_s:g} m/s leaves "
                                "no speed in the scenario's: the bridge would not have flown it") from None
-    return formation.live(replace(s, parameters=s.parameters.within(envelope)))
+    return formation.live(replace(s, parameters=s.parameters.within(envelope)),
+                          formation.hold_periods(k for k in kinds.values() if k is not None))
 
 
 @dataclass
