@@ -441,8 +441,8 @@ def test_px4_int_parameters_are_read_bytewise():
 
 def test_offboard_lost_for_hold_after_a_gap_in_the_setpoints_is_the_grounds_doing_and_put_back():
     """Regain.lost: a PX4 in AUTO.LOITER whose setpoints had a 0.4 s gap (COM_OF_LOSS_T 0.2 s) within the last
-    2 s is put back and counted; one whose setpoints came every 0.1 s (a pilot's Hold), or one in POSCTL after a
-    gap, is not."""
+    2 s is put back and counted, and counts for the arrival for 5 s (a deaf one is not waited for); one whose
+    setpoints came every 0.1 s (a pilot's Hold), or one in POSCTL after a gap, is not."""
     hold, posctl = PX4.modes["AUTO.LOITER"], PX4.modes["POSCTL"]
     regained = Regain(timeout_s=0.2, retry_s=1.0)
 
@@ -461,6 +461,7 @@ def test_offboard_lost_for_hold_after_a_gap_in_the_setpoints_is_the_grounds_doin
     later = late + [round(5.0 + 0.1 * k, 1) for k in range(6)]
     assert regained.lost(px4(4, hold, later), 5.6) is None                # that gap ended 2.2 s before: not it
     assert regained.count == {1: 1} and regained.since == {1: (4.9, 5.9)} # asked for OFFBOARD after 1 s of stops
+    assert regained.returning(1, 9.8) and not regained.returning(1, 10.0) and not regained.returning(2, 5.0)
     assert regained.back(1) and not regained.back(1)
 
 

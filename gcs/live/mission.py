@@ -281,7 +281,7 @@ class Mission(Launch):
         state, tick, arrived = formation.from_telemetry(self.s, self.o.scheme, self.telemetry, self.members, now,
                                                         target, self.topology, self.o.stale_s, self.ghost_horizon_s,
                                                         self.o.predict, guided=guided, pending=self.pending,
-                                                        returning=[s in self.regain.since for s in self.members])
+                                                        returning=[self.regain.returning(s, now) for s in self.members])
         fresh = tick.fresh
         hold_psi, hold_v = self._hold_setpoints(state)
         gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, state.heading_rad)),

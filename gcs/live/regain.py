@@ -16,6 +16,7 @@ import logging
 log = logging.getLogger(__name__)
 LATE_FRACTION = 0.75      # a gap of this share of the setpoint timeout or more: the ground was late
 SEEN_WITHIN_S = 2.0       # a gap that ended this long before the drop was heard of still explains it (1 Hz heartbeats)
+RETURN_S = 5.0            # one being put back counts for the arrival this long: one not back by then (deaf) is not waited for
 
 
 def longest_gap_s(sent_at, now: float, within_s: float = SEEN_WITHIN_S) -> float:
@@ -42,6 +43,11 @@ class Regain:
         self.count[ap.sysid] = self.count.get(ap.sysid, 0) + 1
         return (f"vehicle {ap.sysid}: {ap.guided_mode.lower()} lost after {gap_s:.1f} s without a setpoint: "
                 f"holding, back to {ap.guided_mode}")
+
+    def returning(self, sysid: int, now: float) -> bool:
+        """Being put back for at most ``RETURN_S``: expected back, so it counts for the arrival."""
+        found = self.since.get(sysid)
+        return found is not None and now - found[0] <= RETURN_S
 
     def back(self, sysid: int) -> bool:
         """It is in its guided mode again: True if it was being put back."""
