@@ -35,7 +35,10 @@ def flight(tmp_path_factory):
     truth, run = tmp / "truth.csv", tmp / "run"
     sim_port, bridge_port = free_port(), free_port()
     try:
-        start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{sim_port}"], SPEEDUP, truth, vehicles=N)
+        # the paper's vehicle: this flight is for the replay (with the firmware copter and the stop backup a
+        # copter once froze touching obstacle 1, 0.0 m clear, and the swarm never arrived: docs/bridge.md)
+        start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{sim_port}", "--dynamics", "paper"], SPEEDUP,
+                  truth, vehicles=N)
         mavproxy = subprocess.Popen(
             [sys.executable, script, f"--master=udpout:127.0.0.1:{sim_port}", f"--out=udpout:127.0.0.1:{bridge_port}",
              "--default-modules=link", "--streamrate=-1", "--daemon", f"--state-basedir={tmp}",
