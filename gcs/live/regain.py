@@ -16,7 +16,7 @@ import logging
 log = logging.getLogger(__name__)
 LATE_FRACTION = 0.75      # a gap of this share of the setpoint timeout or more: the ground was late
 SEEN_WITHIN_S = 2.0       # a gap that ended this long before the drop was heard of still explains it (1 Hz heartbeats)
-RETURN_S = 5.0            # one being put back counts for the arrival this long: one not back by then (deaf) is not waited for
+RETURN_S = 5.0            # one being put back counts for the arrival this long (a deaf one is not waited for)
 
 
 def longest_gap_s(sent_at, now: float, within_s: float = SEEN_WITHIN_S) -> float:
