@@ -4,6 +4,7 @@ Every scene flies the filter on every vehicle (as guidance.step does), with the 
 blunt one (straight at each other, into the obstacle, out of the fence), and judges the whole flight.
 """
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from gcs.guidance import Params, geofence, model, neighbourhood, safety, trackin
 from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
 from gcs.mavlink.autopilots.arducopter import ArduCopter
+from gcs.study import formation
+from vehicle_sim.inner_loops import VelocitySlew
 
 PARAMS = {"table1": dict(d_safety_m=10.0),                            # V 2–12 m/s, 60 °/s, no acceleration limit
           "copter": dict(d_safety_m=10.0, speed_min_m_s=0.0, lateral_accel_max_m_s2=2.5,
@@ -168,6 +171,26 @@ def test_copter_head_on_to_an_obstacle_goes_round_and_arrives(incidence_deg):
     assert np.linalg.norm(p[:, 0] - goal, axis=-1).min() < 5.0
 
 
+@pytest.mark.parametrize("incidence_deg", [0, 45])
+def test_firmware_copter_held_at_an_obstacle_leaves_by_the_course_it_is_told(incidence_deg):
+    """A firmware-like copter at rest 3 m from an obstacle (inside the margin), its nose at the centre, told
+    straight through it (incidence of its line as above): a copter's nose turns to no course in a hover, so
+    planned from the nose every move of a step leads deeper and it is held still for good; planned from the
+    course it was last told (the filter tells a held vehicle the tangent), it slides round and arrives (measured
+    1.9-2.3 m clear at the least, never inside)."""
+    rules, lag_s = firmware_copter()
+    a = np.radians(180.0 + incidence_deg)
+    start = 43.0 * np.array([[np.cos(a), np.sin(a)]])
+    state = State(start, np.array([a + np.pi]) % (2 * np.pi), np.zeros(1))
+    goal, obstacle = np.array([[150.0, 0.0]]), (np.zeros((1, 2)), np.array([40.0]))
+    held = fly_lagging(state, toward(goal, 5.0), rules, lag_s, seconds=20, obstacles=obstacle, firmware=True,
+                       course=False)
+    assert np.linalg.norm(held[-1, 0] - start[0]) < 0.5
+    p = fly_lagging(state, toward(goal, 5.0), rules, lag_s, seconds=90, obstacles=obstacle, firmware=True)
+    assert (np.linalg.norm(p[:, 0], axis=-1) - 40.0).min() > 0.0
+    assert np.linalg.norm(p[:, 0] - goal, axis=-1).min() < 5.0
+
+
 def test_copters_head_on_pass_each_other_the_same_way_round():
     """Two firmware-like copters told straight at each other's start: each leaves round the other (counter-
     clockwise round the pair) instead of both holding face to face for good, and both get past."""
@@ -303,25 +326,37 @@ def test_metrics_say_how_often_and_how_much_the_filter_changed():
     assert metrics.filter_summary(None) is None
 
 
-def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0, obstacles=NONE_M):
+def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0, obstacles=NONE_M, firmware=False,
+                course=True):
     """``fly`` with vehicles that answer τ = lag_s late (``model.Delay``): the filter is given the state at
-    which its command takes effect (``Delay.ahead``) or, with predict False, the state now. → positions."""
+    which its command takes effect (``Delay.ahead``) or, with predict False, the state now. With firmware, the
+    vehicles are vehicle_sim's firmware-like copters (ArduCopter's jerk-limited velocity slew, 2.5 m/s², 5 m/s³,
+    a 1 s velocity loop), whose heading in a hover is their nose, which stays put: the filter is then given
+    the course each was last told (``formation.hover_course``), or the nose if not course. → positions."""
     env = Envelope(*(getattr(rules.envelope, f) for f in ("speed_min_m_s", "speed_max_m_s", "turn_rate_max_rad_s",
                                                           "lateral_accel_max_m_s2", "longitudinal_accel_max_m_s2")),
                    lag_s)
     rules = rules._replace(envelope=env, margin_m=rules.margin_m + safety.lag_margin_m(env))
     delay, p = model.Delay(state, lag_s), [state.position_m]
+    slew = VelocitySlew(len(state.speed_m_s), 10.0, 2.5, 5.0, 1.0) if firmware else None
     for k in range(int(seconds / rules.dt_s)):
         t = k * rules.dt_s
-        seen = delay.ahead(state, t, env, rules.k_psi_1_s, rules.k_v_1_s, rules.dt_s) if predict else state
+        seen = formation.hover_course(state, env, delay.given()[0]) if firmware and course else state
+        seen = delay.ahead(seen, t, env, rules.k_psi_1_s, rules.k_v_1_s, rules.dt_s) if predict else seen
         psi_c, v_c = command(seen)
         near = neighbourhood.find(seen.position_m, safety.sensing_radius_m(rules))
         psi, speed, _ = safety.apply(seen, psi_c, v_c, near, *obstacles, None, rules)
         delay.give(t, psi, speed)
-        psi, speed = delay.in_effect(t)
-        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
-                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        state = model.step(state, u_psi, u_v, rules.dt_s, env)
+        if firmware:
+            plant = SimpleNamespace(heading_rad=state.heading_rad, speed_m_s=state.speed_m_s, n=len(psi),
+                                    airborne=np.ones(len(psi), dtype=bool))
+            u_psi, u_v, limits = slew.commands(plant, psi, speed, rules.dt_s)
+            state = model.step(state, u_psi, u_v, rules.dt_s, limits)
+        else:
+            psi, speed = delay.in_effect(t)
+            u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
+                                           k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+            state = model.step(state, u_psi, u_v, rules.dt_s, env)
         p.append(state.position_m)
     return np.array(p)
 

@@ -67,6 +67,10 @@ class Delay:
         """The entry in effect at t_s: the newest given at or before t_s − τ."""
         return int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1
 
+    def given(self):
+        """The setpoints (ψ, V) given last."""
+        return self.setpoints[-1]
+
     def in_effect(self, t_s: float):
         """The setpoints (ψ, V) the vehicles fly at t_s."""
         return self.setpoints[self._index(t_s)]

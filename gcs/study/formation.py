@@ -121,6 +121,17 @@ def predict(state: State, lead_s) -> State:
     return state._replace(position_m=state.position_m + guidance.velocity(state) * lead[:, None])
 
 
+def hover_course(state: State, envelope, told_rad) -> State:
+    """The course of a multirotor in a hover is the one it was last told (told_rad (N,)), not its nose: below
+    ``safety.STILL_M_S`` the telemetry's heading is the compass's, and a copter's velocity controller flies off a
+    hover straight along the course it is given, whatever way it faces. The filter plans a still vehicle's moves
+    from its heading, so from the nose it would find every move toward what binds it and keep it still for good
+    (it tells a held vehicle the course it may leave by). Only where the envelope can hover (V_min = 0) and the
+    told course is known."""
+    still = (np.asarray(envelope.speed_min_m_s) == 0.0) & (state.speed_m_s < safety.STILL_M_S) & np.isfinite(told_rad)
+    return state._replace(heading_rad=np.where(still, told_rad, state.heading_rad))
+
+
 def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: FixedGraph | None = None,
          ghost: Ghosts | None = None) -> Tick:
     """Guidance for the fresh vehicles of ``state`` (N vehicles, last known values) toward target_m (2,).
@@ -218,9 +229,9 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
         lead = np.where(fresh, [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs], 0.0)
         state = (predict(state, lead) if pending is None else
                  pending.caught_up(state, now, lead, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s))
-    guided_from = state
+    guided_from = state if pending is None else hover_course(state, p.envelope, pending.given()[0])
     if predicted and pending is not None:
-        guided_from = pending.ahead(state, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
+        guided_from = pending.ahead(guided_from, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
     return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, counted, target_m)
 
 
