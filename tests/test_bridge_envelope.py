@@ -242,3 +242,12 @@ def test_a_swarm_with_a_vehicle_that_has_no_setpoint_timeout_is_checked_holding_
     assert formation.hold_periods([ArduCopter, ArduPlane]) == safety.UNTIMED_HOLD_STEPS == 3
     s = scenario.load(ROOT / "configs" / "fixed-wing.yaml")
     assert formation.live(s, formation.hold_periods([ArduPlane])).parameters.safety_rules.hold_steps == 3
+
+
+def test_a_slower_loop_is_checked_holding_each_setpoint_for_as_many_filter_steps():
+    """The filter counts a hold in steps of Δt (0.1 s): two periods of a 10 Hz loop are 2, of a 4 Hz loop 5
+    (0.5 s), and a loop faster than 1/Δt still 2."""
+    from gcs.study import formation
+    s = scenario.load(SCENARIO1)
+    assert [formation.live(s, rate_hz=r).parameters.safety_hold_steps for r in (10.0, 4.0, 20.0)] == [2, 5, 2]
+    assert formation.live(s, 3, rate_hz=4.0).parameters.safety_hold_steps == 8

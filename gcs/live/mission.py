@@ -49,7 +49,7 @@ from ..guidance.model import State
 from ..scenario import MIN_VEHICLES, Scenario
 from ..study.simulate import Flight
 from .launch import FrameError, Launch, MissionError
-from .ticks import HeldSetpoints, HeldStill, TickSchedule, checked_hold
+from .ticks import HeldSetpoints, HeldStill, TickSchedule
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -120,7 +120,7 @@ class Mission(Launch):
             raise ValueError(f"actions are {ACTIONS}")
         # each vehicle's own timeout bounds how long it flies one setpoint: by default the hold the filter checks
         self.setpoint_timeout_s = o.setpoint_timeout_s or safety.LIVE_HOLD_STEPS / o.rate_hz
-        self.o, self.s = o, checked_hold(formation.live(o.scenario), o.rate_hz)
+        self.o, self.s = o, formation.live(o.scenario, rate_hz=o.rate_hz)
         self.sysids = sorted(set(o.sysids))
         self.view = liveview.LiveView(stream, o.tty)
         self.autopilots: dict[int, autopilots.Autopilot] = {}
@@ -427,7 +427,7 @@ class Mission(Launch):
                 raise MissionError(f"vehicle {s} flies {e.speed_min_m_s:g}-{e.speed_max_m_s:g} m/s: no speed in "
                                    f"the band flown so far, {envelope.speed_min_m_s:g}-{envelope.speed_max_m_s:g} m/s"
                                    ) from None
-        self.s = checked_hold(replace(self.s, parameters=self.s.parameters.within(envelope)), self.o.rate_hz, periods)
+        self.s = formation.live(replace(self.s, parameters=self.s.parameters.within(envelope)), periods, self.o.rate_hz)
         self.held.hold_steps = periods
         params = self.s.parameters
         for ap in self.autopilots.values():

@@ -10,10 +10,6 @@ A vehicle that falls silent is waited for at one or two ticks, then no more unti
 A machine too slow for its ``--time-scale`` falls behind: ``HeldSetpoints`` says so.
 """
 import asyncio
-import math
-from dataclasses import replace
-
-from ..guidance import safety
 
 FLOOR, FALLBACK = 0.5, 1.25       # the tick spacing's bounds, in periods
 RHYTHM_PERIODS = 2.0              # a vehicle heard within this many periods is waited for at the next tick
@@ -69,15 +65,6 @@ class TickSchedule:
                 timer.cancel()
                 self._positions_in = None
         return max(floor, min(self._positions_at, fallback))
-
-
-def checked_hold(s, rate_hz: float, periods: int = safety.LIVE_HOLD_STEPS):
-    """The scenario s with its safety filter checking each setpoint held for ``periods`` periods of a loop at
-    rate_hz (the vehicles' own timeout, set to those periods, brakes them after), counted in the filter's steps of
-    Δt: 2 at 10 Hz and Δt 0.1 s, 5 at 4 Hz (a loop slower than 1/Δt holds each setpoint longer than one step)."""
-    p = s.parameters
-    steps = math.ceil(periods / (rate_hz * p.dt_s) - 1e-9)
-    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, steps)))
 
 
 class HeldSetpoints:

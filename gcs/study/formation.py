@@ -16,6 +16,7 @@ point as the paper-notes reading of vehicle 2 does. A graph the scenario file gi
 as written, a stale neighbour leaving its slot empty and the first fresh vehicle leading. Every follower
 follows vehicles before it only (vehicle 2 also its nearest other), so no cycle is left without a leader.
 """
+import math
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -164,12 +165,15 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
 
 
-def live(s: Scenario, periods: int = safety.LIVE_HOLD_STEPS) -> Scenario:
-    """s as a live loop flies it: the safety filter checks each setpoint held for up to ``periods`` periods
-    (``hold_periods``), as long as a vehicle whose setpoint timeout the bridge sets flies one before its failsafe
-    brakes it (``gcs.live.launch``; offline every setpoint is held exactly one)."""
+def live(s: Scenario, periods: int = safety.LIVE_HOLD_STEPS, rate_hz: float | None = None) -> Scenario:
+    """s as a live loop at rate_hz (default 1/Δt) flies it: the safety filter checks each setpoint held for up to
+    ``periods`` periods (``hold_periods``), as long as a vehicle whose setpoint timeout the bridge sets flies one
+    before its failsafe brakes it (``gcs.live.launch``; offline every setpoint is held exactly one), counted in
+    the filter's steps of Δt and never fewer than periods: 2 at 10 Hz and Δt 0.1 s, 5 at 4 Hz (a loop slower
+    than 1/Δt holds each setpoint longer than one step)."""
     p = s.parameters
-    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, periods)))
+    steps = periods if rate_hz is None else max(periods, math.ceil(periods / (rate_hz * p.dt_s) - 1e-9))
+    return replace(s, parameters=replace(p, safety_hold_steps=max(p.safety_hold_steps, steps)))
 
 
 def hold_periods(kinds) -> int:
