@@ -13,6 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO1 = ROOT / "configs" / "scenario1.yaml"
@@ -23,6 +24,12 @@ def free_port(kind=socket.SOCK_DGRAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def sent_by(msg, sysid: int = 1):
+    """msg as if vehicle sysid (component 1) had sent it: a frame for the bridge's handlers, in process."""
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=sysid, srcComponent=1)
+    return msg
 
 
 def free_tcp_ports(n: int) -> int:

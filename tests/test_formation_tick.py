@@ -1,0 +1,85 @@
+"""One formation tick from telemetry (gcs/study/formation.py): stale vehicles left out and avoided where they
+may be, the fixed graph remapped round a stale neighbour, each sample led by its age, a hovering multirotor
+planned from the course it was told, and the setpoints an adapter sends finite and within the band."""
+import math
+
+import numpy as np
+import pytest
+
+from bridge_harness import SCENARIO1
+from gcs.study import formation
+from gcs import guidance, scenario
+from gcs.guidance.control import Scheme
+from gcs.mavlink.autopilots import ArduCopter
+from gcs.mavlink.telemetry import VehicleState
+from gcs.guidance.model import State
+
+
+def _swarm():
+    s = scenario.load(SCENARIO1)
+    st = scenario.start_state(s, 5, 0)
+    return s, st
+
+
+def test_formation_tick_skips_stale_vehicles_and_avoids_them_where_last_seen():
+    s, st = _swarm()
+    fresh = np.array([True, True, False, True, True])
+    tick = formation.step(s, Scheme.FREE_LEADER, st, fresh, np.array(s.target.position_m))
+    assert np.isnan(tick.heading_rad[2]) and np.isfinite(tick.heading_rad[fresh]).all()
+    assert not (tick.neighbors == 2).any()                                  # nobody forms on the stale one
+    all_fresh = formation.step(s, Scheme.FREE_LEADER, st, np.ones(5, bool), np.array(s.target.position_m))
+    assert np.isfinite(all_fresh.heading_rad).all()                        # it rejoins when heard again
+
+
+def test_ghost_covers_the_silent_vehicles_path_over_the_plans_and_stops_growing_at_the_horizon():
+    state = State(np.array([[0.0, 0.0], [100.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 0.0]))
+    g = formation.ghosts(state, np.array([1.0, np.inf]), radius_m=15.0, horizon_s=5.0, lookahead_s=1.0)
+    np.testing.assert_allclose(g.center_m[0], [[2.5, 0.0], [7.5, 0.0], [12.5, 0.0], [17.5, 0.0]], atol=1e-9)
+    np.testing.assert_allclose(g.radius_m[0], 15.0 + 2.5)     # d_safety + L/(2·4), L = 20 m in 1 s + 1 s ahead
+    np.testing.assert_allclose(g.center_m[1], [[100.0, 0.0]] * 4, atol=1e-9)
+    np.testing.assert_allclose(g.radius_m[1], 15.0)            # standing still: d_safety
+    for flown_m in np.linspace(0.0, 20.0, 41):                # stopped at once … flew the whole time
+        kept = np.linalg.norm(np.array([flown_m, 0.0]) - g.center_m[0], axis=-1) + 15.0
+        assert kept.min() <= g.radius_m[0, 0] + 1e-9            # d_safety around it inside one circle
+    late = formation.ghosts(state, np.array([60.0, 60.0]), radius_m=15.0, horizon_s=5.0)
+    np.testing.assert_allclose(late.center_m[0, -1], [43.75, 0.0], atol=1e-9)
+    assert late.radius_m[0, 0] == pytest.approx(15.0 + 6.25)
+    # a plane never stops: its segment grows for as long as it is silent
+    plane = formation.ghosts(state, np.array([60.0, 60.0]), radius_m=15.0, horizon_s=np.array([np.inf, 5.0]))
+    np.testing.assert_allclose(plane.center_m[0, -1], [0.875 * 600.0, 0.0], atol=1e-9)
+    # a neighbour that flew beside it, 25 m abeam at the same velocity, stays outside (one circle at the last
+    # position of radius 15 m + |V|·age, 35 m, would have swallowed it: 32 m)
+    beside = np.array([10.0 * 2.0, 25.0])
+    assert (np.linalg.norm(beside - g.center_m[0], axis=-1) > g.radius_m[0]).all()
+
+
+def test_formation_fixed_topology_remaps_around_a_stale_neighbour():
+    s, st = _swarm()
+    topo = formation.initial_topology(s, Scheme.FIXED_LEADER, st.position_m)
+    fresh = np.array([False, True, True, True, True])                      # the leader went quiet
+    tick = formation.step(s, Scheme.FIXED_LEADER, st, fresh, np.array(s.target.position_m), topo)
+    assert not (tick.neighbors == 0).any() and np.isfinite(tick.speed_m_s[1:]).all()
+    assert tick.leader[1] and not tick.leader[2:].any()                   # vehicle 2 took over
+    # nobody is left with one neighbour (it would spiral round the fictitious point): vehicle 3 follows 2 and
+    # its nearest other, as vehicle 2 follows 1 in the full graph
+    assert (tick.neighbors[2:] >= 0).all() and set(tick.neighbors[2]) >= {1}
+    full = formation.step(s, Scheme.FIXED_LEADER, st, np.ones(5, bool), np.array(s.target.position_m), topo)
+    np.testing.assert_array_equal(np.sort(full.neighbors, axis=1),
+                                  np.sort(guidance.fixed_topology(st.position_m, True), axis=1))  # as preassigned
+
+
+def test_prediction_flies_each_vehicle_on_by_its_lead():
+    st = State(np.array([[0.0, 0.0], [10.0, 0.0]]), np.array([0.0, np.pi / 2]), np.array([10.0, 4.0]))
+    ahead = formation.predict(st, np.array([0.25, 0.5]))
+    np.testing.assert_allclose(ahead.position_m, [[2.5, 0.0], [10.0, 2.0]], atol=1e-12)
+    np.testing.assert_array_equal(ahead.heading_rad, st.heading_rad)
+
+
+def test_setpoints_are_finite_and_within_the_speed_band():
+    s, _ = _swarm()
+    v = VehicleState(1, heading_rad=1.0)
+    ap = ArduCopter(1, v, None, None, None, s.parameters)
+    for h, speed in ((math.nan, 5.0), (math.inf, math.nan), (-7.0, 99.0), (1.0, -3.0)):
+        h2, v2 = ap.safe(h, speed)
+        assert math.isfinite(h2) and 0 <= h2 < 2 * math.pi
+        assert s.parameters.speed_min_m_s <= v2 <= s.parameters.speed_max_m_s
