@@ -83,3 +83,15 @@ def test_setpoints_are_finite_and_within_the_speed_band():
         h2, v2 = ap.safe(h, speed)
         assert math.isfinite(h2) and 0 <= h2 < 2 * math.pi
         assert s.parameters.speed_min_m_s <= v2 <= s.parameters.speed_max_m_s
+
+
+def test_a_still_multirotor_is_planned_from_the_course_it_was_told_not_its_nose():
+    """Below safety.STILL_M_S a multirotor's heading is its nose, which says nothing of where it flies off to: the
+    course it was last told stands in for it. A moving one, one never told (NaN) and a plane keep their own."""
+    from gcs.guidance.envelope import Envelope
+    state = State(np.zeros((3, 2)), np.array([0.5, 0.5, 0.5]), np.array([0.0, 0.4, 3.0]))
+    told = np.array([2.0, np.nan, 2.0])
+    copter = Envelope(0.0, 10.0, 1.0)
+    np.testing.assert_array_equal(formation.hover_course(state, copter, told).heading_rad, [2.0, 0.5, 0.5])
+    np.testing.assert_array_equal(formation.hover_course(state, Envelope(8.0, 20.0, 0.5), told).heading_rad,
+                                  state.heading_rad)
