@@ -60,6 +60,19 @@ def test_moving_vehicles_are_checked_along_their_velocity_and_steered_ones_not_a
     assert departure.blockers(0, seg_, [True, False], 10.0).tolist() == []   # steered: it avoids the path
 
 
+def test_two_planes_on_parallel_paths_wait_for_each_other_when_their_take_off_loiters_overlap():
+    # as in a field-fault flight: launched 250 m apart on tracks that never meet, TAKEOFF circles points
+    # 200 m ahead (96 m flown) 105 m apart: they came to 13.7 m there
+    seg_ = layout([[0, 0], [250, 0]], [90, 90], [0, 0], [True, True])
+    loiters = (np.array([[0.0, 200.0], [105.0, 200.0]]), np.array([96.0, 96.0]))
+    assert departure.blockers(1, seg_, [True, True], 60.0).tolist() == []           # the paths alone
+    assert departure.blockers(1, seg_, [True, True], 60.0, loiters).tolist() == [0]
+    apart = (np.array([[0.0, 200.0], [320.0, 200.0]]), loiters[1])
+    assert departure.blockers(1, seg_, [True, True], 60.0, apart).tolist() == []
+    none = (np.array([[np.nan, np.nan], [105.0, 200.0]]), np.array([np.nan, 96.0]))   # 0 parked: its point
+    assert departure.blockers(1, seg_, [True, True], 60.0, none).tolist() == []
+
+
 def test_a_vehicle_with_no_position_does_not_block():
     seg_ = layout([[0, 0], [np.nan, np.nan]], [0, 0], [0, 0], [True, False])
     assert departure.blockers(0, seg_, [True, True], 10.0).tolist() == []
@@ -68,7 +81,9 @@ def test_a_vehicle_with_no_position_does_not_block():
 def test_the_bridge_holds_a_plane_whose_departure_path_a_parked_or_departing_plane_blocks():
     """The mission's rule (gcs.live.launch): plane 1 parked behind plane 2 (20 m ahead, 3 m aside, both facing
     east) waits; 2 goes; 1 still waits while 2 rolls ahead on a path 3 m from its own; once 2 is 60 m on, 1
-    goes. A plane held on the ground is avoided where it stands, one cleared to go along its nose."""
+    goes once 2 is in GUIDED (steered: it keeps out of 1's path), not before, for TAKEOFF circles 2 at a point 200 m
+    ahead that 1's would overlap. A plane held on the ground is avoided where it stands, one cleared to go along
+    its nose."""
     sysids = (1, 2, 3)
     m = Mission(Options(connect=("none",), sysids=sysids, scenario=scenario.load(ROOT / "configs" / "short.yaml")),
                 stream=open(os.devnull, "w"))
@@ -83,5 +98,7 @@ def test_the_bridge_holds_a_plane_whose_departure_path_a_parked_or_departing_pla
     assert not m._clear_to_depart(1)                      # 2's own path, parallel 3 m away
     v2 = m.telemetry.vehicles[2]
     v2.position_m, v2.speed_m_s = np.array([60.0, 3.0]), 5.0
+    assert not m._clear_to_depart(1)                      # 2's TAKEOFF loiter, 3 m from 1's
+    m.phase[2], v2.custom_mode = "ready", ArduPlane.modes["GUIDED"]
     assert m._clear_to_depart(1)
-    assert m._clear_to_depart(3)                          # 60 m to the side of both paths
+    assert not m._clear_to_depart(3)          # 60 m to the side of both paths, but its loiter 60 m from 1's

@@ -4,11 +4,14 @@ A plane's take-off is not steered: ArduPlane's TAKEOFF mode flies it straight on
 below TKOFF_LVL_ALT, then on toward a loiter point TKOFF_DIST ahead) until the bridge has it in GUIDED. The
 guidance avoids such a plane along its nose, at no less than the cruise speed, for the ghost horizon
 (``gcs.study.formation.from_telemetry``); its departure path is that segment, as long as the take-off lasts
-if longer (its climb to the formation altitude and the mode change). The planes the guidance
-steers keep out of it; what it cannot steer (vehicles parked on the ground or climbing, hovering copters,
-planes still in their own take-off) must be out of it before the plane goes. Each of those is a segment too:
-where it may be over the same horizon (parked: its point; another unsteered plane: its own departure
-path). A departure is clear when no such segment comes within ``clearance_m`` of the plane's.
+if longer (its climb to the formation altitude and the mode change), and the circle TAKEOFF flies at its end
+(ArduPlane circles a loiter point TKOFF_DIST ahead of the launch once there): a disc, its *loiter*. The planes
+the guidance steers keep out of both; what it cannot steer (vehicles parked on the ground or climbing, hovering
+copters, planes still in their own take-off) must be out of them before the plane goes. Each of those is a
+segment too, with its loiter if it is a plane in its take-off: where it may be over the same horizon (parked:
+its point; another unsteered plane: its own departure path and loiter). A departure is clear when no such area
+comes within ``clearance_m`` of the plane's: two planes taking off side by side on straight paths that never
+meet may still circle loiter points closer than their loiters' width.
 
 The paper has no launch (its vehicles start in the air); the rule is this bridge's (docs/bridge.md).
 """
@@ -52,12 +55,32 @@ def _cross(a0, a1, b0, b1):
     return (side(a0, a1, b0) * side(a0, a1, b1) < 0) & (side(b0, b1, a0) * side(b0, b1, a1) < 0)
 
 
-def blockers(k: int, segments, watched, clearance_m: float) -> np.ndarray:
-    """The indices of the ``watched`` (N,) vehicles (not k) whose segment comes within clearance_m of
-    vehicle k's departure path (segments (N, 2, 2), ``paths``); none: k may take off."""
+def area_distance_m(a, b, loiter_a=None, loiter_b=None) -> np.ndarray:
+    """Smallest distance between two areas, each a segment (..., 2, 2) and a disc (centre (..., 2), radius
+    (...)) or none (None, or a NaN centre: the segment alone), broadcast."""
+    def disc(loiter):
+        return (None, None) if loiter is None else tuple(np.asarray(x, dtype=float) for x in loiter)
+
+    (ca, ra), (cb, rb) = disc(loiter_a), disc(loiter_b)
+    gaps = [segment_distance_m(a, b)]
+    if ca is not None:
+        gaps.append(_point_segment(ca, b[..., 0, :], b[..., 1, :]) - ra)
+    if cb is not None:
+        gaps.append(_point_segment(cb, a[..., 0, :], a[..., 1, :]) - rb)
+    if ca is not None and cb is not None:
+        gaps.append(np.linalg.norm(ca - cb, axis=-1) - ra - rb)
+    gaps = np.broadcast_arrays(*gaps)
+    return np.maximum(np.fmin.reduce(gaps), 0.0)     # fmin: a NaN disc (none) leaves the others
+
+
+def blockers(k: int, segments, watched, clearance_m: float, loiters=None) -> np.ndarray:
+    """The indices of the ``watched`` (N,) vehicles (not k) whose area comes within clearance_m of vehicle k's
+    (segments (N, 2, 2), ``paths``; loiters: (centres (N, 2), radii (N,)), NaN where a vehicle has none, or
+    None: no loiters); none: k may take off."""
     seg = np.asarray(segments, dtype=float)
     others = np.asarray(watched, dtype=bool).copy()
     others[k] = False
     others &= np.isfinite(seg).all(axis=(1, 2))
-    near = segment_distance_m(seg[k][None], seg) <= clearance_m
+    mine = None if loiters is None else (loiters[0][k], loiters[1][k])
+    near = area_distance_m(seg[k][None], seg, mine, loiters) <= clearance_m
     return np.flatnonzero(others & near)

@@ -152,8 +152,9 @@ class Launch:
         """Whether plane s may take off now (``departure``; polled, not checked on every message): nothing that
         nobody steers within the larger of R̄ and d_safety, + DEPARTURE_MARGIN · d_safety, of its departure path
         (handed to the guidance, it is then outside the circle a parked plane is avoided as): at its cruise
-        speed (AIRSPEED_CRUISE) for the ghost horizon or its take-off (``ArduPlane.takeoff``), the longer. If so it is
-        departing from then on: along its nose for the others' checks, so that two planes cleared one after the
+        speed (AIRSPEED_CRUISE) for the ghost horizon or its take-off (``ArduPlane.takeoff``), the longer, and the
+        circle its TAKEOFF flies at the end (``ArduPlane.takeoff_loiter``). If so it is departing from then on:
+        along its nose and round that loiter for the others' checks, so that two planes cleared one after the
         other see each other's paths. The first wait is noted."""
         vs, p = self.telemetry.vehicles, self.s.parameters
         seen = [k for k in self.sysids if vs[k].position_m is not None]
@@ -168,17 +169,36 @@ class Launch:
         for j in np.flatnonzero(nose):
             cruise, unsteered_s = self.autopilots[seen[j]].takeoff(self.s.altitude_m)
             speed_min[j], horizon[j] = cruise or p.speed_ref_m_s, max(self.ghost_horizon_s, unsteered_s)
-        segments = departure.paths(*self.telemetry.arrays(seen), nose, speed_min, horizon)
+        position, heading, speed = self.telemetry.arrays(seen)
+        segments = departure.paths(position, heading, speed, nose, speed_min, horizon)
+        loiter = self._takeoff_loiter(s)
+        loiters = self._takeoff_loiters(seen)
+        loiters[0][seen.index(s)], loiters[1][seen.index(s)] = loiter
         clearance = max(p.vehicle_radius_m, p.d_safety_m) + DEPARTURE_MARGIN * p.d_safety_m
-        blocked = departure.blockers(seen.index(s), segments, ~steered, clearance)
+        blocked = departure.blockers(seen.index(s), segments, ~steered, clearance, loiters)
         if len(blocked) == 0:
             self.departing.add(s)
+            self.loiters[s] = loiter
             return True
         if s not in self.departure_noted:
             self.departure_noted.add(s)
             self.view.note(f"vehicle {s}: waits to take off: " + ", ".join(str(seen[j]) for j in blocked)
                            + " on or near its departure path")
         return False
+
+    def _takeoff_loiter(self, s: int):
+        """Where plane s, parked, will circle in its TAKEOFF (``ArduPlane.takeoff_loiter``) if it goes now."""
+        v = self.telemetry.vehicles[s]
+        return self.autopilots[s].takeoff_loiter(v.position_m, v.heading_rad)
+
+    def _takeoff_loiters(self, ids):
+        """The loiters (centres (N, 2), radii (N,)) of the planes among ids cleared to take off and not yet in
+        their guided mode, as each was cleared (``departure``: TAKEOFF circles there); NaN for the rest."""
+        centre, radius = np.full((len(ids), 2), np.nan), np.full(len(ids), np.nan)
+        for j, k in enumerate(ids):
+            if k in self.loiters and not self.autopilots[k].guided and self.phase[k] != "formation":
+                centre[j], radius[j] = self.loiters[k]
+        return centre, radius
 
     async def _launch_or_leave_out(self, s: int) -> None:
         try:

@@ -133,6 +133,7 @@ class Mission(Launch):
         self.obedience = None                     # obedience.Obedience over the members, from the formation start
         self.uncontrolled = {}                    # sysid → [[from, until or None], …] formation s: not obeying
         self.departing = set()                    # planes cleared to take off (gcs.guidance.departure)
+        self.loiters = {}                         # ... and where each will circle in its TAKEOFF (centre, radius)
         self.departure_noted = set()              # planes whose wait for a clear departure path was noted
         self.position_rate_hz = o.position_rate_hz or o.rate_hz
         self.position_ages_s = []                 # of the fresh positions each formation tick guided from
@@ -368,21 +369,22 @@ class Mission(Launch):
 
     def _wait_tick(self, now: float) -> None:
         """Before the formation: a ready vehicle that can hover hovers; one that cannot (a plane) flies the
-        guidance toward the target with the others that are ready, avoiding the rest where they are and every
-        obstacle (uncoordinated, two planes converged to 3.6 m in one lossy-link test run); then the formation
-        starts once every vehicle not left out is ready in its guided mode, if enough are."""
+        guidance toward the target with the others that are ready and in its guided mode, avoiding every obstacle
+        and the rest where they are, a plane still in its TAKEOFF also round the circle it flies there; then the
+        formation starts once every vehicle not left out is ready in its guided mode, if enough are."""
         ready = [s for s in self.sysids if self.phase[s] == "ready"]
         for s in ready:
             if self.autopilots[s].hovers:
                 self.autopilots[s].send_wait(self.s.altitude_m)
-        movers = {s for s in ready if not self.autopilots[s].hovers}
+        movers = {s for s in ready if not self.autopilots[s].hovers and self.autopilots[s].guided}
         if movers:
             self._fly_within_envelopes()          # a plane flies its own envelope from the first setpoint
             seen = [s for s in self.sysids if self.telemetry.vehicles[s].position_m is not None]
             _, tick, _ = formation.from_telemetry(self.s, Scheme.FREE_LEADER, self.telemetry, seen, now,
                                                   self._target(0.0), None, self.o.stale_s, self.ghost_horizon_s,
                                                   self.o.predict, guided=[s in movers for s in seen],
-                                                  grounded=[self._grounded(s) for s in seen])
+                                                  grounded=[self._grounded(s) for s in seen],
+                                                  loiters=self._takeoff_loiters(seen))
             self._send(tick, seen)
         flying = [s for s in self.sysids if s not in self.left_out]
         if len(flying) >= self.min_vehicles and all(self.phase[s] == "ready" and self.autopilots[s].guided

@@ -184,7 +184,7 @@ def hold_periods(kinds) -> int:
 def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, target_m,
                    topology: FixedGraph | None, stale_s: float, ghost_horizon_s: float, predicted: bool = True,
                    fresh=None, guided=None, pending: model.Delay | None = None,
-                   grounded=None, returning=None) -> tuple[State, Tick, bool]:
+                   grounded=None, returning=None, loiters=None) -> tuple[State, Tick, bool]:
     """One tick from the last telemetry of ``sysids`` (a ``gcs.mavlink.telemetry.Telemetry``) at ``now``
     (vehicle clock): (the state seen, the tick, whether the swarm has arrived). The state seen is what the
     record and its rules judge: the telemetry, predicted (below) over its age and the uplink delay, never
@@ -196,7 +196,8 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     ``ghosts``; one not guided at all (a plane about to launch or climbing on its take-off heading, one out of
     its guided mode) along its nose at no less than the cruise speed for the whole horizon ahead, unless
     ``grounded`` (N,) says the bridge holds it on the ground (a plane not yet cleared to take off,
-    ``gcs.guidance.departure``): avoided where it stands. With
+    ``gcs.guidance.departure``): avoided where it stands; and, where ``loiters`` (centres (N, 2), radii (N,), NaN
+    for none) gives the circle a plane's TAKEOFF flies (``departure``), also as that disc, d_safety wider. With
     ``predicted`` the fresh ones are guided from where they will be when the setpoint takes effect: flown on
     over the sample's age plus the uplink delay (at most stale_s), through the setpoints given meanwhile if
     they are ``pending`` (``model.Delay.caught_up``: at 200 ms latency a braking plane flown on straight came
@@ -225,6 +226,10 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     rules = p.safety_rules
     ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, NOSE_S)), radius, horizon,
                    p.response_lag_s + (rules.hold_steps + rules.steps) * p.dt_s)
+    if loiters is not None:
+        centre = np.where(~ours[:, None], np.asarray(loiters[0], dtype=float), np.nan)
+        ghost = Ghosts(np.concatenate((ghost.center_m, centre[:, None]), axis=1),
+                       np.concatenate((ghost.radius_m, (np.asarray(loiters[1]) + radius)[:, None]), axis=1))
     if predicted:
         lead = np.where(fresh, [min(v.sample_age_s(now) + (v.delay_s or 0.0), stale_s) for v in vs], 0.0)
         state = (predict(state, lead) if pending is None else

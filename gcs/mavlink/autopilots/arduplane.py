@@ -15,6 +15,7 @@ saturation, and a course nearly behind it, planned as a turn one way from where 
 lag later, was turned the other way from where it was (docs/bridge.md)."""
 import math
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from ...guidance.envelope import Envelope
@@ -37,6 +38,9 @@ LEAD_MIN_RAD, LEAD_MAX_RAD = math.radians(5.0), 0.5 * math.pi
 TECS_CLMB_MAX_DEFAULT_M_S = 5.0
 GUIDED_SWITCH_S = 2.0                    # at altitude, until GUIDED is in: a mode change or two over a lossy link
 MIN_STEER_SPEED_M_S = 1.0                # below this (on the ground) the course asked is the guidance's own
+TKOFF_DIST_DEFAULT_M, WP_LOITER_RAD_DEFAULT_M = 200.0, 80.0   # SITL's, where the plane did not say
+# TAKEOFF's circle settles outside WP_LOITER_RAD: SITL's trace circled at 94 m for 80 m at 24 m/s
+LOITER_FLOWN = 1.2
 
 
 def compass_deg(psi_rad: float) -> float:
@@ -61,7 +65,7 @@ class ArduPlane(Autopilot):
     eas2tas = 1.0                          # true / equivalent airspeed, fixed once airborne (``flown``)
     envelope_params = (("AIRSPEED_MIN", "ARSPD_FBW_MIN"), ("AIRSPEED_MAX", "ARSPD_FBW_MAX"),
                        ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "TECS_SINK_MIN", "RLL2SRV_TCONST")
-    flight_params = ("GUIDED_P", "AIRSPEED_CRUISE", "TECS_CLMB_MAX")
+    flight_params = ("GUIDED_P", "AIRSPEED_CRUISE", "TECS_CLMB_MAX", "TKOFF_DIST", "WP_LOITER_RAD")
 
     @staticmethod
     def envelope(airspeed_min_m_s, airspeed_max_m_s, roll_limit, sink_min_m_s, roll_tconst_s):
@@ -100,6 +104,15 @@ class ArduPlane(Autopilot):
         GUIDED_SWITCH_S for the mode change over the link)."""
         climb = self.state.params.get("TECS_CLMB_MAX") or TECS_CLMB_MAX_DEFAULT_M_S
         return self.state.params.get("AIRSPEED_CRUISE"), 0.9 * alt_m / climb + GUIDED_SWITCH_S
+
+    def takeoff_loiter(self, position_m, heading_rad: float) -> tuple[np.ndarray, float]:
+        """Where TAKEOFF mode, launched from position_m on heading_rad, circles until the bridge has the plane in
+        GUIDED: (the loiter point TKOFF_DIST ahead, the radius flown round it, LOITER_FLOWN · WP_LOITER_RAD)."""
+        params = self.state.params
+        ahead = params.get("TKOFF_DIST") or TKOFF_DIST_DEFAULT_M
+        radius = abs(params.get("WP_LOITER_RAD") or WP_LOITER_RAD_DEFAULT_M) * LOITER_FLOWN
+        return np.asarray(position_m, dtype=float) + ahead * np.array([math.cos(heading_rad),
+                                                                         math.sin(heading_rad)]), radius
 
     def course_command(self, heading_rad: float, speed_m_s: float) -> tuple[float, float]:
         """GUIDED_CHANGE_HEADING's course (rad) and param3 (m/s²) for GUIDED to reach the guidance's heading its
