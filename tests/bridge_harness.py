@@ -414,6 +414,10 @@ def assert_safe_and_complete(r, min_setpoints=1000, separation_until_arrival=Fal
     summary["separation"] = r["d_min" if separation_until_arrival else "d_min_whole"]     # the one judged
     summary["left_out"] = sorted(r["bridge"]["bridge"].get("left_out", {}))
     summary["auto_disarmed"] = r["log"].count(": Auto disarmed")     # on the ground before its take-off
+    summary["uncontrolled"] = r["bridge"]["bridge"].get("uncontrolled", {})   # formation s
+    start = r["bridge"]["bridge"].get("formation_start_boot_s") or {}
+    summary["faults_at_s"] = {f"{sysid} {kind}": round(at - start[str(sysid)], 2)     # formation s, as the spans
+                              for (sysid, kind), at in r["events"].items() if str(sysid) in start}
     print("\n", summary)
     record_run({"d_safety": r["d_safety"], **summary})
     assert r["code"] == 0 or (r["code"] == 3 and excused(r)), r["log"][-3000:]

@@ -71,6 +71,10 @@ class Delay:
         """The setpoints (ψ, V) the vehicles fly at t_s."""
         return self.setpoints[self._index(t_s)]
 
+    def slowest(self, begin_s: float, end_s: float):
+        """The lowest speed setpoint (N,) in effect at any time from begin_s to end_s (m/s)."""
+        return np.min([v for _, v in self.setpoints[self._index(begin_s):self._index(end_s) + 1]], axis=0)
+
     def ahead(self, state: State, t_s: float, envelope: Envelope, k_psi: float, k_v: float, dt_s: float) -> State:
         """Where the vehicles will be when a setpoint given at t_s takes effect (t_s + τ): ``state`` (at t_s)
         flown through Eq. 14–15 and Eq. 1 on the setpoints in effect meanwhile, in steps of at most dt_s."""

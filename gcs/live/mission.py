@@ -652,7 +652,9 @@ class Mission(Launch):
                       "tolerance_m_s": {str(s): round(float(x), 2)
                                         for s, x in zip(self.members, self.obedience.tolerance_m_s)},
                       "worst_error_m_s": {str(s): round(float(e), 2)
-                                          for s, e in zip(self.members, self.obedience.worst_m_s)}},
+                                          for s, e in zip(self.members, self.obedience.worst_m_s)},
+                      "least_part_flown": {str(s): None if np.isinf(f) else round(float(f), 2)
+                                           for s, f in zip(self.members, self.obedience.least_part)}},
                   "traffic": self._traffic(),
                   "held_still_max_s": {s: round(v, 3) for s, v in self.still.longest_s.items()}}
         if log_dir is None:

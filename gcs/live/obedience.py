@@ -22,6 +22,9 @@ from ..guidance.envelope import Envelope
 WINDOW_S = 3.0                   # each check flies the model over this long
 CHECK_S = 0.5
 FLAG_CHECKS, REJOIN_CHECKS = 10, 4
+TOLD_M_S = 1.0                   # told at least this fast (and V_min) over a whole window, a vehicle that
+SHORT = 0.5                      # flies less than this part of the model's motion falls short
+SHORT_CHECKS = 6                 # of them in a row: uncontrolled
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
@@ -50,6 +53,9 @@ class Obedience:
         self.uncontrolled = np.zeros(n, dtype=bool)
         self.found = np.zeros(n, dtype=int)       # how often each was found uncontrolled
         self.worst_m_s = np.zeros(n)              # the largest error of each while it counted as obeying
+        self.short = np.zeros(n, dtype=int)       # consecutive checks falling short
+        self.least_part = np.full(n, np.inf)      # the least part of the told motion flown while obeying
+        self.told_m_s = max(TOLD_M_S, float(np.max(envelope.speed_min_m_s)))
 
     def forget(self) -> None:
         """A late tick: the states seen so far are no start for a check."""
@@ -68,19 +74,35 @@ class Obedience:
         then, old, heard_then = self.seen[0]
         if now - then < WINDOW_S - 1e-9:
             return []
-        heard = heard_then & self.seen[-1][2]
+        heard, hovering = heard_then & self.seen[-1][2], np.asarray(hovering, dtype=bool)
         e = self.envelope
         flown = pending.caught_up(old, now, np.full(len(self.off), now - then), e, self.k_psi, self.k_v, self.dt)
         error = np.where(hovering, state.speed_m_s, np.abs(speed_vector(flown) - speed_vector(state)))
-        self.worst_m_s = np.where(heard & ~self.uncontrolled, np.maximum(self.worst_m_s, error), self.worst_m_s)
-        off, on = heard & (error > self.tolerance_m_s), heard & (error <= 0.5 * self.tolerance_m_s)
+        part = flown_part(old, flown, state)
+        told = heard & ~hovering & (pending.slowest(then, now) >= self.told_m_s)
+        obeying = heard & ~self.uncontrolled
+        self.worst_m_s = np.where(obeying, np.maximum(self.worst_m_s, error), self.worst_m_s)
+        self.least_part = np.where(obeying & told, np.minimum(self.least_part, part), self.least_part)
+        short = told & (part < SHORT)
+        off, on = heard & (error > self.tolerance_m_s), heard & (error <= 0.5 * self.tolerance_m_s) & ~short
         self.off, self.on = np.where(off, self.off + 1, 0), np.where(on, self.on + 1, 0)
-        flag = ~self.uncontrolled & (self.off >= FLAG_CHECKS)
+        self.short = np.where(short, self.short + 1, 0)
+        flag = ~self.uncontrolled & ((self.off >= FLAG_CHECKS) | (self.short >= SHORT_CHECKS))
         clear = self.uncontrolled & (self.on >= REJOIN_CHECKS * 2 ** np.clip(self.found - 1, 0, MAX_DOUBLINGS))
         self.found += flag
         self.uncontrolled = (self.uncontrolled | flag) & ~clear
         return [(int(k), bool(self.uncontrolled[k]), float(error[k]), int(self.found[k]))
                 for k in np.flatnonzero(flag | clear)]
+
+
+def flown_part(old: model.State, flown: model.State, state: model.State):
+    """How much of the model's motion since ``old`` a vehicle flew (N,): the larger of its displacement's and
+    its speed's share of the model's, 1 where the model stood still."""
+    modelled = np.hypot(*np.moveaxis(flown.position_m - old.position_m, -1, 0))
+    moved = np.hypot(*np.moveaxis(state.position_m - old.position_m, -1, 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        part = np.maximum(moved / modelled, state.speed_m_s / flown.speed_m_s)
+    return np.where((modelled > 0.0) & (flown.speed_m_s > 0.0), part, 1.0)
 
 
 def speed_vector(state: model.State):
