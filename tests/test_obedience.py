@@ -1,10 +1,20 @@
 """gcs/live/obedience.py: a vehicle whose motion leaves what it was told is found, one that flies it is not,
 and a found one rejoins when it obeys again."""
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 
+import firmware_traces as ft
+from gcs import scenario
 from gcs.guidance import model
 from gcs.guidance.envelope import Envelope
 from gcs.live import obedience
+from gcs.mavlink.autopilots.arducopter import ArduCopter
+from vehicle_sim.flavours import FLAVOURS
+from vehicle_sim.params import Params
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 ENV = Envelope(2.0, 10.0, np.radians(30.0), 3.0, 2.0, 0.5)
 DT, K_PSI, K_V = 0.1, 1.0, 1.0
@@ -41,3 +51,66 @@ def test_a_deaf_vehicle_is_found_within_a_few_seconds_of_its_first_ignored_turn_
     assert error > o.tolerance_m_s[1]
     assert [c[1:3] for c in rest] == [(1, False)] and rest[0][0] > 40.0, changes             # hovering as told
 
+
+
+def fly_firmware(flavour: str, config: str, plan, deaf_from_s=np.inf):
+    """vehicle_sim's firmware-like vehicle (its inner loop as the autopilot's) told plan's setpoints [(until s,
+    course °, speed m/s)] every 0.1 s and checked on the envelope the bridge flies it with (the scenario's,
+    tighter with the vehicle's); from deaf_from_s it hears nothing: it flies its last setpoint for GUID_TIMEOUT
+    (3 s), then a copter brakes to a hover. → changes, the checks."""
+    copter = flavour == "arducopter"
+    p = replace(scenario.load(CONFIGS / config).parameters, hovers=copter)
+    d = Params(FLAVOURS[flavour].make_param_specs())
+    envelope = p.envelope.tighter(ArduCopter.envelope(*(d[k] for k in ArduCopter.envelope_params)) if copter
+                                  else ft.plane_envelope())
+    s = ft.swarm_for(flavour, heading_rad=0.0)
+    s.take_off(0, 30.0, 0.0 if copter else 15.0)
+    s.alt_m[0] = 30.0
+
+    def seen():
+        v = s.ground_velocity_m_s()[0]
+        return model.State(s.position_m.copy(), np.array([np.arctan2(v[1], v[0])]), np.array([np.hypot(*v)]))
+
+    pending = model.Delay(seen(), envelope.response_lag_s, history_s=5.0)
+    o = obedience.Obedience(envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s, [copter])
+    t, changes = 0.0, []
+    for until_s, course_deg, speed_m_s in plan:
+        while t < until_s - 1e-9:
+            pending.give(t, np.radians([course_deg]), np.array([float(speed_m_s)]))
+            if t < deaf_from_s:
+                s.fly_velocity(0, np.radians(course_deg), speed_m_s, np.nan if copter else ft.PLANE_TURN_ACCEL_M_S2)
+            elif t >= deaf_from_s + 3.0:
+                s.stop(0)
+            for _ in range(round(0.1 / ft.DT_S)):
+                s.step(ft.DT_S)
+            t += 0.1
+            changes += [(round(t, 1), *c) for c in o.check(t, seen(), [True], pending, [False])]
+    return changes, o
+
+
+# hover, slow starts and stops, go-stop pulses, a reversal at 8 m/s, full speed turns (course °, ENU)
+COPTER_PLAN = [(5, 0, 0), (13, 0, 1.5), (17, 0, 0), (23, 90, 2.5), (31, 0, 8), (39, 180, 8), (45, 180, 1.0),
+               *[(45 + k + 1, 90, 3.0 * (1 - k % 2)) for k in range(16)], (66, 270, 3.0), (71, 300, 10.0),
+               (76, 60, 10.0), (82, 0, 0)]
+
+
+def test_an_obeying_firmware_like_copter_is_never_found():
+    changes, o = fly_firmware("arducopter", "scenario1.yaml", COPTER_PLAN)
+    assert changes == [], changes
+
+
+def test_a_deaf_copter_hovering_while_told_to_fly_slower_than_the_tolerance_is_found():
+    """Told 2.5 m/s, it hovers after its GUID_TIMEOUT: its velocity is off by less than the tolerance, but it
+    flies none of what it is told."""
+    changes, o = fly_firmware("arducopter", "scenario1.yaml", [(5, 0, 0), (40, 90, 2.5)], deaf_from_s=15.0)
+    (t_found, k, uncontrolled, error, found), *rest = changes
+    assert uncontrolled and rest == [] and error < o.tolerance_m_s[0], changes
+    assert 18.0 < t_found < 18.0 + 8.0, changes     # brakes at 18 s: within its stop, a window and six checks
+
+
+def test_an_obeying_firmware_like_plane_is_never_found():
+    """ArduPlane's bank-limited turns and slow airspeed changes: no check falls short (its speed band keeps it
+    above half of the model's), none found."""
+    plan = [(10, 0, 15.0), (25, 90, 15.0), (45, 270, 20.0), (60, 270, 12.0), (75, 180, 20.0), (90, 0, 12.0)]
+    changes, o = fly_firmware("arduplane", "fixed-wing.yaml", plan)
+    assert changes == [] and (o.least_part > obedience.SHORT).all(), (changes, o.least_part)

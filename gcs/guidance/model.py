@@ -64,8 +64,8 @@ class Delay:
         del self.times[:first], self.setpoints[:first]
 
     def _index(self, t_s: float) -> int:
-        """The entry in effect at t_s: the newest given at or before t_s − τ."""
-        return int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1
+        """The entry in effect at t_s: the newest given at or before t_s − τ (the oldest kept, if none is)."""
+        return max(int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1, 0)
 
     def in_effect(self, t_s: float):
         """The setpoints (ψ, V) the vehicles fly at t_s."""
