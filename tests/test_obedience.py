@@ -105,7 +105,7 @@ def test_a_deaf_copter_hovering_while_told_to_fly_slower_than_the_tolerance_is_f
     changes, o = fly_firmware("arducopter", "scenario1.yaml", [(5, 0, 0), (40, 90, 2.5)], deaf_from_s=15.0)
     (t_found, k, uncontrolled, error, found), *rest = changes
     assert uncontrolled and rest == [] and error < o.tolerance_m_s[0], changes
-    assert 18.0 < t_found < 18.0 + 8.0, changes     # brakes at 18 s: within its stop, a window and six checks
+    assert 18.0 < t_found < 18.0 + 7.0, changes     # brakes at 18 s: within its stop, a window and four checks
 
 
 def test_an_obeying_firmware_like_plane_is_never_found():

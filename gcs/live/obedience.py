@@ -1,17 +1,22 @@
 """Whether each vehicle flies what it is told: a vehicle that reports but does not obey (its uplink lost while
 the downlink works, a pilot flying it, a firmware that ignores the command) is found by its motion.
 
-Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given
-since (``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then
-compared with the one it reports now; never across a late formation tick (``forget``), whose setpoints the
-vehicles flew for as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the
-model misses of its autopilot; one that leaves it by more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row
-is uncontrolled, and obeys again after REJOIN_CHECKS checks within half of it, twice as many each time it was
-found again (a deaf copter hovers at its own setpoint timeout, just as one told to hold does: it would rejoin
-and be found again every few seconds). The live mission then stops trusting it to run the safety filter's rule
-(it is avoided as a vehicle nobody steers: along its nose, d_safety away, ``formation.from_telemetry``) and
-tells it to hold (a copter a zero velocity, a plane its backup loiter), the command it is judged against until
-it obeys again."""
+Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given since
+(``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then compared
+with the one it reports now; never across a late formation tick (``forget``), whose setpoints the vehicles flew for
+as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the model misses of its
+autopilot; one that leaves it by more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is
+one that flies much less than it is told (``flown_part``: its displacement and its speed both less than a quarter
+of the model's, while every setpoint in effect over the window asked for at least TOLD_M_S and V_min) at
+SHORT_CHECKS checks in a row: a deaf copter hovering while told to fly slower than the tolerance. An obeying copter
+comes closest while it reverses (its velocity slews through zero where the model turns at speed: 0.26 of it,
+``tests/test_obedience.py``; 0.52 in flights on a busy host, where late ticks brake it at its GUID_TIMEOUT), a
+plane never does (its speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS
+checks within half the tolerance and not short, twice as many each time it was found again (a deaf copter hovers at
+its own setpoint timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The
+live mission then stops trusting it to run the safety filter's rule (it is avoided as a vehicle nobody steers:
+along its nose, d_safety away, ``formation.from_telemetry``) and tells it to hold (a copter a zero velocity, a
+plane its backup loiter), the command it is judged against until it obeys again."""
 from collections import deque
 
 import numpy as np
@@ -23,8 +28,8 @@ WINDOW_S = 3.0                   # each check flies the model over this long
 CHECK_S = 0.5
 FLAG_CHECKS, REJOIN_CHECKS = 10, 4
 TOLD_M_S = 1.0                   # told at least this fast (and V_min) over a whole window, a vehicle that
-SHORT = 0.5                      # flies less than this part of the model's motion falls short
-SHORT_CHECKS = 6                 # of them in a row: uncontrolled
+SHORT = 0.25                     # flies less than this part of the model's motion falls short,
+SHORT_CHECKS = 4                 # at this many checks in a row: uncontrolled
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
