@@ -62,10 +62,10 @@ def test_arducopter_swarm_arrives_safely_like_offline(procs, tmp_path, scheme):
 @pytest.mark.slow
 def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
     """On vehicle_sim's firmware-like ArduCopter (``--dynamics firmware``: AC_PosControl's jerk-limited slew at
-    WPNAV_ACCEL, capped at WPNAV_SPEED), with the stop backup (``hovers: true``), the swarm keeps every rule
-    and arrives (benchmarks/live_matrix.py flies the whole matrix: docs/bridge.md, issue 15's flights; d_min
-    21.0 m and 11.2–12.0 m clear in two measurements). Its arrival is not judged against offline's: the
-    firmware copter slows into every turn and arrives 12–67 % later."""
+    WPNAV_ACCEL, capped at WPNAV_SPEED), with the stop backup (``hovers: true``), the swarm keeps every rule, no
+    vehicle is found not to obey, and it arrives (benchmarks/live_matrix.py flies the whole matrix: docs/bridge.md,
+    issue 15's flights; d_min 21.0 m and 11.2–12.0 m clear in two measurements). Its arrival is not judged against
+    offline's: the firmware copter slows into every turn and arrives 12–67 % later."""
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
     code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12,
                                                    sim_links=firmware, config=hovering(SCENARIO1, tmp_path))
@@ -74,3 +74,4 @@ def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
     assert live["d_min"] > s.parameters.d_safety_m
     assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
     assert modes == {i: LOITER for i in range(1, 8)}
+    assert live["bridge"]["bridge"]["uncontrolled"] == {}, live["bridge"]["bridge"]["obedience"]   # all obeyed
