@@ -169,6 +169,17 @@ def test_delay_catches_a_late_sample_up_through_the_setpoints_given_since():
     assert np.linalg.norm(got.position_m[0] - straight) > 0.3             # what flying on straight gets wrong
 
 
+def test_delay_slowest_is_the_lowest_speed_in_effect_and_before_its_history_the_oldest_kept():
+    """Speeds 5, 1, 3 given at 0, 1, 2 s, lag 0.5 s, kept 1 s: over 1.2–2.2 s the 5 and the 1 were in effect;
+    asked from long before what is kept (an obedience window older than the history), the oldest kept."""
+    s = model.State(np.zeros((1, 2)), np.zeros(1), np.full(1, 5.0))
+    d = model.Delay(s, 0.5, history_s=1.0)
+    for t, v in ((0.0, 5.0), (1.0, 1.0), (2.0, 3.0)):
+        d.give(t, np.zeros(1), np.full(1, v))
+    assert d.slowest(1.2, 2.2)[0] == 1.0 and d.slowest(2.6, 3.0)[0] == 3.0
+    assert d.in_effect(-100.0)[1][0] == 5.0 and d.slowest(-100.0, -50.0)[0] == 5.0
+
+
 def test_the_tighter_envelope_answers_as_late_as_the_slower_and_round_trips_its_lag():
     a, b = Envelope(0.0, 10.0, np.radians(60.0), 2.5, 2.5, 1.0), Envelope(2.0, 12.0, 1.0, response_lag_s=0.3)
     assert a.tighter(b).response_lag_s == b.tighter(a).response_lag_s == 1.0
