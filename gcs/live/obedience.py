@@ -3,8 +3,8 @@ the downlink works, a pilot flying it, a firmware that ignores the command) is f
 
 Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given since
 (``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then compared
-with the one it reports now; never across a late formation tick that held the setpoints longer than FORGET_HELD_S
-(``forget``): the vehicles flew them for as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the model misses of its
+with the one it reports now; never across a late formation tick (``forget``), whose setpoints the vehicles flew for
+as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the model misses of its
 autopilot; one that leaves it by more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is
 one that flies much less than it is told (``flown_part``: its displacement and its speed both less than a quarter
 of the model's, while every setpoint in effect over the window asked for at least TOLD_M_S and V_min) at
@@ -30,7 +30,6 @@ FLAG_CHECKS, REJOIN_CHECKS = 10, 4
 TOLD_M_S = 1.0                   # told at least this fast (and V_min) over a whole window, a vehicle that
 SHORT = 0.25                     # flies less than this part of the model's motion falls short,
 SHORT_CHECKS = 4                 # at this many checks in a row: uncontrolled
-FORGET_HELD_S = 0.5              # a late tick that held the setpoints longer: no check spans it
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
@@ -63,14 +62,9 @@ class Obedience:
         self.least_part = np.full(n, np.inf)      # the least part of the told motion flown while obeying
         self.told_m_s = max(TOLD_M_S, float(np.max(envelope.speed_min_m_s)))
 
-    def forget(self, held_s: float) -> None:
-        """A late tick, its predecessor's setpoints held held_s (vehicle time): past FORGET_HELD_S the states
-        seen so far are no start for a check. A shorter hold braked a copter at its setpoint timeout (two
-        periods as the bridge sets it) for at most 0.25 s, which its jerk-limited slew turns into 0.04 m/s and
-        0.24 m lost at 10 m/s (vehicle_sim's firmware-like ArduCopter): a busy host late every second or so
-        still checks."""
-        if held_s > FORGET_HELD_S:
-            self.seen.clear()
+    def forget(self) -> None:
+        """A late tick: the states seen so far are no start for a check."""
+        self.seen.clear()
 
     def check(self, now: float, state: model.State, heard, pending: model.Delay, hovering) -> list:
         """At a formation tick: the state seen (N,), whom it holds a fresh sample of (heard (N,)), the setpoints
