@@ -10,7 +10,7 @@ one that flies much less than it is told (``flown_part``: its displacement and i
 of the model's, while every setpoint in effect over the window asked for at least TOLD_M_S and V_min) at
 SHORT_CHECKS checks in a row: a deaf copter hovering while told to fly slower than the tolerance. An obeying copter
 comes closest while it reverses (its velocity slews through zero where the model turns at speed: 0.26 of it,
-``tests/test_obedience.py``; 0.52 in flights on a busy host, where late ticks brake it at its GUID_TIMEOUT), a
+``tests/test_obedience.py``; 0.47 in flights on a busy host, where late ticks brake it at its GUID_TIMEOUT), a
 plane never does (its speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS
 checks within half the tolerance and not short, twice as many each time it was found again (a deaf copter hovers at
 its own setpoint timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The
