@@ -413,7 +413,7 @@ def test_held_setpoints_counts_ticks_two_periods_apart_and_says_the_first():
     held = HeldSetpoints(rate_hz=10.0, hold_steps=2)
     said = [held.tick(t) for t in (0.0, 0.1, 0.225, 0.5, 0.6, 1.0, 1.1)]
     assert said == [None, None, None, pytest.approx(0.275), None, None, None]   # 0.4 s late too, not said again
-    assert held.late == 2 and held.longest_s == pytest.approx(0.4)
+    assert held.late == 2 and held.longest_s == pytest.approx(0.4) and held.gap_s == pytest.approx(0.1)
 
 
 def test_a_vehicle_held_still_longer_than_a_few_seconds_is_said_once_per_hold():

@@ -53,11 +53,12 @@ def test_a_deaf_vehicle_is_found_within_a_few_seconds_of_its_first_ignored_turn_
 
 
 
-def fly_firmware(flavour: str, config: str, plan, deaf_from_s=np.inf):
+def fly_firmware(flavour: str, config: str, plan, deaf_from_s=np.inf, late_held_s=None):
     """vehicle_sim's firmware-like vehicle (its inner loop as the autopilot's) told plan's setpoints [(until s,
     course °, speed m/s)] every 0.1 s and checked on the envelope the bridge flies it with (the scenario's,
     tighter with the vehicle's); from deaf_from_s it hears nothing: it flies its last setpoint for GUID_TIMEOUT
-    (3 s), then a copter brakes to a hover. → changes, the checks."""
+    (3 s), then a copter brakes to a hover; late_held_s: every second a late tick held the setpoints that long
+    (the vehicle flies on: no brake in so short a hold matters). → changes, the checks."""
     copter = flavour == "arducopter"
     p = replace(scenario.load(CONFIGS / config).parameters, hovers=copter)
     d = Params(FLAVOURS[flavour].make_param_specs())
@@ -84,6 +85,8 @@ def fly_firmware(flavour: str, config: str, plan, deaf_from_s=np.inf):
             for _ in range(round(0.1 / ft.DT_S)):
                 s.step(ft.DT_S)
             t += 0.1
+            if late_held_s is not None and round(t, 1) % 1.0 == 0.0:
+                o.forget(t, late_held_s)
             changes += [(round(t, 1), *c) for c in o.check(t, seen(), [True], pending, [False])]
     return changes, o
 
@@ -106,6 +109,17 @@ def test_a_deaf_copter_hovering_while_told_to_fly_slower_than_the_tolerance_is_f
     (t_found, k, uncontrolled, error, found), *rest = changes
     assert uncontrolled and rest == [] and error < o.tolerance_m_s[0], changes
     assert 18.0 < t_found < 18.0 + 7.0, changes     # brakes at 18 s: within its stop, a window and four checks
+
+
+def test_late_ticks_that_held_setpoints_briefly_leave_the_shortfall_check_and_longer_ones_stop_both():
+    """A busy host late every second: across holds of 0.3 s (a copter brakes at GUID_TIMEOUT for 0.05 s) the
+    velocity check stops but the shortfall check goes on, and the deaf copter is found as on time while an
+    obeying one is not; holds of 0.6 s start every window again: no 3 s window is ever complete."""
+    plan = [(5, 0, 0), (40, 90, 2.5)]
+    brief, _ = fly_firmware("arducopter", "scenario1.yaml", plan, deaf_from_s=15.0, late_held_s=0.3)
+    assert [c[1:3] for c in brief] == [(0, True)] and brief[0][0] < 18.0 + 7.0, brief
+    assert fly_firmware("arducopter", "scenario1.yaml", COPTER_PLAN, late_held_s=0.3)[0] == []
+    assert fly_firmware("arducopter", "scenario1.yaml", plan, deaf_from_s=15.0, late_held_s=0.6)[0] == []
 
 
 def test_an_obeying_firmware_like_plane_is_never_found():

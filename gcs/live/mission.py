@@ -305,7 +305,7 @@ class Mission(Launch):
                         "than the safety filter checks them (a vehicle whose setpoint timeout the bridge set braked "
                         "at it); this machine does not keep --time-scale %g", late, self.held.dt, self.o.time_scale)
         if self.held.late_at == now:
-            self.obedience.forget()
+            self.obedience.forget(now, self.held.gap_s)
         self._check_obedience(now, t, state, fresh | holding, holding & (hold_v == 0.0))
         self._send(tick, self.members, (holding, hold_psi, hold_v))
         self._regain_guided(now)

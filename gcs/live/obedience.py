@@ -4,19 +4,20 @@ the downlink works, a pilot flying it, a firmware that ignores the command) is f
 Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given since
 (``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then compared
 with the one it reports now; never across a late formation tick (``forget``), whose setpoints the vehicles flew for
-as long as nobody knows, braking at their timeout. A vehicle that obeys stays within what the model misses of its
-autopilot; one that leaves it by more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is
-one that flies much less than it is told (``flown_part``: its displacement and its speed both less than a quarter
-of the model's, while every setpoint in effect over the window asked for at least TOLD_M_S and V_min) at
-SHORT_CHECKS checks in a row: a deaf copter hovering while told to fly slower than the tolerance. An obeying copter
-comes closest while it reverses (its velocity slews through zero where the model turns at speed: 0.26 of it,
-``tests/test_obedience.py``; 0.47 in flights on a busy host, where late ticks brake it at its GUID_TIMEOUT), a
-plane never does (its speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS
-checks within half the tolerance and not short, twice as many each time it was found again (a deaf copter hovers at
-its own setpoint timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The
-live mission then stops trusting it to run the safety filter's rule (it is avoided as a vehicle nobody steers:
-along its nose, d_safety away, ``formation.from_telemetry``) and tells it to hold (a copter a zero velocity, a
-plane its backup loiter), the command it is judged against until it obeys again."""
+as long as nobody knows, braking at their timeout (the shortfall check below spans those that held them briefly). A
+vehicle that obeys stays within what the model misses of its autopilot; one that leaves it by more than
+``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is one that flies much less than it is told
+(``flown_part``: its displacement and its speed both less than a fifth of the model's, while every setpoint in
+effect over the window asked for at least TOLD_M_S and V_min) at SHORT_CHECKS checks in a row: a deaf copter
+hovering while told to fly slower than the tolerance. An obeying copter comes closest while it reverses (its
+velocity slews through zero where the model turns at speed: 0.26 of it, ``tests/test_obedience.py``; 0.47 in
+flights on a busy host, 0.37 for PX4s on a host late 562 times in a flight, held at COM_OF_LOSS_T), a plane never
+does (its speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS checks within
+half the tolerance and not short, twice as many each time it was found again (a deaf copter hovers at its own
+setpoint timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The live
+mission then stops trusting it to run the safety filter's rule (it is avoided as a vehicle nobody steers: along its
+nose, d_safety away, ``formation.from_telemetry``) and tells it to hold (a copter a zero velocity, a plane its
+backup loiter), the command it is judged against until it obeys again."""
 from collections import deque
 
 import numpy as np
@@ -28,8 +29,9 @@ WINDOW_S = 3.0                   # each check flies the model over this long
 CHECK_S = 0.5
 FLAG_CHECKS, REJOIN_CHECKS = 10, 4
 TOLD_M_S = 1.0                   # told at least this fast (and V_min) over a whole window, a vehicle that
-SHORT = 0.25                     # flies less than this part of the model's motion falls short,
+SHORT = 0.2                      # flies less than this part of the model's motion falls short,
 SHORT_CHECKS = 4                 # at this many checks in a row: uncontrolled
+FORGET_HELD_S = 0.5              # a late tick that held the setpoints longer: no check spans it
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
 
 
@@ -61,10 +63,18 @@ class Obedience:
         self.short = np.zeros(n, dtype=int)       # consecutive checks falling short
         self.least_part = np.full(n, np.inf)      # the least part of the told motion flown while obeying
         self.told_m_s = max(TOLD_M_S, float(np.max(envelope.speed_min_m_s)))
+        self.late_at = -np.inf                    # the last late tick the shortfall check spans
 
-    def forget(self) -> None:
-        """A late tick: the states seen so far are no start for a check."""
-        self.seen.clear()
+    def forget(self, now: float, held_s: float) -> None:
+        """A late tick at now, its predecessor's setpoints held held_s (vehicle time): the states seen so far are
+        no start for the velocity check, and past FORGET_HELD_S for none. A shorter hold braked a copter at its
+        setpoint timeout (two periods as the bridge sets it) for at most 0.25 s, 0.24 m lost at 10 m/s
+        (vehicle_sim's firmware-like ArduCopter), nothing to the shortfall check: a busy host late every second
+        or so still finds a deaf copter. The velocity check spans none: PX4s held at COM_OF_LOSS_T over many
+        short late ticks in a row left its tolerance at ten checks in a row."""
+        self.late_at = now
+        if held_s > FORGET_HELD_S:
+            self.seen.clear()
 
     def check(self, now: float, state: model.State, heard, pending: model.Delay, hovering) -> list:
         """At a formation tick: the state seen (N,), whom it holds a fresh sample of (heard (N,)), the setpoints
@@ -85,12 +95,14 @@ class Obedience:
         error = np.where(hovering, state.speed_m_s, np.abs(speed_vector(flown) - speed_vector(state)))
         part = flown_part(old, flown, state)
         told = heard & ~hovering & (pending.slowest(then, now) >= self.told_m_s)
+        checked = heard & (then >= self.late_at)           # the velocity check: no late tick within the window
         obeying = heard & ~self.uncontrolled
-        self.worst_m_s = np.where(obeying, np.maximum(self.worst_m_s, error), self.worst_m_s)
+        self.worst_m_s = np.where(obeying & checked, np.maximum(self.worst_m_s, error), self.worst_m_s)
         self.least_part = np.where(obeying & told, np.minimum(self.least_part, part), self.least_part)
         short = told & (part < SHORT)
-        off, on = heard & (error > self.tolerance_m_s), heard & (error <= 0.5 * self.tolerance_m_s) & ~short
-        self.off, self.on = np.where(off, self.off + 1, 0), np.where(on, self.on + 1, 0)
+        off, on = checked & (error > self.tolerance_m_s), checked & (error <= 0.5 * self.tolerance_m_s) & ~short
+        self.off = np.where(off, self.off + 1, np.where(checked, 0, self.off))
+        self.on = np.where(on, self.on + 1, np.where(checked | short, 0, self.on))
         self.short = np.where(short, self.short + 1, 0)
         flag = ~self.uncontrolled & ((self.off >= FLAG_CHECKS) | (self.short >= SHORT_CHECKS))
         clear = self.uncontrolled & (self.on >= REJOIN_CHECKS * 2 ** np.clip(self.found - 1, 0, MAX_DOUBLINGS))

@@ -90,10 +90,12 @@ class HeldSetpoints:
     def __init__(self, rate_hz: float, hold_steps: int):
         self.dt, self.hold_steps, self.last, self.longest_s, self.late = 1.0 / rate_hz, hold_steps, None, 0.0, 0
         self.late_at = -float("inf")              # the last late tick
+        self.gap_s = 0.0                          # how long the last tick's predecessor was held
 
     def tick(self, now: float) -> float | None:
         """A formation tick at now: the gap since the previous one when it is the first late one, else None."""
         gap, self.last = now - (now if self.last is None else self.last), now
+        self.gap_s = gap
         self.longest_s = max(self.longest_s, gap)
         if gap <= self.hold_steps * self.dt + 1e-9:
             return None
