@@ -73,7 +73,7 @@ def fly_firmware(flavour: str, config: str, plan, deaf_from_s=np.inf, late_held_
         return model.State(s.position_m.copy(), np.array([np.arctan2(v[1], v[0])]), np.array([np.hypot(*v)]))
 
     pending = model.Delay(seen(), envelope.response_lag_s, history_s=5.0)
-    o = obedience.Obedience(envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s, [copter])
+    o = obedience.Obedience(envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s, [copter], [copter])
     t, changes = 0.0, []
     for until_s, course_deg, speed_m_s in plan:
         while t < until_s - 1e-9:

@@ -468,8 +468,9 @@ class Mission(Launch):
         p = self.s.parameters
         self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), p.response_lag_s,
                                    history_s=max(self.o.stale_s, obedience.WINDOW_S))
-        self.obedience = obedience.Obedience(p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s,
-                                             [self.autopilots[s].hovers for s in self.members])
+        aps = [self.autopilots[s] for s in self.members]
+        self.obedience = obedience.Obedience(p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s, [ap.hovers for ap in aps],
+                                             [ap.timeout_brakes and ap.lost_guided_mode is None for ap in aps])
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         self.recorder.start(self.s.parameters, self.o.scheme, self.members, self.members, self.o.predict,
