@@ -46,9 +46,9 @@ def test_a_vehicle_flying_its_setpoints_is_never_found():
 
 def test_a_deaf_vehicle_is_found_within_a_few_seconds_of_its_first_ignored_turn_and_rejoins_when_it_obeys():
     changes, o = fly(60.0, deaf_from_s=15.0, hover_at_s=40.0)
-    (t_found, k, uncontrolled, error, found), *rest = changes
+    (t_found, k, uncontrolled, error, part, found), *rest = changes
     assert k == 1 and uncontrolled and found == 1 and 20.0 < t_found < 20.0 + 8.0, changes   # its turn at 20 s
-    assert error > o.tolerance_m_s[1]
+    assert error > o.tolerance_m_s[1] and part is None                                       # off, not short
     assert [c[1:3] for c in rest] == [(1, False)] and rest[0][0] > 40.0, changes             # hovering as told
 
 
@@ -106,8 +106,8 @@ def test_a_deaf_copter_hovering_while_told_to_fly_slower_than_the_tolerance_is_f
     """Told 2.5 m/s, it hovers after its GUID_TIMEOUT: its velocity is off by less than the tolerance, but it
     flies none of what it is told."""
     changes, o = fly_firmware("arducopter", "scenario1.yaml", [(5, 0, 0), (40, 90, 2.5)], deaf_from_s=15.0)
-    (t_found, k, uncontrolled, error, found), *rest = changes
-    assert uncontrolled and rest == [] and error < o.tolerance_m_s[0], changes
+    (t_found, k, uncontrolled, error, part, found), *rest = changes
+    assert uncontrolled and rest == [] and error < o.tolerance_m_s[0] and part < 0.05, changes
     assert 18.0 < t_found < 18.0 + 7.0, changes     # brakes at 18 s: within its stop, a window and four checks
 
 

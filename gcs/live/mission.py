@@ -323,13 +323,14 @@ class Mission(Launch):
 
     def _check_obedience(self, now: float, t: float, state: State, heard, hovering) -> None:
         """``obedience``: a vehicle that stops flying what it is told is said once per change and counted."""
-        for k, uncontrolled, error, found in self.obedience.check(now, state, heard, self.pending, hovering):
+        for k, uncontrolled, error, part, found in self.obedience.check(now, state, heard, self.pending, hovering):
             s = self.members[k]
             say = self.view.note if found == 1 else log.info           # the first time on the screen
             if uncontrolled:
                 self.uncontrolled.setdefault(s, []).append([round(t, 2), None])
-                say(f"vehicle {s}: flies {error:.1f} m/s off what it is told (tolerance "
-                    f"{self.obedience.tolerance_m_s[k]:.1f}): uncontrolled, avoided along its nose and told to hold"
+                how = (f"{error:.1f} m/s off what it is told (tolerance {self.obedience.tolerance_m_s[k]:.1f})"
+                       if part is None else f"{part:.0%} of what it is told")
+                say(f"vehicle {s}: flies {how}: uncontrolled, avoided along its nose and told to hold"
                     + (f" (found {found} times)" if found > 1 else ""))
             else:
                 self.uncontrolled[s][-1][1] = round(t, 2)

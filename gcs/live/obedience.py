@@ -83,8 +83,8 @@ class Obedience:
     def check(self, now: float, state: model.State, heard, pending: model.Delay, hovering) -> list:
         """At a formation tick: the state seen (N,), whom it holds a fresh sample of (heard (N,)), the setpoints
         given (pending), and whom it tells to hover (N,: an uncontrolled vehicle that can, judged by its speed,
-        which the model's band may not reach down to). → [(column, uncontrolled now, error m/s)] for those that
-        changed, and how often each was found uncontrolled."""
+        which the model's band may not reach down to). → [(column, uncontrolled now, error m/s, part of the told
+        motion flown or None where it was not judged short, how often found uncontrolled)] for those that changed."""
         if self.seen and now - self.seen[-1][0] < CHECK_S:
             return []
         self.seen.append((now, state, np.asarray(heard, dtype=bool)))
@@ -112,8 +112,8 @@ class Obedience:
         clear = self.uncontrolled & (self.on >= REJOIN_CHECKS * 2 ** np.clip(self.found - 1, 0, MAX_DOUBLINGS))
         self.found += flag
         self.uncontrolled = (self.uncontrolled | flag) & ~clear
-        return [(int(k), bool(self.uncontrolled[k]), float(error[k]), int(self.found[k]))
-                for k in np.flatnonzero(flag | clear)]
+        return [(int(k), bool(self.uncontrolled[k]), float(error[k]), float(part[k]) if short[k] else None,
+                 int(self.found[k])) for k in np.flatnonzero(flag | clear)]
 
 
 def flown_part(old: model.State, flown: model.State, state: model.State):
