@@ -7,17 +7,17 @@ with the one it reports now; never across a late formation tick (``forget``), wh
 as long as nobody knows, braking at their timeout (the shortfall check below spans those that held them briefly,
 for ``brakes``). A vehicle that obeys stays within what the model misses of its autopilot; one that leaves it by
 more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is one that flies much less than it
-is told (``flown_part``: its displacement and its speed both less than a fifth of the model's, while every setpoint
+is told (``flown_part``: its displacement and its speed both less than a tenth of the model's, while every setpoint
 in effect over the window asked for at least TOLD_M_S and V_min) at SHORT_CHECKS checks in a row: a deaf copter
 hovering while told to fly slower than the tolerance. An obeying copter comes closest while it reverses (its
-velocity slews through zero where the model turns at speed: 0.26 of it, ``tests/test_obedience.py``; 0.47 in
-flights on a busy host, 0.37 for PX4s on a host late 562 times in a flight, held at COM_OF_LOSS_T), a plane never
-does (its speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS checks within
-half the tolerance and not short, twice as many each time it was found again (a deaf copter hovers at its own
-setpoint timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The live
-mission then stops trusting it to run the safety filter's rule (it is avoided as a vehicle nobody steers: along its
-nose, d_safety away, ``formation.from_telemetry``) and tells it to hold (a copter a zero velocity, a plane its
-backup loiter), the command it is judged against until it obeys again."""
+velocity slews through zero where the model turns at speed: 0.26 of it, ``tests/test_obedience.py``) and on a busy
+host whose late ticks brake it at its GUID_TIMEOUT (0.21, up to 1448 late ticks a flight), a plane never does (its
+speed band keeps it above half of the model's). A vehicle obeys again after REJOIN_CHECKS checks within half the
+tolerance and not short, twice as many each time it was found again (a deaf copter hovers at its own setpoint
+timeout, just as one told to hold does: it would rejoin and be found again every few seconds). The live mission
+then stops trusting it to run the safety filter's rule (it is avoided as a vehicle nobody steers: along its nose,
+d_safety away, ``formation.from_telemetry``) and tells it to hold (a copter a zero velocity, a plane its backup
+loiter), the command it is judged against until it obeys again."""
 from collections import deque
 
 import numpy as np
@@ -29,7 +29,7 @@ WINDOW_S = 3.0                   # each check flies the model over this long
 CHECK_S = 0.5
 FLAG_CHECKS, REJOIN_CHECKS = 10, 4
 TOLD_M_S = 1.0                   # told at least this fast (and V_min) over a whole window, a vehicle that
-SHORT = 0.2                      # flies less than this part of the model's motion falls short,
+SHORT = 0.1                      # flies less than this part of the model's motion falls short,
 SHORT_CHECKS = 4                 # at this many checks in a row: uncontrolled
 FORGET_HELD_S = 0.5              # a late tick that held the setpoints longer: no check spans it
 MAX_DOUBLINGS = 5                # of the checks to rejoin: at most 64 (32 s)
