@@ -84,7 +84,7 @@ class Obedience:
         """At a formation tick: the state seen (N,), whom it holds a fresh sample of (heard (N,)), the setpoints
         given (pending), and whom it tells to hover (N,: an uncontrolled vehicle that can, judged by its speed,
         which the model's band may not reach down to). → [(column, uncontrolled now, error m/s, part of the told
-        motion flown or None where it was not judged short, how often found uncontrolled)] for those that changed."""
+        motion flown where it was found short or None, how often found uncontrolled)] for those that changed."""
         if self.seen and now - self.seen[-1][0] < CHECK_S:
             return []
         self.seen.append((now, state, np.asarray(heard, dtype=bool)))
