@@ -111,10 +111,10 @@ def test_a_deaf_copter_hovering_while_told_to_fly_slower_than_the_tolerance_is_f
     assert 18.0 < t_found < 18.0 + 7.0, changes     # brakes at 18 s: within its stop, a window and four checks
 
 
-def test_late_ticks_that_held_setpoints_briefly_leave_a_copters_checks_running_and_longer_ones_stop_them():
-    """A busy host late every second: across holds of 0.3 s (an ArduCopter brakes at GUID_TIMEOUT for 0.05 s)
-    the checks go on, and the deaf copter is found as on time while an obeying one is not; holds of 0.6 s start
-    every window again: no 3 s window is ever complete."""
+def test_late_ticks_that_held_setpoints_briefly_leave_the_shortfall_check_and_longer_ones_stop_both():
+    """A busy host late every second: across holds of 0.3 s (a copter brakes at GUID_TIMEOUT for 0.05 s) the
+    velocity check stops but the shortfall check goes on, and the deaf copter is found as on time while an
+    obeying one is not; holds of 0.6 s start every window again: no 3 s window is ever complete."""
     plan = [(5, 0, 0), (40, 90, 2.5)]
     brief, _ = fly_firmware("arducopter", "scenario1.yaml", plan, deaf_from_s=15.0, late_held_s=0.3)
     assert [c[1:3] for c in brief] == [(0, True)] and brief[0][0] < 18.0 + 7.0, brief

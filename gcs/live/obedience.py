@@ -4,11 +4,11 @@ the downlink works, a pilot flying it, a firmware that ignores the command) is f
 Every CHECK_S the state each vehicle was seen in WINDOW_S ago is flown on through the setpoints it was given since
 (``model.Delay``: Eq. 14–15 and Eq. 1 within the envelope, after the response lag), and its velocity then compared
 with the one it reports now; never across a late formation tick (``forget``), whose setpoints the vehicles flew for
-as long as nobody knows, braking at their timeout (but across those that held them briefly, for a vehicle that
-``brakes``). A vehicle that obeys stays within what the model misses of its autopilot; one that leaves it by more
-than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is one that flies much less than it is
-told (``flown_part``: its displacement and its speed both less than a tenth of the model's, while every setpoint in
-effect over the window asked for at least TOLD_M_S and V_min) at SHORT_CHECKS checks in a row: a deaf copter
+as long as nobody knows, braking at their timeout (the shortfall check below spans those that held them briefly,
+for ``brakes``). A vehicle that obeys stays within what the model misses of its autopilot; one that leaves it by
+more than ``tolerance_m_s`` at FLAG_CHECKS checks in a row is uncontrolled. So is one that flies much less than it
+is told (``flown_part``: its displacement and its speed both less than a tenth of the model's, while every setpoint
+in effect over the window asked for at least TOLD_M_S and V_min) at SHORT_CHECKS checks in a row: a deaf copter
 hovering while told to fly slower than the tolerance. An obeying copter comes closest while it reverses (its
 velocity slews through zero where the model turns at speed: 0.26 of it, ``tests/test_obedience.py``) and on a busy
 host whose late ticks brake it at its GUID_TIMEOUT (0.21, up to 1448 late ticks a flight), a plane never does (its
@@ -52,7 +52,7 @@ class Obedience:
     def __init__(self, envelope: Envelope, k_psi_1_s: float, k_v_1_s: float, dt_s: float, stops, brakes=None):
         """stops (N,): which of the columns can stop (a multirotor); brakes (N,): whose setpoint timeout is a brake
         it leaves at the next setpoint (ArduCopter's GUIDED; not a PX4's offboard loss, a mode change), which the
-        checks span short late ticks of (``forget``)."""
+        shortfall check spans short late ticks of (``forget``)."""
         self.envelope, self.k_psi, self.k_v, self.dt = envelope, k_psi_1_s, k_v_1_s, dt_s
         self.tolerance_m_s = tolerance_m_s(envelope, np.asarray(stops, dtype=bool))
         n = len(self.tolerance_m_s)
@@ -70,12 +70,12 @@ class Obedience:
 
     def forget(self, now: float, held_s: float) -> None:
         """A late tick at now, its predecessor's setpoints held held_s (vehicle time): the states seen so far are
-        no start for a check but of the vehicles that ``brakes``, and past FORGET_HELD_S for none. A shorter hold
-        braked such a copter at its setpoint timeout (two periods as the bridge sets it) for at most 0.25 s:
-        0.04 m/s and 0.24 m lost at 10 m/s (vehicle_sim's firmware-like ArduCopter), nothing to either check, so
-        a host late every second or so still finds a deaf or pilot-flown copter. PX4s held at COM_OF_LOSS_T over
-        many short late ticks flew 0.19 of the model's motion, and left the velocity tolerance at ten checks in
-        a row."""
+        no start for the velocity check, nor for the shortfall check but of the vehicles that ``brakes``, and past
+        FORGET_HELD_S for none. A shorter hold braked such a copter at its setpoint timeout (two periods as the
+        bridge sets it) for at most 0.25 s, 0.24 m lost at 10 m/s (vehicle_sim's firmware-like ArduCopter),
+        nothing to the shortfall check: a busy host late every second or so still finds a deaf copter. PX4s held
+        at COM_OF_LOSS_T over many short late ticks flew 0.19 of the model's motion, and left the velocity
+        tolerance at ten checks in a row."""
         self.late_at = now
         if held_s > FORGET_HELD_S:
             self.seen.clear()
@@ -98,8 +98,8 @@ class Obedience:
         flown = pending.caught_up(old, now, np.full(len(self.off), now - then), e, self.k_psi, self.k_v, self.dt)
         error = np.where(hovering, state.speed_m_s, np.abs(speed_vector(flown) - speed_vector(state)))
         part = flown_part(old, flown, state)
-        checked = heard & ((then >= self.late_at) | self.brakes)     # no late tick in the window, or a brief brake
-        told = checked & ~hovering & (pending.slowest(then, now) >= self.told_m_s)
+        checked = heard & (then >= self.late_at)           # no late tick within the window
+        told = (checked | heard & self.brakes) & ~hovering & (pending.slowest(then, now) >= self.told_m_s)
         obeying = heard & ~self.uncontrolled
         self.worst_m_s = np.where(obeying & checked, np.maximum(self.worst_m_s, error), self.worst_m_s)
         self.least_part = np.where(obeying & told, np.minimum(self.least_part, part), self.least_part)
