@@ -21,6 +21,8 @@ fixed-leader arrived 211.5 and 212.8 s live against 174.3 s offline (+21–22 %:
 hover and the jerk-limited slew is slower out of it than the offline dead time), so its band is 30 %.
 Measured values: docs/bridge.md.
 """
+import re
+
 import pytest
 
 from bridge_harness import SCENARIO1, fly_and_judge, free_port, hovering, record_run
@@ -63,9 +65,9 @@ def test_arducopter_swarm_arrives_safely_like_offline(procs, tmp_path, scheme):
 def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
     """On vehicle_sim's firmware-like ArduCopter (``--dynamics firmware``: AC_PosControl's jerk-limited slew at
     WPNAV_ACCEL, capped at WPNAV_SPEED), with the stop backup (``hovers: true``), the swarm keeps every rule, no
-    vehicle is found not to obey, and it arrives (benchmarks/live_matrix.py flies the whole matrix: docs/bridge.md,
-    issue 15's flights; d_min 21.0 m and 11.2–12.0 m clear in two measurements). Its arrival is not judged against
-    offline's: the firmware copter slows into every turn and arrives 12–67 % later."""
+    vehicle is found flying short of what it is told, and it arrives (benchmarks/live_matrix.py flies the whole
+    matrix: docs/bridge.md, issue 15's flights; d_min 21.0 m and 11.2–12.0 m clear in two measurements). Its
+    arrival is not judged against offline's: the firmware copter slows into every turn and arrives 12–67 % later."""
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
     code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12,
                                                    sim_links=firmware, config=hovering(SCENARIO1, tmp_path))
@@ -74,4 +76,4 @@ def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
     assert live["d_min"] > s.parameters.d_safety_m
     assert live["clearance"] > 0.0, "a vehicle entered an obstacle"
     assert modes == {i: LOITER for i in range(1, 8)}
-    assert live["bridge"]["bridge"]["uncontrolled"] == {}, live["bridge"]["bridge"]["obedience"]   # all obeyed
+    assert not re.search(r"flies \d+% of what it is told", log), live["bridge"]["bridge"]["obedience"]  # none short
