@@ -64,8 +64,8 @@ class Delay:
         del self.times[:first], self.setpoints[:first]
 
     def _index(self, t_s: float) -> int:
-        """The entry in effect at t_s: the newest given at or before t_s − τ."""
-        return int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1
+        """The entry in effect at t_s: the newest given at or before t_s − τ (the oldest kept, if none is)."""
+        return max(int(np.searchsorted(self.times, t_s - self.lag_s + 1e-9, side="right")) - 1, 0)
 
     def given(self):
         """The setpoints (ψ, V) given last."""
@@ -74,6 +74,10 @@ class Delay:
     def in_effect(self, t_s: float):
         """The setpoints (ψ, V) the vehicles fly at t_s."""
         return self.setpoints[self._index(t_s)]
+
+    def slowest(self, begin_s: float, end_s: float):
+        """The lowest speed setpoint (N,) in effect at any time from begin_s to end_s (m/s)."""
+        return np.min([v for _, v in self.setpoints[self._index(begin_s):self._index(end_s) + 1]], axis=0)
 
     def ahead(self, state: State, t_s: float, envelope: Envelope, k_psi: float, k_v: float, dt_s: float) -> State:
         """Where the vehicles will be when a setpoint given at t_s takes effect (t_s + τ): ``state`` (at t_s)

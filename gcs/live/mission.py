@@ -306,7 +306,7 @@ class Mission(Launch):
                         "than the safety filter checks them (a vehicle whose setpoint timeout the bridge set braked "
                         "at it); this machine does not keep --time-scale %g", late, self.held.dt, self.o.time_scale)
         if self.held.late_at == now:
-            self.obedience.forget()
+            self.obedience.forget(now, self.held.gap_s)
         self._check_obedience(now, t, state, fresh | holding, holding & (hold_v == 0.0))
         self._send(tick, self.members, (holding, hold_psi, hold_v))
         self._regain_guided(now)
@@ -324,13 +324,14 @@ class Mission(Launch):
 
     def _check_obedience(self, now: float, t: float, state: State, heard, hovering) -> None:
         """``obedience``: a vehicle that stops flying what it is told is said once per change and counted."""
-        for k, uncontrolled, error, found in self.obedience.check(now, state, heard, self.pending, hovering):
+        for k, uncontrolled, error, part, found in self.obedience.check(now, state, heard, self.pending, hovering):
             s = self.members[k]
             say = self.view.note if found == 1 else log.info           # the first time on the screen
             if uncontrolled:
                 self.uncontrolled.setdefault(s, []).append([round(t, 2), None])
-                say(f"vehicle {s}: flies {error:.1f} m/s off what it is told (tolerance "
-                    f"{self.obedience.tolerance_m_s[k]:.1f}): uncontrolled, avoided along its nose and told to hold"
+                how = (f"{error:.1f} m/s off what it is told (tolerance {self.obedience.tolerance_m_s[k]:.1f})"
+                       if part is None else f"{part:.0%} of what it is told")
+                say(f"vehicle {s}: flies {how}: uncontrolled, avoided along its nose and told to hold"
                     + (f" (found {found} times)" if found > 1 else ""))
             else:
                 self.uncontrolled[s][-1][1] = round(t, 2)
@@ -470,8 +471,9 @@ class Mission(Launch):
         p = self.s.parameters
         self.pending = model.Delay(State(*self.telemetry.arrays(self.members)), p.response_lag_s,
                                    history_s=max(self.o.stale_s, obedience.WINDOW_S))
-        self.obedience = obedience.Obedience(p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s,
-                                             [self.autopilots[s].hovers for s in self.members])
+        aps = [self.autopilots[s] for s in self.members]
+        self.obedience = obedience.Obedience(p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s, [ap.hovers for ap in aps],
+                                             [ap.timeout_brakes and ap.lost_guided_mode is None for ap in aps])
         self.t0 = now
         self.start_boot_s = {s: vs[s].time_boot_s for s in self.members}
         self.recorder.start(self.s.parameters, self.o.scheme, self.members, self.members, self.o.predict,
@@ -654,7 +656,9 @@ class Mission(Launch):
                       "tolerance_m_s": {str(s): round(float(x), 2)
                                         for s, x in zip(self.members, self.obedience.tolerance_m_s)},
                       "worst_error_m_s": {str(s): round(float(e), 2)
-                                          for s, e in zip(self.members, self.obedience.worst_m_s)}},
+                                          for s, e in zip(self.members, self.obedience.worst_m_s)},
+                      "least_part_flown": {str(s): None if np.isinf(f) else round(float(f), 2)
+                                           for s, f in zip(self.members, self.obedience.least_part)}},
                   "traffic": self._traffic(),
                   "held_still_max_s": {s: round(v, 3) for s, v in self.still.longest_s.items()}}
         if log_dir is None:
