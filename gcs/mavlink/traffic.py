@@ -14,7 +14,6 @@ every vehicle on that link (``position_interval_s``), asking anew only when the 
 more than ``RETUNE`` (each ask is a command and its ACK over the same radio), and never slower than
 ``POSITION_INTERVAL_MAX_S``.
 """
-import math
 from collections import defaultdict
 from dataclasses import dataclass
 
