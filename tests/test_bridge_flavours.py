@@ -53,4 +53,5 @@ def test_one_tcp_link_per_vehicle(procs, tmp_path):
     def connects(links):
         return [f"tcp:127.0.0.1:{link[-1][1]}" for link in links]
     check_flight(*fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12, connects_for=connects,
-                                sim_links=["--listen", "tcp", "--base-port", "0"]), hold_mode=LOITER)
+                                sim_links=["--listen", "tcp", "--base-port", "0", "--dynamics", "paper"]),
+                 hold_mode=LOITER)              # judged like offline: the vehicle the offline simulator flies
