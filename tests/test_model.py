@@ -97,6 +97,17 @@ def test_longitudinal_acceleration_limits_the_speed_change(u_v, expected):
     assert s.speed_m_s[0] == pytest.approx(expected)
 
 
+def test_a_vehicle_faster_than_its_band_slows_at_a_lon_not_at_once():
+    """A plane out of its take-off climb at 16.8 m/s on a 12 m/s band: 1.5 m/s² slower each second, not 12 now."""
+    s = one(0.0, 0.0, 0.0, 16.8)
+    for _ in range(10):
+        s = model.step(s, np.zeros(1), np.array([-100.0]), 0.1, COPTER)
+    assert s.speed_m_s[0] == pytest.approx(15.3)
+    assert s.position_m[0, 0] == pytest.approx(16.05)                   # at the mean speed of each step
+    s = model.step(one(0.0, 0.0, 0.0, 16.8), np.zeros(1), np.array([100.0]), 0.1, COPTER)
+    assert s.speed_m_s[0] == pytest.approx(16.8)                          # never faster
+
+
 def test_default_envelope_flies_eq_1_bit_for_bit():
     """Infinite accelerations (the scenario files' default) change nothing: the same floats as Table 1 alone."""
     rng = np.random.default_rng(3)

@@ -286,12 +286,13 @@ def test_runs_side_by_side_match_one_run_at_a_time():
 @pytest.mark.parametrize("name", ENVELOPES)
 def test_backup_in_closed_form_is_the_model_flying_its_setpoint(name):
     """``safety.backup`` equals Eq. 14–15 and Eq. 1 stepped on ``backup_setpoint``, with the closing disc holding
-    the rest of the flight."""
+    the rest of the flight; also from faster than V_max (a plane out of its take-off climb), slowing at a_lon."""
     rules = ENVELOPES[name]
     rng = np.random.default_rng(4)
     env = rules.envelope
-    state = State(rng.uniform(-50, 50, (6, 2)), rng.uniform(0, 2 * np.pi, 6),
-                  rng.uniform(env.speed_min_m_s, env.speed_max_m_s, 6))
+    state = State(rng.uniform(-50, 50, (9, 2)), rng.uniform(0, 2 * np.pi, 9),
+                  np.concatenate((rng.uniform(env.speed_min_m_s, env.speed_max_m_s, 6),
+                                  env.speed_max_m_s * np.array([1.1, 1.4, 1.9]))))
     path = safety.backup(state, rules, rules.steps)
     s, points = state, [state.position_m]
     for _ in range(rules.steps + 600):

@@ -27,12 +27,14 @@ def step(state: State, u_psi, u_v, dt_s: float, envelope: Envelope) -> State:
     """Advance Eq. 1 by ``dt_s`` with the commands held constant over the step.
 
     u_psi (..., N) rad/s and u_v (..., N) m/s² are clipped to what the airframe can do: |u_V| ≤ a_lon, the
-    speed within [V_min, V_max], then |u_ψ| ≤ min(ψ̇_max, a_lat/V̄) at the step's mean speed V̄; the position
-    follows the exact circular arc of the constant turn rate, at the mean of the old and new speed.
+    speed within [V_min, V_max] (one faster than V_max, a plane out of its take-off climb, slows at no more
+    than a_lon: it is not put back in the band at once), then |u_ψ| ≤ min(ψ̇_max, a_lat/V̄) at the step's mean
+    speed V̄; the position follows the exact circular arc of the constant turn rate, at the mean of the old and
+    new speed.
     """
     accel = envelope.longitudinal_accel_max_m_s2
     speed = np.clip(state.speed_m_s + np.clip(u_v, -accel, accel) * dt_s, envelope.speed_min_m_s,
-                    envelope.speed_max_m_s)
+                    np.maximum(envelope.speed_max_m_s, state.speed_m_s))
     turn_max = envelope.turn_rate_at(0.5 * (state.speed_m_s + speed))
     turn_rate = np.clip(u_psi, -turn_max, turn_max)
     half_turn = 0.5 * turn_rate * dt_s

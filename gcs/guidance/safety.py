@@ -92,6 +92,7 @@ STRIDE = 2                      # the checks sample every STRIDE-th step of it (
 # that counts
 CANDIDATE_OFFSETS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 STILL_M_S = 0.5                 # a stop backup's vehicle given a setpoint slower than this is held still
+FAST_TABLE = 2.0                # reach is tabled up to this × V_max (faster still: bounded as at it)
 
 
 class Rules(NamedTuple):
@@ -183,7 +184,7 @@ def backup(state: model.State, rules: Rules, steps: int, stride: int = 1) -> Pat
     more), (..., ⌊steps/stride⌋ + 1)."""
     keep = np.arange(steps, -1, -stride)[::-1]
     env, dt, k_v = rules.envelope, rules.dt_s, rules.k_v_1_s
-    v0 = np.clip(state.speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
+    v0 = np.maximum(state.speed_m_s, env.speed_min_m_s)         # above V_max: slowing at a_lon, as model.step
     e0 = v0 - env.speed_min_m_s
     p0, a = _z(state.position_m), env.longitudinal_accel_max_m_s2
     if np.isinf(a) and np.isinf(env.lateral_accel_max_m_s2):
@@ -331,9 +332,11 @@ def _fence_gaps(own: Path, fence: geofence.Fence, margin_m: float):
 
 @functools.lru_cache(maxsize=32)
 def _backup_reach_table(rules: Rules):
-    """Speeds (G,) across the band and an upper bound (G,) of the backup's reach from each (m, made monotone)."""
+    """Speeds (G,) across the band and on to FAST_TABLE × V_max (a vehicle faster than its band), and an upper
+    bound (G,) of the backup's reach from each (m, made monotone)."""
     env = rules.envelope
-    speeds = np.linspace(env.speed_min_m_s, env.speed_max_m_s, 65)
+    speeds = np.concatenate((np.linspace(env.speed_min_m_s, env.speed_max_m_s, 65),
+                             env.speed_max_m_s * np.linspace(1.0, FAST_TABLE, 17)[1:]))
     state = model.State(np.zeros((speeds.size, 2)), np.zeros(speeds.size), speeds)
     reach = reach_m(backup(state, rules, rules.steps + rules.hold_steps), state.position_m)
     return speeds, np.maximum.accumulate(reach) + 1e-6
@@ -344,10 +347,10 @@ def reach_bounds_m(speed_m_s, rules: Rules):
     setpoint, then the backup) and on its backup, from ``_backup_reach_table`` at the speed it may reach."""
     env, k = rules.envelope, rules.hold_steps
     speeds, reach = _backup_reach_table(rules)
-    v = np.clip(speed_m_s, env.speed_min_m_s, env.speed_max_m_s)
+    v = np.clip(speed_m_s, env.speed_min_m_s, FAST_TABLE * env.speed_max_m_s)
     dv = min(env.longitudinal_accel_max_m_s2, rules.k_v_1_s * (env.speed_max_m_s - env.speed_min_m_s)) * rules.dt_s
     at = lambda x: reach[np.minimum(np.searchsorted(speeds, x), speeds.size - 1)]   # noqa: E731
-    fast = np.minimum(v + k * dv, env.speed_max_m_s)
+    fast = np.maximum(np.minimum(v + k * dv, env.speed_max_m_s), v)
     return k * fast * rules.dt_s + at(fast), at(v)
 
 
