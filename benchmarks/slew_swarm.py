@@ -2,7 +2,7 @@
 stop backup's freezes and on the response lag's margin, without sockets or processes.
 
     PYTHONPATH=. python benchmarks/slew_swarm.py [--seeds 6] [--nose] [--no-predict] [--lag-margin-scale S]
-                                                 [--predict-slew] [--only TEXT]
+                                                 [--predict-slew] [--loiter] [--only TEXT]
 
 Five copters per flight, scenarios 1-4 × the three schemes × seeds; each flies the swarm as the live bridge does
 (the scenario within ArduCopter's envelope, τ 1.5 s, the stop backup, each setpoint checked held two periods,
@@ -11,7 +11,8 @@ vehicle_sim's ArduCopter does (``VelocitySlew``: 2.5 m/s², 5 m/s³, a 1 s veloc
 its nose, which stays put). --nose plans a still copter from its nose, --no-predict from the state now (the
 bridge's --no-predict), --lag-margin-scale with S times ``safety.lag_margin_m`` in the margin, --predict-slew through
 the copters' own slew (a copy of each one's inner state, the last setpoint held for τ: the best a slew model in
-the bridge could predict), --only the flights whose "config:scheme:seed" contains TEXT. One row per flight,
+the bridge could predict), --loiter with the loiter backup at the scenario's V_min instead of the stop (the
+bridge's before it took hovering from the flavour), --only the flights whose "config:scheme:seed" contains TEXT. One row per flight,
 then the counts: separation below d_safety, obstacles entered, arrivals, the longest hold still.
 """
 import argparse
@@ -34,11 +35,11 @@ N = 5
 
 
 def flight(config, scheme: Scheme, seed: int, nose=False, predict=True, lag_margin_scale=1.0,
-           predict_slew=False) -> dict:
+           predict_slew=False, loiter=False) -> dict:
     """One flight until arrival or the time limit → its d_min, obstacle clearance, arrival time, longest hold."""
     s = scenario.load(config)
     envelope = s.parameters.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5, 1))
-    p = replace(s.parameters.within(envelope), speed_min_m_s=s.parameters.speed_min_m_s, hovers=True,
+    p = replace(s.parameters.within(envelope), speed_min_m_s=s.parameters.speed_min_m_s, hovers=not loiter,
                 safety_hold_steps=safety.LIVE_HOLD_STEPS, safety_filter=True)
     if lag_margin_scale != 1.0:
         p = replace(p, safety_margin_m=p.safety_rules.margin_m
@@ -90,6 +91,7 @@ def main():
     a.add_argument("--no-predict", action="store_true")
     a.add_argument("--lag-margin-scale", type=float, default=1.0)
     a.add_argument("--predict-slew", action="store_true")
+    a.add_argument("--loiter", action="store_true")
     a.add_argument("--only", default="")
     o = a.parse_args()
     rows = []
@@ -101,7 +103,8 @@ def main():
             for seed in range(o.seeds):
                 if o.only not in f"{config}:{scheme.value}:{seed}":
                     continue
-                r = flight(config, scheme, seed, o.nose, not o.no_predict, o.lag_margin_scale, o.predict_slew)
+                r = flight(config, scheme, seed, o.nose, not o.no_predict, o.lag_margin_scale, o.predict_slew,
+                           o.loiter)
                 rows.append((r, d_safety))
                 arrival = "–" if r["arrival"] is None else f"{r['arrival']:.1f}"
                 print(f"| {config} | {scheme.value} | {seed} | {r['d_min']:.2f} | {r['clearance']:.2f} | {arrival} | "
