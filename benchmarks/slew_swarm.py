@@ -2,18 +2,20 @@
 stop backup's freezes and on the response lag's margin, without sockets or processes.
 
     PYTHONPATH=. python benchmarks/slew_swarm.py [--seeds 6] [--nose] [--no-predict] [--lag-margin-scale S]
-                                                 [--predict-slew] [--loiter] [--only TEXT]
+                                                 [--predict-slew] [--loiter] [--tell-setpoint] [--only TEXT]
 
 Five copters per flight, scenarios 1-4 × the three schemes × seeds; each flies the swarm as the live bridge does
 (the scenario within ArduCopter's envelope, τ 1.5 s, the stop backup, each setpoint checked held two periods,
-planned from where it acts: ``formation.hover_course``, then ``model.Delay.ahead``), and each vehicle answers as
-vehicle_sim's ArduCopter does (``VelocitySlew``: 2.5 m/s², 5 m/s³, a 1 s velocity loop; its heading in a hover
-its nose, which stays put). --nose plans a still copter from its nose, --no-predict from the state now (the
+planned from where it acts: ``formation.hover_course``, then ``model.Delay.ahead``; told the plan's velocity a
+step on, ``formation.Tick``), and each vehicle answers as vehicle_sim's ArduCopter does (``VelocitySlew``:
+2.5 m/s², 5 m/s³, a 1 s velocity loop; its heading in a hover its nose, which stays put). --nose plans a still copter from its nose, --no-predict from the state now (the
 bridge's --no-predict), --lag-margin-scale with S times ``safety.lag_margin_m`` in the margin, --predict-slew through
 the copters' own slew (a copy of each one's inner state, the last setpoint held for τ: the best a slew model in
 the bridge could predict), --loiter with the loiter backup at the scenario's V_min instead of the stop (the
-bridge's before it took hovering from the flavour), --only the flights whose "config:scheme:seed" contains TEXT. One row per flight,
-then the counts: separation below d_safety, obstacles entered, arrivals, the longest hold still.
+bridge's before it took hovering from the flavour), --tell-setpoint told the setpoint itself (the bridge's
+before it told a multirotor the plan; with --no-predict nothing else is told), --only the flights whose
+"config:scheme:seed" contains TEXT. One row per flight, then the counts: separation below d_safety, obstacles
+entered, arrivals, the longest hold still.
 """
 import argparse
 import copy
@@ -24,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from gcs import guidance, scenario
-from gcs.guidance import model, safety
+from gcs.guidance import model, safety, tracking
 from gcs.guidance.control import Scheme
 from gcs.mavlink.autopilots.arducopter import ArduCopter
 from gcs.study import formation
@@ -35,7 +37,7 @@ N = 5
 
 
 def flight(config, scheme: Scheme, seed: int, nose=False, predict=True, lag_margin_scale=1.0,
-           predict_slew=False, loiter=False) -> dict:
+           predict_slew=False, loiter=False, tell_setpoint=False) -> dict:
     """One flight until arrival or the time limit → its d_min, obstacle clearance, arrival time, longest hold."""
     s = scenario.load(config)
     envelope = s.parameters.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5, 1))
@@ -66,7 +68,13 @@ def flight(config, scheme: Scheme, seed: int, nose=False, predict=True, lag_marg
         delay.give(t, sp.heading_rad, sp.speed_m_s)
         still = np.where(sp.filtered.held_still, still + dt, 0.0)
         held = max(held, float(still.max()))
-        state = slewed(slew, state, (sp.heading_rad, sp.speed_m_s), dt, dt)
+        told = (sp.heading_rad, sp.speed_m_s)
+        if predict and not tell_setpoint:            # as the bridge tells a multirotor: formation.Tick
+            u = tracking.commands(seen.heading_rad, seen.speed_m_s, *told, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
+                                  turn_rate_max_rad_s=p.envelope.turn_rate_max_rad_s)
+            planned = model.step(seen, *u, dt, p.envelope)
+            told = (planned.heading_rad, planned.speed_m_s)
+        state = slewed(slew, state, told, dt, dt)
         apart = np.linalg.norm(state.position_m[:, None] - state.position_m, axis=-1) + np.diag(np.full(N, np.inf))
         d_min = min(d_min, float(apart.min()))
         clear = min(clear, float((np.linalg.norm(state.position_m[:, None] - obstacles.center_m, axis=-1)
@@ -92,6 +100,7 @@ def main():
     a.add_argument("--lag-margin-scale", type=float, default=1.0)
     a.add_argument("--predict-slew", action="store_true")
     a.add_argument("--loiter", action="store_true")
+    a.add_argument("--tell-setpoint", action="store_true")
     a.add_argument("--only", default="")
     o = a.parse_args()
     rows = []
@@ -104,7 +113,7 @@ def main():
                 if o.only not in f"{config}:{scheme.value}:{seed}":
                     continue
                 r = flight(config, scheme, seed, o.nose, not o.no_predict, o.lag_margin_scale, o.predict_slew,
-                           o.loiter)
+                           o.loiter, o.tell_setpoint)
                 rows.append((r, d_safety))
                 arrival = "–" if r["arrival"] is None else f"{r['arrival']:.1f}"
                 print(f"| {config} | {scheme.value} | {seed} | {r['d_min']:.2f} | {r['clearance']:.2f} | {arrival} | "

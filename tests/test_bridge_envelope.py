@@ -159,6 +159,20 @@ def test_a_swarm_that_hovers_brakes_to_a_stop_and_its_commands_keep_v_min():
     assert not with_plane.hovers and with_plane.speed_min_m_s == 10.0
 
 
+def _a_tick_flown(sim, delay, ours, t, p, fly_model):
+    """One tick Δt of vehicle_sim's physics and, if fly_model, of Eq. 14 and Eq. 1 on the setpoint in effect
+    (the safety filter's model: the given setpoints delayed by the response lag) → the model's new state."""
+    from gcs.guidance import model, tracking
+    if fly_model:
+        psi, v = delay.in_effect(t)
+        u_m, u_v = tracking.commands(ours.heading_rad, ours.speed_m_s, psi, v, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
+                                     turn_rate_max_rad_s=p.envelope.turn_rate_max_rad_s)
+        ours = model.step(ours, u_m, u_v, p.dt_s, p.envelope)
+    for _ in range(5):
+        sim.step(p.dt_s / 5)
+    return ours
+
+
 def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
     """vehicle_sim's firmware plane (its physics, no sockets) flying one heading setpoint as the bridge asks
     for it every 0.1 s (ArduPlane.turn_command, or the setpoint itself with steer=False), beside Eq. 14 and
@@ -187,13 +201,7 @@ def _plane_flies_the_bridge(setpoint, start_turn_deg, steer=True, seconds=12.0):
         course, accel = ap.turn_command(psi_sp, 15.0, float(u[0])) if steer else ap.course_command(psi_sp, 15.0)
         sim.fly_velocity(0, course, 15.0 / ap.eas2tas, accel)      # the airspeed the bridge asks for
         delay.give(t, np.full(1, psi_sp), np.full(1, 15.0))
-        if fly_model:
-            psi, v = delay.in_effect(t)
-            u_m, u_v = tracking.commands(ours.heading_rad, ours.speed_m_s, psi, v, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
-                                         turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-            ours = model.step(ours, u_m, u_v, dt, env)
-        for _ in range(5):
-            sim.step(dt / 5)
+        ours = _a_tick_flown(sim, delay, ours, t, p, fly_model)
 
     t = 0.0
     for _ in range(30):
@@ -218,6 +226,60 @@ def test_arduplane_flies_the_turn_the_safety_filter_plans(setpoint_deg, start_tu
     itself, it strays 3.4-249 m."""
     assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg) < 1.5
     assert _plane_flies_the_bridge(setpoint_deg, start_turn_deg, steer=False) > 3.0
+
+
+def _copter_flies_the_bridge(setpoint_deg, told_plan=True, seconds=12.0, speed_m_s=8.0):
+    """vehicle_sim's firmware copter (its physics, no sockets) flying one course setpoint at 8 m/s as the bridge
+    tells it every 0.1 s (the plan's velocity a step on, ``formation.step``'s: Eq. 14 and Eq. 1 from the state
+    predicted through the response lag; or the setpoint itself with told_plan=False), beside Eq. 14 and Eq. 1 on
+    the bridge's envelope delayed by its response lag (what the safety filter plans with), from 8 m/s east after
+    10 s told so. → the largest gap between the two paths (m)."""
+    from gcs.guidance import model, tracking
+    from firmware_traces import swarm_for
+    p = scenario.load(SCENARIO1).parameters
+    p = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)))
+    env, dt = p.envelope, p.dt_s
+    sim = swarm_for("arducopter")
+    sim.take_off(0, 50.0)
+    ours = model.State(np.zeros((1, 2)), np.zeros(1), np.zeros(1))
+    delay = model.Delay(ours, env.response_lag_s)
+
+    def tick(t, psi_sp, fly_model):
+        nonlocal ours
+        sp = (np.full(1, psi_sp), np.full(1, speed_m_s))
+        ahead = delay.ahead(model.State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy()),
+                            t, env, p.k_psi_1_s, p.k_v_1_s, dt)
+        u = tracking.commands(ahead.heading_rad, ahead.speed_m_s, *sp, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
+                              turn_rate_max_rad_s=env.turn_rate_max_rad_s)
+        plan = model.step(ahead, *u, dt, env)
+        told = (plan.heading_rad[0], plan.speed_m_s[0]) if told_plan else (psi_sp, speed_m_s)
+        sim.fly_velocity(0, float(told[0]), float(told[1]))
+        delay.give(t, *sp)
+        ours = _a_tick_flown(sim, delay, ours, t, p, fly_model)
+
+    t = 0.0
+    for _ in range(100):
+        tick(t, 0.0, False)
+        t += dt
+    ours = model.State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy())
+    gap = 0.0
+    for _ in range(int(seconds / dt)):
+        tick(t, math.radians(setpoint_deg), True)
+        t += dt
+        gap = max(gap, float(np.linalg.norm(sim.position_m[0] - ours.position_m[0])))
+    return gap
+
+
+@pytest.mark.parametrize("setpoint_deg,plan_m,setpoint_m", [(90.0, 7.0, 15.0), (-120.0, 11.0, 25.0),
+                                                           (175.0, 14.0, 50.0)],
+                         ids=["quarter-turn", "turn-right", "reversal"])
+def test_arducopter_told_the_plan_flies_the_arc_the_safety_filter_plans(setpoint_deg, plan_m, setpoint_m):
+    """A copter's velocity controller slews straight toward the velocity it is told: told a course 90° or more
+    off its own, it cuts a chord (or brakes through a hover) where Eq. 1 turns round an arc. Told the plan's
+    velocity a step on, vehicle_sim's firmware copter keeps within 5.2-10.5 m of the plan over 12 s of the turn
+    (the lag's transients, as measured); told the course itself, 21-87 m."""
+    assert _copter_flies_the_bridge(setpoint_deg) < plan_m
+    assert _copter_flies_the_bridge(setpoint_deg, told_plan=False) > setpoint_m
 
 
 def test_arduplane_that_reports_no_guided_p_gets_the_course_itself():

@@ -95,3 +95,28 @@ def test_a_still_multirotor_is_planned_from_the_course_it_was_told_not_its_nose(
     np.testing.assert_array_equal(formation.hover_course(state, copter, told).heading_rad, [2.0, 0.5, 0.5])
     np.testing.assert_array_equal(formation.hover_course(state, Envelope(8.0, 20.0, 0.5), told).heading_rad,
                                   state.heading_rad)
+
+
+def test_a_multirotor_is_told_the_plans_velocity_a_step_on_and_never_a_non_finite_one():
+    """The tick carries Eq. 1's heading and speed one step Δt into each setpoint's plan: between the vehicle's
+    own and the setpoint's, within a step of turn and of acceleration. ArduCopter is told that velocity (as
+    SET_POSITION_TARGET_LOCAL_NED), the setpoint where the tick has no plan or a non-finite one."""
+    from types import SimpleNamespace
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+    from gcs.mavlink.autopilots.base import velocity_yaw
+    s, st = _swarm()
+    p = s.parameters
+    moving = st._replace(speed_m_s=np.full(5, 5.0))
+    tick = formation.step(s, Scheme.FREE_LEADER, moving, np.ones(5, bool), np.array(s.target.position_m))
+    turned = np.remainder(tick.plan_heading_rad - moving.heading_rad + np.pi, 2 * np.pi) - np.pi
+    wanted = np.remainder(tick.heading_rad - moving.heading_rad + np.pi, 2 * np.pi) - np.pi
+    assert (np.abs(turned) <= np.abs(wanted) + 1e-12).all() and (turned * wanted >= 0).all()
+    assert (np.abs(turned) <= p.turn_rate_max_rad_s * p.dt_s + 1e-12).all() and np.abs(turned).max() > 0
+    assert (np.abs(tick.plan_speed_m_s - 5.0) <= np.abs(tick.speed_m_s - 5.0) + 1e-12).all()
+
+    sent = []
+    links = SimpleNamespace(mav=mavlink.MAVLink(None), send=lambda sysid, msg: sent.append(msg))
+    ap = ArduCopter(1, VehicleState(1, heading_rad=1.0), links, None, SimpleNamespace(now=lambda: 0.0), p)
+    for plan, course in (((0.5, 4.0), 0.5), (None, 2.0), ((math.nan, 4.0), 2.0)):
+        ap.send_setpoint(2.0, 4.0, 0.0, 0.0, plan)
+        assert (sent[-1].vx, sent[-1].vy, sent[-1].yaw) == pytest.approx(velocity_yaw(course, 4.0), rel=1e-6)

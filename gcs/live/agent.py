@@ -241,7 +241,8 @@ class Agent(Mission):
     def _send_own(self, tick) -> None:
         if tick.fresh[self.me]:
             self.autopilots[self.sysid].send_setpoint(float(tick.heading_rad[self.me]), float(tick.speed_m_s[self.me]),
-                                                      self.s.altitude_m, float(tick.turn_rate_rad_s[self.me]))
+                                                      self.s.altitude_m, float(tick.turn_rate_rad_s[self.me]),
+                                                      formation.plan_of(tick, self.me))
 
     # --- view, logs, run ---
     def _title(self, now) -> str:

@@ -400,7 +400,7 @@ class Mission(Launch):
             ap = self.autopilots[s]
             if tick.fresh[k]:
                 ap.send_setpoint(float(tick.heading_rad[k]), float(tick.speed_m_s[k]), self.s.altitude_m,
-                                 float(tick.turn_rate_rad_s[k]))
+                                 float(tick.turn_rate_rad_s[k]), formation.plan_of(tick, k))
             elif hold is not None and hold[0][k]:          # uncontrolled: told to hold until it obeys again
                 if ap.hovers:
                     ap.send_wait(self.s.altitude_m)

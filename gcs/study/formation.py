@@ -41,6 +41,13 @@ class Tick(NamedTuple):
     leader: np.ndarray         # (N,) bool
     turn_rate_rad_s: np.ndarray  # (N,) u_ψ of Eq. 14 (0 where stale), as the offline record keeps it
     filtered: safety.Report | None = None   # (N,) each: what the safety filter changed (stale rows: nothing)
+    # (N,) Eq. 1's heading and speed one step Δt into the setpoint's plan (NaN where stale): the velocity a
+    # multirotor is told, so that its own slew flies the arc the safety filter checked, not a chord to the setpoint.
+    # Only where the plan starts where the vehicle will be when it answers (``from_telemetry``: predicted through a
+    # response lag τ > 0): told a plan from an older state, it would be pulled back to it; the paper's vehicle
+    # (τ 0, Eq. 14–15 on board) flies the setpoint as the model does. None: tell the setpoint.
+    plan_heading_rad: np.ndarray | None = None
+    plan_speed_m_s: np.ndarray | None = None
 
 
 class FixedGraph(NamedTuple):
@@ -148,21 +155,35 @@ def step(s: Scenario, scheme: Scheme, state: State, fresh, target_m, topology: F
     centre, radius = ghost.center_m[~fresh].reshape(-1, 2), ghost.radius_m[~fresh].ravel()
     keep = np.isfinite(centre).all(axis=-1) & np.isfinite(radius)     # never heard: no position to avoid
     obstacles = Obstacles(np.vstack((base.center_m, centre[keep])), np.concatenate((base.radius_m, radius[keep])))
-    heading, speed = np.full(n, np.nan), np.full(n, np.nan)
+    heading, speed, plan_heading, plan_speed = (np.full(n, np.nan) for _ in range(4))
     neighbors, leader, turn = np.full((n, 2), NONE), np.zeros(n, dtype=bool), np.zeros(n)
     filtered = safety.Report.nothing(n) if p.safety_filter else None
     if len(idx) == 0:
-        return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
+        return Tick(fresh, heading, speed, neighbors, leader, turn, filtered, plan_heading, plan_speed)
     sub = State(state.position_m[idx], state.heading_rad[idx], state.speed_m_s[idx])
     topo = None if topology is None else topology.over(idx)
     sp = guidance.step(sub, np.asarray(target_m, dtype=float), obstacles, p, scheme, topo, fence=s.fence)
-    u_psi, _ = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
-                                 k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
+    u_psi, u_v = tracking.commands(sub.heading_rad, sub.speed_m_s, sp.heading_rad, sp.speed_m_s, k_psi=p.k_psi_1_s,
+                                   k_v=p.k_v_1_s, turn_rate_max_rad_s=p.turn_rate_max_rad_s)
+    planned = model.step(sub, u_psi, u_v, p.dt_s, p.envelope)
     heading[idx], speed[idx], leader[idx], turn[idx] = sp.heading_rad, sp.speed_m_s, sp.leader, u_psi
+    plan_heading[idx], plan_speed[idx] = planned.heading_rad, planned.speed_m_s
     neighbors[idx] = np.where(sp.neighbors == NONE, NONE, idx[np.maximum(sp.neighbors, 0)])
     for whole, part in zip(filtered or (), sp.filtered or ()):
         whole[idx] = part
-    return Tick(fresh, heading, speed, neighbors, leader, turn, filtered)
+    return Tick(fresh, heading, speed, neighbors, leader, turn, filtered, plan_heading, plan_speed)
+
+
+def plan_of(tick: Tick, k: int) -> tuple[float, float] | None:
+    """Vehicle k's plan a step on (ψ, V), as floats, or None where the tick has none."""
+    if tick.plan_heading_rad is None:
+        return None
+    return float(tick.plan_heading_rad[k]), float(tick.plan_speed_m_s[k])
+
+
+def told(tick: Tick, k: int) -> tuple[float, float]:
+    """What a multirotor k is told (``Autopilot.send_setpoint``): its plan a step on, else the setpoint."""
+    return plan_of(tick, k) or (float(tick.heading_rad[k]), float(tick.speed_m_s[k]))
 
 
 def live(s: Scenario, periods: int = safety.LIVE_HOLD_STEPS, rate_hz: float | None = None) -> Scenario:
@@ -239,9 +260,13 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
         state = (predict(state, lead) if pending is None else
                  pending.caught_up(state, now, lead, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s))
     guided_from = state if pending is None else hover_course(state, p.envelope, pending.given()[0])
-    if predicted and pending is not None:
+    lagged = predicted and pending is not None and p.response_lag_s > 0.0
+    if lagged:
         guided_from = pending.ahead(guided_from, now, p.envelope, p.k_psi_1_s, p.k_v_1_s, p.dt_s)
-    return state, step(s, scheme, guided_from, fresh, target_m, topology, ghost), arrived(s, position, counted, target_m)
+    tick = step(s, scheme, guided_from, fresh, target_m, topology, ghost)
+    if not lagged:            # a plan from now (or for a vehicle that answers at once) is not told: ``Tick``
+        tick = tick._replace(plan_heading_rad=None, plan_speed_m_s=None)
+    return state, tick, arrived(s, position, counted, target_m)
 
 
 def arrived(s: Scenario, position_m, fresh, target_m) -> bool:

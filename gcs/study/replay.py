@@ -414,8 +414,9 @@ def replay(path, s: Scenario, scheme: Scheme | None = None, sysids=None, predict
                 p = s.parameters
                 for v, (psi, speed_rec) in burst.setpoints.items():
                     i = index[v]
-                    row = (t, v, psi, tick.heading_rad[i] % (2 * math.pi), speed_rec,
-                           np.clip(tick.speed_m_s[i], p.envelope.speed_min_m_s, p.speed_max_m_s), len(rows))
+                    told = formation.told(tick, i)
+                    row = (t, v, psi, told[0] % (2 * math.pi), speed_rec,
+                           np.clip(told[1], p.envelope.speed_min_m_s, p.speed_max_m_s), len(rows))
                     sent[v], same[v] = (psi, speed_rec), _within_tolerance(*row[2:6])
                     compared.append((*row, same[v]))
             moments.append(_moment(t, now[k], vehicles, telemetry, seen, tick, target, lead, stale_s, sent, same))
@@ -482,8 +483,9 @@ def replay_recorded(path, logged: Logged, rec: recorder.Recording, s: Scenario, 
             hover = m is not None and not tick.fresh[i] and m.vx == m.vy == 0     # what a frozen vehicle is told
             if hover or m is None and (arrived or not tick.fresh[i]):              # the arrival tick sends none
                 continue
-            psi = float(tick.heading_rad[i]) % (2 * math.pi) if tick.fresh[i] else math.nan
-            speed = float(min(max(float(tick.speed_m_s[i]), p.envelope.speed_min_m_s), p.speed_max_m_s))
+            told = formation.told(tick, i)
+            psi = told[0] % (2 * math.pi) if tick.fresh[i] else math.nan
+            speed = float(min(max(told[1], p.envelope.speed_min_m_s), p.speed_max_m_s))
             wanted = np.float32(velocity_yaw(psi, speed))
             psi_rec, speed_rec = heading_speed(m) if m is not None else (math.nan, math.nan)
             equal = m is not None and bool((wanted == np.float32((m.vx, m.vy, m.yaw))).all())

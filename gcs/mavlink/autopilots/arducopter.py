@@ -38,6 +38,3 @@ class ArduCopter(Autopilot):
         if not armed:
             return self.arm_step()
         return Step("takeoff", self.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m))
-
-    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):
-        self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)

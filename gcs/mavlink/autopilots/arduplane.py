@@ -191,5 +191,5 @@ class ArduPlane(Autopilot):
                                             as_int=True, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT))
             self.sent_alt_m = alt_m
 
-    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):
+    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0, plan=None):
         self._send(*self.safe(heading_rad, speed_m_s), alt_m, turn_rate_rad_s)

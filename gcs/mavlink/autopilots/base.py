@@ -309,11 +309,18 @@ class Autopilot:
     def guided(self) -> bool:
         return self.in_mode(self.guided_mode)
 
-    def send_setpoint(self, heading_rad: float, speed_m_s: float, alt_m: float, turn_rate_rad_s: float = 0.0) -> None:
-        """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude; turn_rate_rad_s is
-        Eq. 14's u_ψ toward it from the state it acts on, as the guidance's model flies it (a flavour whose
-        autopilot steers otherwise asks for that turn)."""
-        raise NotImplementedError
+    def send_setpoint(self, heading_rad: float, speed_m_s: float, alt_m: float, turn_rate_rad_s: float = 0.0,
+                      plan=None) -> None:
+        """One tick of guidance: heading ψ (rad) and speed (m/s) at the formation altitude, and how the
+        guidance's model flies it from the state it acts on: turn_rate_rad_s, Eq. 14's u_ψ toward it, and plan,
+        Eq. 1's (ψ, V) one step on (``formation.Tick``). A multirotor is told the plan's velocity: its velocity
+        controller slews straight toward the velocity it is given, so told the setpoint it would cut a chord
+        across the arc the safety filter checked; told the plan a step ahead, it flies that arc, its response lag
+        behind. The setpoint itself where the plan is missing or not finite. A flavour whose autopilot steers
+        otherwise overrides this."""
+        if plan is not None and all(math.isfinite(x) for x in plan):
+            heading_rad, speed_m_s = plan
+        self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
 
     def send_wait(self, alt_m: float) -> None:
         """While the rest of the swarm climbs: hover at the formation altitude (a vehicle that ``hovers``)."""

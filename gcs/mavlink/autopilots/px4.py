@@ -57,6 +57,3 @@ class PX4(Autopilot):
     async def enter_guided(self, deadline_s, on_refusal=None):
         await self.clock.sleep(self.proof_of_life_s)
         await super().enter_guided(deadline_s, on_refusal)
-
-    def send_setpoint(self, heading_rad, speed_m_s, alt_m, turn_rate_rad_s=0.0):
-        self.send_velocity_yaw(*self.safe(heading_rad, speed_m_s), alt_m)
