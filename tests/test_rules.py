@@ -58,6 +58,19 @@ def test_a_vehicle_never_heard_neither_breaks_nor_hides_a_rule():
     assert rules.judge(record(p), GEOFENCE, [1, 2, 3, 4]).broken[0].startswith("separation 3.0 m < d_safety")
 
 
+def test_a_stale_vehicles_last_sample_is_not_judged_as_where_it_is():
+    """A silent vehicle's row holds its last sample while the guidance avoids where it may have flown since:
+    another passing that point is no broken rule, judged while its telemetry was current it is."""
+    p = clean()
+    p[8:, 1] = p[7, 1]                       # sysid 5 silent from t = 0.8 s: its last sample held
+    p[12, 0] = p[7, 1] + [0.0, -4.0]         # sysid 3 passes 4 m from that point at t = 1.2 s
+    known = np.ones((20, 3), dtype=bool)
+    known[8:, 1] = False
+    assert rules.judge(record(p), GEOFENCE, [3, 5, 7], known).broken == ()
+    p[6, 0] = p[6, 1] + [0.0, -4.0]          # ... and at t = 0.6 s, while sysid 5 was heard
+    assert rules.judge(record(p), GEOFENCE, [3, 5, 7], known).broken[0].startswith("separation 4.0 m")
+
+
 def test_an_offline_flight_keeps_the_rules_with_the_figures_of_its_metrics():
     s = scenario.load(CONFIGS / "short.yaml")
     flight = simulate.fly(s, Scheme.FREE_LEADER, 5, 0)

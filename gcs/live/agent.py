@@ -227,7 +227,7 @@ class Agent(Mission):
         topology = self._topology(heard, position)
         state, tick, arrived = self._guide(now, self.o.scheme, target, topology, guided)
         self.recorder.tick(now, t, self.others, self.ids, guided, topology)
-        self.record.add(t, state, tick, target)
+        self.record.add(t, state, tick, target, self.others.current(self.ids, now, self.o.stale_s))
         self.last_tick = tick
         if arrived or any(st.arrived for st in heard.values()):
             self.t_arrival = t

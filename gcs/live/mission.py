@@ -96,13 +96,21 @@ class Record:
 
     rows: dict = field(default_factory=lambda: {k: [] for k in ("t", "p", "psi", "v", "nb", "leader", "turn", "tgt")})
     filtered: list = field(default_factory=list)     # the safety filter's Report of each tick (filter on)
+    current: list = field(default_factory=list)      # (N,) each tick: whose position is known (``add``)
 
-    def add(self, t, state: State, tick: formation.Tick, target) -> None:
+    def add(self, t, state: State, tick: formation.Tick, target, current=None) -> None:
+        """One tick; current (N,): whose telemetry is current (``Telemetry.current``; default every one's). A
+        stale vehicle's row holds its last sample, not where it is: the verdict judges only current rows."""
         for k, value in zip(self.rows, (t, state.position_m, state.heading_rad, state.speed_m_s, tick.neighbors,
                                         tick.leader, tick.turn_rate_rad_s, target)):
             self.rows[k].append(np.array(value, copy=True))
+        self.current.append(np.ones(len(tick.fresh), bool) if current is None else np.array(current, dtype=bool))
         if tick.filtered is not None:
             self.filtered.append(tick.filtered)
+
+    def verdict(self, flight: Flight, s, sysids) -> rules.Verdict:
+        """The rules over the record (``rules.judge``), each vehicle judged where its position was known."""
+        return rules.judge(flight, s, sysids, np.stack(self.current))
 
     def flight(self, arrived: bool, t_arrival) -> Flight | None:
         r = self.rows
@@ -289,7 +297,7 @@ class Mission(Launch):
                 np.where(fresh, tick.speed_m_s, np.where(holding, hold_v, state.speed_m_s)))
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
-        self.record.add(t, state, tick, target)
+        self.record.add(t, state, tick, target, self.telemetry.current(self.members, now, self.o.stale_s))
         self.position_ages_s += [self.telemetry.vehicles[s].sample_age_s(now) for s, f in zip(self.members, fresh) if f]
         self.last_tick = tick
         for s, held_s in self.still.tick(t, self.members, () if tick.filtered is None else tick.filtered.held_still):
@@ -598,7 +606,7 @@ class Mission(Launch):
         self.view.update(self._rows(now), self._title(now), force=True, summary=self._formation(now))
         self.view.close()
         flight = self.record.flight(self.t_arrival is not None, self.t_arrival)
-        verdict = rules.judge(flight, self.s, self.members) if flight is not None else None
+        verdict = self.record.verdict(flight, self.s, self.members) if flight is not None else None
         if verdict is not None and verdict.broken and code != EXIT_INTERRUPTED:
             code = EXIT_RULE_BROKEN
         summary = self._write_logs(log_dir, flight, code, exit_modes, verdict)

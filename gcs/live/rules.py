@@ -39,10 +39,13 @@ def _nearest(pos):
     return d, j
 
 
-def judge(flight: Flight, s, sysids) -> Verdict:
+def judge(flight: Flight, s, sysids, known=None) -> Verdict:
     """The rules over the flight's record; ``sysids`` name its columns. NaN positions (a vehicle never
-    heard) are left out."""
+    heard) are left out, and so are those known (T, N) says were not known (a stale vehicle's last sample: the
+    guidance avoided where it may have flown since, not that point)."""
     p, pos, t = s.parameters, flight.position_m, flight.t_s
+    if known is not None:
+        pos = np.where(np.asarray(known, dtype=bool)[..., None], pos, np.nan)
     broken, figures = [], []
     gap, other = _nearest(pos)
     nearest = _worst(gap)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import liveview, rules, swarmbus
+from . import liveview, swarmbus
 from .mission import EXIT_FAILED, EXIT_OK, EXIT_RULE_BROKEN, Record
 from ..guidance.control import Scheme
 from ..guidance.model import State
@@ -94,7 +94,7 @@ class Watch:
             if fresh[vid - 1]:
                 leader[vid - 1], turn[vid - 1] = st.leader, st.turn_rate_rad_s
         tick = formation.Tick(fresh, state.heading_rad, state.speed_m_s, neighbours, leader, turn)
-        self.record.add(t, state, tick, np.asarray(self.s.target.position_at(t), dtype=float))
+        self.record.add(t, state, tick, np.asarray(self.s.target.position_at(t), dtype=float), fresh)
 
     def _rows(self, latest, age, target):
         rows = []
@@ -175,7 +175,7 @@ class Watch:
             print(f"gcs-swarm watch: exit {EXIT_FAILED}: no formation heard ({self.stop_reason}); nothing written",
                   file=self.view.stream, flush=True)
             return EXIT_FAILED
-        verdict = rules.judge(flight, self.s, self.ids)
+        verdict = self.record.verdict(flight, self.s, self.ids)
         code = EXIT_RULE_BROKEN if verdict.broken else EXIT_OK if self.t_arrival is not None else EXIT_FAILED
         watch = {"swarm": self.o.name, "ids": self.ids, "stopped": self.stop_reason,
                  "formation_start_boot_s": {vid: st.start_boot_s for vid, st in latest.items()

@@ -305,6 +305,11 @@ class Telemetry:
             self.on_statustext(v.sysid, msg.severity, v.status_text)
 
     # --- the swarm as arrays, in sysid order ---
+    def current(self, sysids, now: float, stale_s: float) -> np.ndarray:
+        """(N,) bool: whose telemetry is current at now, heard within stale_s and not frozen."""
+        vs = [self.vehicles[s] for s in sysids]
+        return np.array([v.age_s(now) <= stale_s and not v.frozen for v in vs], dtype=bool).reshape(len(vs))
+
     def arrays(self, sysids):
         """(position (N, 2), ψ (N,), V (N,)) of the given sysids from their last telemetry."""
         vs = [self.vehicles[s] for s in sysids]

@@ -235,7 +235,7 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
     vs = [telemetry.vehicles[k] for k in sysids]
     age = np.array([v.age_s(now) for v in vs])
     if fresh is None:
-        fresh = (age <= stale_s) & ~np.array([v.frozen for v in vs])
+        fresh = telemetry.current(sysids, now, stale_s)
     ours = np.ones(len(vs), dtype=bool) if guided is None else np.asarray(guided, dtype=bool)
     fresh = np.asarray(fresh, dtype=bool)
     counted = fresh & (ours | (False if returning is None else np.asarray(returning, dtype=bool)))
