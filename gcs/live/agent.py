@@ -31,6 +31,7 @@ import numpy as np
 from . import liveview, swarmbus
 from .mission import Mission, MissionError, Options
 from ..guidance.control import Scheme
+from ..guidance import model
 from ..guidance.envelope import Envelope
 from ..mavlink import plausibility
 from ..mavlink.refusals import Refusals
@@ -62,6 +63,7 @@ class Agent(Mission):
         self.sysid = self.sysids[0]
         self.ids = list(range(1, swarm.vehicles + 1))
         self.me = self.ids.index(swarm.vehicle_id)
+        self.pending = None                   # its setpoints in its response lag, from the formation start
         origin = self.s.origin
         self.others = Telemetry(self.ids, LocalFrame(origin.lat_deg, origin.lon_deg, "ardupilot"))
         for v in self.others.vehicles.values():
@@ -147,9 +149,11 @@ class Agent(Mission):
 
     def _guide(self, now: float, scheme: Scheme, target, topology, guided):
         """formation.from_telemetry over the whole swarm as heard; guided: whom the guidance may count on to
-        follow it (the others are avoided along their nose for the horizon, as the bridge avoids them)."""
+        follow it (the others are avoided along their nose for the horizon, as the bridge avoids them). Its own
+        vehicle is planned through the setpoints it gave (``pending``: the response lag, a hover's told course),
+        the others as they fly."""
         return formation.from_telemetry(self.s, scheme, self.others, self.ids, now, target, topology, self.o.stale_s,
-                                        self.ghost_horizon_s, self.o.predict, guided=guided)
+                                        self.ghost_horizon_s, self.o.predict, guided=guided, pending=self.pending)
 
     def _wait_for_swarm(self, now: float, heard: dict) -> None:
         """Ready: hover (a plane flies the guidance toward the target, every other vehicle avoided); start the
@@ -194,9 +198,12 @@ class Agent(Mission):
         self.t0 = self._vehicle_of(start_wall_s)
         self.start_boot_s = {self.sysid: self.telemetry.vehicles[self.sysid].time_boot_s}
         self.phase[self.sysid] = "formation"
+        # its own setpoints through its autopilot's response lag, as the bridge's (the others: as they fly)
+        self.pending = model.Delay(model.State(*self.others.arrays(self.ids)), self.s.parameters.response_lag_s,
+                                   history_s=self.o.stale_s)
         self.recorder.start(self.s.parameters, self.o.scheme, self.ids, [self.sysid if k == self.me else None
                                                                          for k in range(len(self.ids))],
-                            self.o.predict, self.o.stale_s, self.ghost_horizon_s)
+                            self.o.predict, self.o.stale_s, self.ghost_horizon_s, self.pending)
         self.view.note(f"formation phase: {self.o.scheme.value}, vehicle {self.swarm.vehicle_id} of "
                        f"{len(self.ids)} ({why})")
 
@@ -226,7 +233,10 @@ class Agent(Mission):
                   for k, vid in enumerate(self.ids)]
         topology = self._topology(heard, position)
         state, tick, arrived = self._guide(now, self.o.scheme, target, topology, guided)
-        self.recorder.tick(now, t, self.others, self.ids, guided, topology)
+        own = (np.arange(len(self.ids)) == self.me) & tick.fresh
+        gave = (np.where(own, tick.heading_rad, state.heading_rad), np.where(own, tick.speed_m_s, state.speed_m_s))
+        self.pending.give(now, *gave)
+        self.recorder.tick(now, t, self.others, self.ids, guided, topology, gave)
         self.record.add(t, state, tick, target, self.others.current(self.ids, now, self.o.stale_s))
         self.last_tick = tick
         if arrived or any(st.arrived for st in heard.values()):
