@@ -79,14 +79,6 @@ def terminate(procs):
     demo.stop(procs)
 
 
-def hovering(config: Path, tmp: Path) -> Path:
-    """A copy of the scenario file in tmp with ``hovers: true`` (a multirotor swarm's stop backup,
-    docs/bridge.md "a swarm that can hover")."""
-    out = tmp / config.name
-    out.write_text(config.read_text().replace("\nparameters:", "\nparameters:\n  hovers: true", 1))
-    return out
-
-
 def start_sim(procs, flavour, link_args, speedup, truth, vehicles=7, seed=0, extra=(), config=SCENARIO1):
     """Start vehicle_sim; return (process, its READY line's links) after at most 30 s."""
     p = procs.start("vehicle_sim", ["vehicle_sim", "--config", config, "--vehicles", vehicles, "--seed", seed,

@@ -14,18 +14,18 @@ d_mean 57–79 m (74.1), no-leader arrival ~185 s (282.2); three PX4 fixed-leade
 gave d_mean 75.5, 88.3 and 103.1 m (offline 102.2), so 25 % failed one CI run; live no-leader arrivals of
 the final code ranged 185–305 s against 211 s offline (40 % failed CI runs at 297 and 305 s); live free-leader
 arrivals of the final code ranged 109–157 s against 149.3 s offline (25 % failed a CI run at 109 s, TCP links).
-These tests fly vehicle_sim's default dynamics, `paper` (the agile vehicle; docs/vehicle_sim.md), but the last
-one, judged by the rules only. On the
-firmware-faithful one (`--dynamics firmware`: AC_PosControl's slew, response lag 1 s, flown offline as a dead time):
-fixed-leader arrived 211.5 and 212.8 s live against 174.3 s offline (+21–22 %: the live swarm starts from a
-hover and the jerk-limited slew is slower out of it than the offline dead time), so its band is 30 %.
+The offline comparisons fly vehicle_sim's `--dynamics paper` (the agile vehicle the offline simulator models;
+docs/vehicle_sim.md): they judge the bridge, not the vehicle. The last test flies the default, the
+firmware-faithful copter (AC_PosControl's jerk-limited slew), judged by the rules only: it arrives 12–67 % later
+than offline (a live fixed-leader flight 207.9 s against 145.3 s offline), because it slows into every turn and
+starts from a hover.
 Measured values: docs/bridge.md.
 """
 import re
 
 import pytest
 
-from bridge_harness import SCENARIO1, fly_and_judge, free_port, hovering, record_run
+from bridge_harness import fly_and_judge, free_port, record_run
 
 LOITER = 5
 ARRIVAL_REL_TOL = {"free-leader": 0.30, "fixed-leader": 0.30, "no-leader": 0.50}
@@ -58,19 +58,18 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None, sp
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader", "no-leader"])
 def test_arducopter_swarm_arrives_safely_like_offline(procs, tmp_path, scheme):
-    check_flight(*fly_and_judge(procs, tmp_path, "arducopter", scheme, speedup=12), hold_mode=LOITER)
+    paper = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "paper"]
+    check_flight(*fly_and_judge(procs, tmp_path, "arducopter", scheme, speedup=12, sim_links=paper), hold_mode=LOITER)
 
 
 @pytest.mark.slow
 def test_firmware_like_arducopter_swarm_keeps_the_rules(procs, tmp_path):
-    """On vehicle_sim's firmware-like ArduCopter (``--dynamics firmware``: AC_PosControl's jerk-limited slew at
-    WPNAV_ACCEL, capped at WPNAV_SPEED), with the stop backup (``hovers: true``), the swarm keeps every rule, no
+    """On vehicle_sim's default, firmware-like ArduCopter (AC_PosControl's jerk-limited slew at WPNAV_ACCEL,
+    capped at WPNAV_SPEED), with the stop backup (every vehicle a multirotor), the swarm keeps every rule, no
     vehicle is found flying short of what it is told, and it arrives (benchmarks/live_matrix.py flies the whole
     matrix: docs/bridge.md, issue 15's flights; d_min 21.0 m and 11.2–12.0 m clear in two measurements). Its
     arrival is not judged against offline's: the firmware copter slows into every turn and arrives 12–67 % later."""
-    firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
-    code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12,
-                                                   sim_links=firmware, config=hovering(SCENARIO1, tmp_path))
+    code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arducopter", "free-leader", speedup=12)
     assert code == 0, log[-3000:]
     assert live["t_arrival"] is not None, "no arrival in the ground truth"
     assert live["d_min"] > s.parameters.d_safety_m

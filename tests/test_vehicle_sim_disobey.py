@@ -73,7 +73,7 @@ def test_a_deaf_vehicle_reports_on_but_flies_nothing_it_is_told(flight):
                          ids=["heading-and-speed-given", "keeps-its-velocity"])
 def test_a_pilot_flies_its_own_command_in_the_window_then_the_vehicle_obeys_again(flight, sysid, own):
     trace, _ = flight
-    piloted = velocity_at(trace, sysid, FAULT_S + 3, BACK_S)              # after the copter's slew to it
+    piloted = velocity_at(trace, sysid, FAULT_S + 5, BACK_S)   # after the firmware copter's slew to it
     assert piloted and all(math.dist(v, own) < 0.2 for v in piloted)
     after = velocity_at(trace, sysid, END_S - 2, END_S)
     assert after and all(math.dist(v, (0.0, SPEED_M_S)) < 0.2 for v in after)

@@ -85,10 +85,10 @@ def parser() -> argparse.ArgumentParser:
                    help="boot values of parameters, ArduPilot .parm format (NAME VALUE lines, # comments)")
     p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="boot value of a parameter (repeatable; over --params)")
-    p.add_argument("--dynamics", choices=("firmware", "paper"), default="paper",
-                   help="paper: Eq. 14-15 with the scenario's limits, the vehicle the guidance was designed for "
-                        "(default until the live flights are safe on the other: docs/bridge.md); firmware: each "
-                        "autopilot's inner loop from its parameters, as SITL answers (docs/vehicle_sim.md)")
+    p.add_argument("--dynamics", choices=("firmware", "paper"), default="firmware",
+                   help="firmware (default): each autopilot's inner loop from its parameters, as SITL answers "
+                        "(docs/vehicle_sim.md); paper: Eq. 14-15 with the scenario's limits, the agile vehicle the "
+                        "guidance was designed for")
     p.add_argument("--radio", type=float, metavar="BITRATE",
                    help="a SiK-like telemetry radio on every link: air rate in bit/s (SiK's per-packet overhead, "
                         "half duplex shared by all its vehicles both ways, tail-drop buffers, RADIO_STATUS to the "

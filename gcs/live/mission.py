@@ -420,13 +420,12 @@ class Mission(Launch):
     def _fly_within_envelopes(self) -> None:
         """From now on the guidance and every adapter fly the tighter of the scenario's envelope and each
         vehicle's known so far: the narrowest speed band and the smallest of each limit in the swarm; down to 0 m/s
-        (the safety filter's backup a stop) when the scenario says ``hovers`` and every vehicle can; each setpoint
-        checked held ``formation.hold_periods``. At the formation start, and before it as soon as a plane flies the
-        guidance."""
+        (the safety filter's backup a stop) when every vehicle can hover, as its flavour says (a multirotor; the
+        scenario's ``hovers`` is for the offline study); each setpoint checked held ``formation.hold_periods``. At
+        the formation start, and before it as soon as a plane flies the guidance."""
         known = {s: e for s, e in self.vehicle_envelopes.items() if e is not None and s not in self.left_out}
         flying = [ap for s, ap in self.autopilots.items() if s not in self.left_out]
-        hovers = self.s.parameters.hovers and all(ap.hovers for ap in flying)
-        periods = max(formation.hold_periods(flying), self.held.hold_steps)
+        hovers, periods = all(ap.hovers for ap in flying), max(formation.hold_periods(flying), self.held.hold_steps)
         if (tuple(sorted(known.items())), hovers, periods) == self.envelopes_flown:
             return
         self.envelopes_flown = (tuple(sorted(known.items())), hovers, periods)

@@ -253,8 +253,7 @@ def flown(s: Scenario, telemetry: Telemetry, sysids) -> Scenario:
     within the tighter of the scenario's envelope and each vehicle's, as the parameters it reported in the log
     say (its flavour from its HEARTBEAT), its setpoints checked held as long as the bridge checks them (10 Hz)."""
     kinds = {sysid: _kind(telemetry.vehicles[sysid]) for sysid in sysids}
-    envelope = replace(s.parameters, hovers=s.parameters.hovers and all(k is not None and k.hovers
-                                                                        for k in kinds.values())).envelope
+    envelope = replace(s.parameters, hovers=all(k is not None and k.hovers for k in kinds.values())).envelope
     for sysid in sysids:
         own = vehicle_envelope(telemetry.vehicles[sysid])
         if own is not None:
