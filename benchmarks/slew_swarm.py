@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from gcs import guidance, scenario
-from gcs.guidance import model, safety, tracking
+from gcs.guidance import model, safety
 from gcs.guidance.control import Scheme
 from gcs.mavlink.autopilots.arducopter import ArduCopter
 from gcs.study import formation
@@ -70,9 +70,7 @@ def flight(config, scheme: Scheme, seed: int, nose=False, predict=True, lag_marg
         held = max(held, float(still.max()))
         told = (sp.heading_rad, sp.speed_m_s)
         if predict and not tell_setpoint:            # as the bridge tells a multirotor: formation.Tick
-            u = tracking.commands(seen.heading_rad, seen.speed_m_s, *told, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
-                                  turn_rate_max_rad_s=p.envelope.turn_rate_max_rad_s)
-            planned = model.step(seen, *u, dt, p.envelope)
+            planned = model.track(seen, *told, dt, p.envelope, p.k_psi_1_s, p.k_v_1_s)
             told = (planned.heading_rad, planned.speed_m_s)
         state = slewed(slew, state, told, dt, dt)
         apart = np.linalg.norm(state.position_m[:, None] - state.position_m, axis=-1) + np.diag(np.full(N, np.inf))

@@ -162,12 +162,10 @@ def test_a_swarm_that_hovers_brakes_to_a_stop_and_its_commands_keep_v_min():
 def _a_tick_flown(sim, delay, ours, t, p, fly_model):
     """One tick Δt of vehicle_sim's physics and, if fly_model, of Eq. 14 and Eq. 1 on the setpoint in effect
     (the safety filter's model: the given setpoints delayed by the response lag) → the model's new state."""
-    from gcs.guidance import model, tracking
+    from gcs.guidance import model
     if fly_model:
         psi, v = delay.in_effect(t)
-        u_m, u_v = tracking.commands(ours.heading_rad, ours.speed_m_s, psi, v, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
-                                     turn_rate_max_rad_s=p.envelope.turn_rate_max_rad_s)
-        ours = model.step(ours, u_m, u_v, p.dt_s, p.envelope)
+        ours = model.track(ours, psi, v, p.dt_s, p.envelope, p.k_psi_1_s, p.k_v_1_s)
     for _ in range(5):
         sim.step(p.dt_s / 5)
     return ours
@@ -234,7 +232,7 @@ def _copter_flies_the_bridge(setpoint_deg, told_plan=True, seconds=12.0, speed_m
     predicted through the response lag; or the setpoint itself with told_plan=False), beside Eq. 14 and Eq. 1 on
     the bridge's envelope delayed by its response lag (what the safety filter plans with), from 8 m/s east after
     10 s told so. → the largest gap between the two paths (m)."""
-    from gcs.guidance import model, tracking
+    from gcs.guidance import model
     from firmware_traces import swarm_for
     p = scenario.load(SCENARIO1).parameters
     p = p.within(p.envelope.tighter(ArduCopter.envelope(1000, 250, 3000, 5.0, 2.0)))
@@ -249,9 +247,7 @@ def _copter_flies_the_bridge(setpoint_deg, told_plan=True, seconds=12.0, speed_m
         sp = (np.full(1, psi_sp), np.full(1, speed_m_s))
         ahead = delay.ahead(model.State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy()),
                             t, env, p.k_psi_1_s, p.k_v_1_s, dt)
-        u = tracking.commands(ahead.heading_rad, ahead.speed_m_s, *sp, k_psi=p.k_psi_1_s, k_v=p.k_v_1_s,
-                              turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        plan = model.step(ahead, *u, dt, env)
+        plan = model.track(ahead, *sp, dt, env, p.k_psi_1_s, p.k_v_1_s)
         told = (plan.heading_rad[0], plan.speed_m_s[0]) if told_plan else (psi_sp, speed_m_s)
         sim.fly_velocity(0, float(told[0]), float(told[1]))
         delay.give(t, *sp)

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gcs.guidance import Params, geofence, model, neighbourhood, safety, tracking
+from gcs.guidance import Params, geofence, model, neighbourhood, safety
 from gcs.guidance.envelope import Envelope
 from gcs.guidance.model import State
 from gcs.mavlink.autopilots.arducopter import ArduCopter
@@ -34,9 +34,7 @@ def fly(state, command, rules, obstacles=NONE_M, fence=None, seconds=40.0):
         psi_c, v_c = command(state)
         near = neighbourhood.find(state.position_m, safety.sensing_radius_m(rules))
         psi, speed, report = safety.apply(state, psi_c, v_c, near, *obstacles, fence, rules)
-        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
-                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=rules.envelope.turn_rate_max_rad_s)
-        state = model.step(state, u_psi, u_v, rules.dt_s, rules.envelope)
+        state = model.track(state, psi, speed, rules.dt_s, rules.envelope, rules.k_psi_1_s, rules.k_v_1_s)
         p.append(state.position_m), v.append(state.speed_m_s), h.append(state.heading_rad), reports.append(report)
     return np.array(p), np.array(v), np.array(h), reports
 
@@ -297,9 +295,7 @@ def test_backup_in_closed_form_is_the_model_flying_its_setpoint(name):
     s, points = state, [state.position_m]
     for _ in range(rules.steps + 600):
         psi, v = safety.backup_setpoint(s.heading_rad, rules)
-        u_psi, u_v = tracking.commands(s.heading_rad, s.speed_m_s, psi, v, k_psi=rules.k_psi_1_s, k_v=rules.k_v_1_s,
-                                       turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        s = model.step(s, u_psi, u_v, rules.dt_s, env)
+        s = model.track(s, psi, v, rules.dt_s, env, rules.k_psi_1_s, rules.k_v_1_s)
         points.append(s.position_m)
     points = np.array(points)
     z = points[..., 0] + 1j * points[..., 1]
@@ -355,9 +351,7 @@ def fly_lagging(state, command, rules, lag_s, predict=True, seconds=40.0, obstac
             state = model.step(state, u_psi, u_v, rules.dt_s, limits)
         else:
             psi, speed = delay.in_effect(t)
-            u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
-                                           k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-            state = model.step(state, u_psi, u_v, rules.dt_s, env)
+            state = model.track(state, psi, speed, rules.dt_s, env, rules.k_psi_1_s, rules.k_v_1_s)
         p.append(state.position_m)
     return np.array(p)
 
@@ -416,9 +410,7 @@ def fly_late(state, command, rules, rng, seconds=30.0):
             near = neighbourhood.find(state.position_m, safety.sensing_radius_m(rules))
             psi, speed, _ = safety.apply(state, psi_c, v_c, near, *NONE_M, None, rules)
             due = k + rng.integers(1, 3)
-        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
-                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=rules.envelope.turn_rate_max_rad_s)
-        state = model.step(state, u_psi, u_v, rules.dt_s, rules.envelope)
+        state = model.track(state, psi, speed, rules.dt_s, rules.envelope, rules.k_psi_1_s, rules.k_v_1_s)
         p.append(state.position_m)
     return np.array(p)
 
@@ -471,9 +463,7 @@ def chase_backup_gaps(rules, runs=20, n=12, seconds=60.0, spacing_m=60.0):
         near = neighbourhood.find(state.position_m, sensing)
         psi, speed, _ = safety.apply(state, np.arctan2(nearest[..., 1], nearest[..., 0]) % (2 * np.pi),
                                      np.full((runs, n), env.speed_max_m_s), near, *NONE_M, None, rules)
-        u_psi, u_v = tracking.commands(state.heading_rad, state.speed_m_s, psi, speed, k_psi=rules.k_psi_1_s,
-                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        state = model.step(state, u_psi, u_v, rules.dt_s, env)
+        state = model.track(state, psi, speed, rules.dt_s, env, rules.k_psi_1_s, rules.k_v_1_s)
     return min(gaps), min(apart)
 
 

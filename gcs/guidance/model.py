@@ -45,6 +45,13 @@ def step(state: State, u_psi, u_v, dt_s: float, envelope: Envelope) -> State:
     return State(position, heading, speed)
 
 
+def track(state: State, psi_sp, v_sp, dt_s: float, envelope: Envelope, k_psi: float, k_v: float) -> State:
+    """One step dt_s toward the setpoints (ψ, V) (..., N): Eq. 14–15's commands, flown by Eq. 1 (``step``)."""
+    u_psi, u_v = commands(state.heading_rad, state.speed_m_s, psi_sp, v_sp, k_psi=k_psi, k_v=k_v,
+                          turn_rate_max_rad_s=envelope.turn_rate_max_rad_s)
+    return step(state, u_psi, u_v, dt_s, envelope)
+
+
 class Delay:
     """The autopilot's response lag τ as a dead time on the setpoints (ψ, V) (..., N): a setpoint given at t is
     flown from t + τ until the next one takes over, the far-field equivalent of a first-order lag of time
@@ -108,9 +115,7 @@ class Delay:
             steps = int(np.ceil((mark - now) / dt_s - 1e-9))
             span = mark - now if not begin.ndim else np.clip(mark - np.maximum(begin, now), 0.0, None)
             for _ in range(steps):
-                u_psi, u_v = commands(state.heading_rad, state.speed_m_s, psi, v, k_psi=k_psi, k_v=k_v,
-                                      turn_rate_max_rad_s=envelope.turn_rate_max_rad_s)
-                new = step(state, u_psi, u_v, span / steps, envelope)
+                new = track(state, psi, v, span / steps, envelope, k_psi, k_v)
                 if begin.ndim:                                          # not started yet: as it is
                     moving = span > 0.0
                     new = State(np.where(moving[..., None], new.position_m, state.position_m),

@@ -11,7 +11,7 @@ Robotarium's barrier certificates and ORCA share an avoidance:
 re-issued every step (a left turn at the envelope's rate min(ψ̇_max, a_lat/V), tightening as it slows: a loiter)
 for an aircraft that cannot hover, heading held (braking straight to a stop) for one that can (V_min = 0).
 Its path B(x) from state x is rolled out over H steps of Eq. 14–15 and Eq. 1 (the same tracking law and model as
-the vehicle, ``tracking.commands`` and ``model.step`` in closed form) and closed by a disc that holds all of its
+the vehicle, ``model.track`` in closed form) and closed by a disc that holds all of its
 future: the loiter's circle of curvature V/ψ̇(V) at step H (its centre moves by no more than the radius shrinks),
 or the braking's remaining stopping distance.
 
@@ -78,7 +78,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import geofence, model, tracking
+from . import geofence, model
 from .angles import norm, wrap_2pi, wrap_pi
 from .envelope import Envelope
 from .neighbourhood import NONE, Neighbours
@@ -230,9 +230,7 @@ def plans(state: model.State, psi_sp, v_sp, rules: Rules, stride: int = 1):
     hold + stride, ..., hold + H, time-aligned with ``backup_now`` of the same lead. → (hold, Path) in turn."""
     env, held = rules.envelope, state
     for hold in range(1, rules.hold_steps + 1):
-        u_psi, u_v = tracking.commands(held.heading_rad, held.speed_m_s, psi_sp, v_sp, k_psi=rules.k_psi_1_s,
-                                       k_v=rules.k_v_1_s, turn_rate_max_rad_s=env.turn_rate_max_rad_s)
-        held = model.step(held, u_psi, u_v, rules.dt_s, env)
+        held = model.track(held, psi_sp, v_sp, rules.dt_s, env, rules.k_psi_1_s, rules.k_v_1_s)
         yield hold, _from_now(state, backup(held, rules, rules.steps, stride))
 
 
