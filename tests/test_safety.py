@@ -385,19 +385,32 @@ def test_live_formation_tick_is_filtered_and_says_so():
 
 
 @pytest.mark.parametrize("name", ENVELOPES)
-def test_vehicle_found_inside_an_obstacle_never_goes_deeper(name):
-    """A vehicle the filter did not guide (e.g. blind while the ground station restarted) found 1 m inside an
-    obstacle and sent at its centre: no step takes it deeper than it was found; sent outwards, it leaves."""
+def test_vehicle_found_inside_an_obstacle_leaves_it_and_never_goes_deeper(name):
+    """A vehicle the filter did not guide (flown in by its pilot, or blind while the ground station restarted)
+    found 40 m inside an obstacle and sent at its centre (the guidance's way to a target beyond): no step takes
+    it deeper than it was found, and it leaves by the way out within 8 s, as it does sent outwards (before,
+    sent at the centre, a copter slid round inside, 31 m deep after 10 s, and was out only after 15 s)."""
     rules = ENVELOPES[name]
-    obstacles = (np.array([[0.0, 40.0]]), np.array([30.0]))
-    state = State(np.array([[0.0, 11.0]]), np.zeros(1), np.full(1, rules.envelope.speed_min_m_s))
+    obstacles = (np.array([[0.0, 100.0]]), np.array([90.0]))
+    state = State(np.array([[0.0, 50.0]]), np.zeros(1), np.full(1, rules.envelope.speed_min_m_s))
 
     def depth(p):
-        return 30.0 - np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1)
-    p, _, _, _ = fly(state, lambda s: (np.full(1, 0.5 * np.pi), np.full(1, 1e3)), rules, obstacles, seconds=20)
-    assert depth(p).max() <= 1.0 + 1e-6
-    p, _, _, _ = fly(state, lambda s: (np.full(1, 1.5 * np.pi), np.full(1, 1e3)), rules, obstacles, seconds=20)
-    assert depth(p)[-1] < -rules.margin_m
+        return 90.0 - np.linalg.norm(p[:, 0] - obstacles[0][0], axis=-1)
+    for heading_rad in (0.5 * np.pi, 1.5 * np.pi):
+        p, _, _, _ = fly(state, lambda s: (np.full(1, heading_rad), np.full(1, 1e3)), rules, obstacles, seconds=8)
+        assert depth(p).max() <= 40.0 + 1e-6
+        assert depth(p)[-1] < -rules.margin_m, (heading_rad, depth(p)[-1])
+
+
+def test_vehicle_found_outside_the_fence_comes_back_in():
+    """Found 20 m outside the fence and sent on away from it, a vehicle comes back in (as out of an obstacle): a
+    copter from where it was found, a plane after its turn (at V_min, a radius of 18 m)."""
+    fence = geofence.Fence(np.array([[-100.0, -100.0], [100.0, -100.0], [100.0, 100.0], [-100.0, 100.0]]), 10.0)
+    for rules, turn_m in ((COPTER, 0.0), (PLANE, 40.0)):
+        state = State(np.array([[120.0, 0.0]]), np.zeros(1), np.full(1, rules.envelope.speed_min_m_s))
+        p, _, _, _ = fly(state, lambda s: (np.zeros(1), np.full(1, 1e3)), rules, fence=fence, seconds=30)
+        inside = geofence.signed_distance_m(p[:, 0], fence.polygon_m)
+        assert inside.min() >= -20.0 - turn_m - 1e-6 and inside[-1] > rules.margin_m, (inside.min(), inside[-1])
 
 
 def fly_late(state, command, rules, rng, seconds=30.0):

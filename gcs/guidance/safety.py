@@ -24,7 +24,9 @@ A constraint the backup already misses (a state the filter did not make: the sta
 rule, a vehicle nobody guided, e.g. while a ground station restarted) is relaxed: for a neighbour to "no worse
 than the backup" (both sides of a pair relax alike, so neither outguesses the other); for an obstacle or the
 fence, which do not move, to the best any candidate does: never deeper than now (every plan starts here), and
-where only the future misses, the plan that misses least. Where relaxed constraints pull apart, the candidate
+where only the future misses, the plan that misses least. A vehicle already inside one (flown there by its pilot,
+or while nobody guided it) is judged by where its plans go from the next sample on, so the best is the way out:
+it leaves, where "never deeper" let it slide round inside at the depth it was found. Where relaxed constraints pull apart, the candidate
 that misses its thresholds least.
 
 *Invariance.* If every vehicle flies an admissible setpoint, each one's backup at the next step is the tail of
@@ -314,16 +316,24 @@ def _pair_gaps(own: Path, other: Path, need_m: float, step_m: float):
 
 def _obstacle_gaps(own: Path, centre, radius_m, margin_m: float, step_m: float):
     """g of a vehicle and an obstacle (centre x + iy): the path's and closing disc's clearance of its surface
-    minus the margin; step_m bounds the distance between two samples."""
-    along = _polyline_min(own.points - centre[..., None], radius_m + margin_m, step_m)
+    minus the margin; step_m bounds the distance between two samples. A plan starting inside the obstacle counts
+    from its next sample on: how deep it goes from here, not how deep it is now."""
+    rel = own.points - centre[..., None]
+    need = np.broadcast_to(radius_m + margin_m, rel.shape[:-1])
+    along = _polyline_min(rel, need, step_m)
+    inside = np.abs(rel[..., 0]) < np.broadcast_to(radius_m, need.shape)
+    if inside.any():
+        along[inside] = _polyline_min(rel[inside][:, 1:], need[inside], step_m)
     ends = np.abs(own.centre - centre) - own.radius_m
     return np.minimum(along, ends) - radius_m - margin_m
 
 
 def _fence_gaps(own: Path, fence: geofence.Fence, margin_m: float):
-    """g of a vehicle and the fence: the samples' and closing disc's depth inside the polygon minus the margin."""
+    """g of a vehicle and the fence: the samples' and closing disc's depth inside the polygon minus the margin;
+    a plan starting outside it counts from its next sample on (as ``_obstacle_gaps``)."""
     xy = np.stack((own.points.real, own.points.imag), axis=-1)
-    along = geofence.signed_distance_m(xy, fence.polygon_m).min(axis=-1)
+    depth = geofence.signed_distance_m(xy, fence.polygon_m)
+    along = np.where(depth[..., 0] < 0.0, depth[..., 1:].min(axis=-1), depth.min(axis=-1))
     ends = geofence.signed_distance_m(np.stack((own.centre.real, own.centre.imag), axis=-1), fence.polygon_m)
     return np.minimum(along, ends - own.radius_m) - margin_m
 
