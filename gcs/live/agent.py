@@ -239,6 +239,8 @@ class Agent(Mission):
         self.recorder.tick(now, t, self.others, self.ids, guided, topology, gave)
         self.record.add(t, state, tick, target, self.others.current(self.ids, now, self.o.stale_s))
         self.last_tick = tick
+        if tick.filtered is not None:
+            self._note_held(t, [self.sysid], tick.filtered.held_still[self.me:self.me + 1])
         if arrived or any(st.arrived for st in heard.values()):
             self.t_arrival = t
             self.arrival.set_result(t)
@@ -285,6 +287,7 @@ class Agent(Mission):
                              "rules_broken": list(verdict.broken) if verdict is not None else [],
                              "commands_sent": self.commands.sent, "bus": self.bus.stats(),
                              "guided_regained": self.regain.count.get(self.sysid, 0),
+                             "held_still_max_s": round(self.still.longest_s.get(self.sysid, 0.0), 3),
                              "implausible_states": self.implausible.counts,
                              "implausible_fixes": self._per_vehicle(self.telemetry.implausible),
                              "foreign_source_frames": self._per_vehicle(self.links.sources.foreign)}}

@@ -300,8 +300,7 @@ class Mission(Launch):
         self.record.add(t, state, tick, target, self.telemetry.current(self.members, now, self.o.stale_s))
         self.position_ages_s += [self.telemetry.vehicles[s].sample_age_s(now) for s, f in zip(self.members, fresh) if f]
         self.last_tick = tick
-        for s, held_s in self.still.tick(t, self.members, () if tick.filtered is None else tick.filtered.held_still):
-            log.warning("vehicle %d held still for %.1f s by the safety filter", s, held_s)
+        self._note_held(t, self.members, () if tick.filtered is None else tick.filtered.held_still)
         if arrived:
             self.t_arrival = t
             self.arrival.set_result(t)
@@ -370,6 +369,11 @@ class Mission(Launch):
             if ap.guided:
                 ours.add(s)
         return ours
+
+    def _note_held(self, t_s: float, sysids, held) -> None:
+        """Say once of each vehicle the safety filter holds still longer than ``HeldStill.note_s``."""
+        for s, held_s in self.still.tick(t_s, sysids, held):
+            log.warning("vehicle %d held still for %.1f s by the safety filter", s, held_s)
 
     def _regain_guided(self, now: float) -> None:
         """``regain.Regain.tick``: the stop setpoint to each vehicle being put back, and its guided mode asked for."""
