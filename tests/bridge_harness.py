@@ -254,9 +254,10 @@ def send_sigint_when(p, condition, timeout_s):
 
 
 def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_links=None, extra=(), timeout_s=150,
-                  config=SCENARIO1, vehicles=7):
+                  config=SCENARIO1, vehicles=7, offline_run=True):
     """One whole flight of ``config``: sim bound on loopback, bridge connected to it, bridge exit code, truth
-    judgement, the offline run on the envelope the bridge flew, and the modes the simulator reports afterwards."""
+    judgement, the offline run on the envelope the bridge flew (None without ``offline_run``), and the modes the
+    simulator reports afterwards."""
     from gcs import scenario
     truth, run = tmp / "truth.csv", tmp / "run"
     if sim_links is None:
@@ -274,7 +275,8 @@ def fly_and_judge(procs, tmp, flavour, scheme, speedup, connects_for=None, sim_l
     wait_exit(sim, 20)
     s = scenario.load(config)
     live = judge(truth, run, s)
-    return code, log, live, offline(s, scheme, vehicles, envelope=live["bridge"]["bridge"]["envelope"]), modes, s
+    off = offline(s, scheme, vehicles, envelope=live["bridge"]["bridge"]["envelope"]) if offline_run else None
+    return code, log, live, off, modes, s
 
 
 # --- fault runs: the whole flight judged, and the setpoints the bridge sent ---

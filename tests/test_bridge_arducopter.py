@@ -56,7 +56,7 @@ def check_flight(code, log, live, off, modes, s, hold_mode, arrival_tol=None, sp
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scheme", ["free-leader", "fixed-leader", "no-leader"])
+@pytest.mark.parametrize("scheme", ["no-leader"])     # free-leader: test_one_tcp_link_per_vehicle; fixed: PX4's
 def test_arducopter_swarm_arrives_safely_like_offline(procs, tmp_path, scheme):
     paper = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "paper"]
     check_flight(*fly_and_judge(procs, tmp_path, "arducopter", scheme, speedup=12, sim_links=paper), hold_mode=LOITER)

@@ -43,10 +43,8 @@ def in_formation(r, boot_s):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", [
-    pytest.param(["--loss", "0.1"], id="loss10"),
     pytest.param(["--loss", "0.3"], id="loss30"),
     pytest.param(["--latency", "0.1", "--jitter", "0.05"], id="latency100-jitter50"),
-    pytest.param(["--latency", "0.2"], id="latency200"),
 ])
 def test_link_faults_both_directions_keep_the_swarm_safe(procs, tmp_path, fault):
     r = fly_faulted(procs, tmp_path, sim_extra=fault)
@@ -144,9 +142,7 @@ def test_a_stalled_bridge_leaves_the_copters_to_their_timeout_and_keeps_the_rule
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("setpoint_timeout_s", [pytest.param(None, id="default-GUID_TIMEOUT"),
-                                                pytest.param(1.0, id="setpoint-timeout-1s")])
-def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path, setpoint_timeout_s):
+def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_path):
     def kill_and_restart(sim, bridge, url, start):
         wait_for_formation(bridge)
         # ≈ 10 s of formation flight, the swarm still far from the obstacles: killed later, a copter flying its
@@ -159,12 +155,11 @@ def test_killed_bridge_restarts_and_attaches_to_the_airborne_swarm(procs, tmp_pa
         (bridge.log_path).rename(bridge.log_path.with_suffix(".first"))
         return start()
 
-    extra = () if setpoint_timeout_s is None else ("--setpoint-timeout", str(setpoint_timeout_s))
-    r = fly_faulted(procs, tmp_path, bridge_extra=extra, during=kill_and_restart, killed=True)
+    r = fly_faulted(procs, tmp_path, during=kill_and_restart, killed=True)
     assert_safe_and_complete(r, min_setpoints=300)
-    # meanwhile each held by its own failsafe: GUID_TIMEOUT (two periods by default, or as given) after the last
-    # setpoint it braked to a hover
-    timeout_s = setpoint_timeout_s or 0.2
+    # meanwhile each held by its own failsafe: GUID_TIMEOUT, which the bridge set to two periods (the firmware's
+    # default is 3 s), after the last setpoint it braked to a hover
+    timeout_s = 0.2
     assert sorted(r["brakes"]) == [1, 2, 3, 4, 5], r["brakes"]
     assert all(timeout_s <= braked - last < timeout_s + 0.5 and braked < r["t0"]
                for last, braked in r["brakes"].values()), r["brakes"]

@@ -30,12 +30,12 @@ def test_arduplane_swarm_flies_the_fixed_wing_scenario(procs, tmp_path, scheme):
     s = scenario.load(FIXED_WING)
     envelope = s.parameters.envelope.tighter(plane_envelope()).as_dict()
     firmware = ["--connect", f"udpin:127.0.0.1:{free_port()}", "--dynamics", "firmware"]
-    with ProcessPoolExecutor(1) as pool:          # the other offline seeds fly on the other core meanwhile
-        spread = pool.submit(offline, s, scheme, 5, envelope=envelope, seeds=range(1, 6))
-        code, log, live, off, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
-                                                       sim_links=firmware, config=FIXED_WING, vehicles=5,
-                                                       timeout_s=200)
-        spread = spread.result()
+    with ProcessPoolExecutor(1) as pool:          # the offline seeds fly on the other core meanwhile
+        seeds = pool.submit(offline, s, scheme, 5, envelope=envelope, seeds=range(6))
+        code, log, live, _, modes, s = fly_and_judge(procs, tmp_path, "arduplane", scheme, speedup=10,
+                                                     sim_links=firmware, config=FIXED_WING, vehicles=5,
+                                                     timeout_s=200, offline_run=False)
+        off, *spread = seeds.result()
     assert live["bridge"]["bridge"]["envelope"] == envelope       # the one the offline seeds flew
     check_flight(code, log, live, off, modes, s, hold_mode=PLANE_LOITER, arrival_tol=0.35, spread=spread)
 

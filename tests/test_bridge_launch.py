@@ -1,6 +1,6 @@
 """A lossy link from the first packet (issue 14): whole missions, launch included, with vehicle_sim's faults
-from boot (not ``--faults-from-arming``), for every flavour: 30 % packet loss each way; 200 ms latency each
-way with 10 % loss each way (one flight for both, to keep the suite short). 5 vehicles on the short course
+from boot (not ``--faults-from-arming``), every flavour once: 30 % packet loss each way (ArduPlane, PX4); 200 ms
+latency each way with 10 % loss each way (ArduCopter; one flight for both, to keep the suite short). 5 vehicles on the short course
 (configs/short.yaml: one obstacle, a target 300 m away, 10 m altitude), 20× speed, the schemes taken in
 turn. Judged from vehicle_sim's ground truth over the whole flight (d_min > d_safety, for planes up to
 arrival as in test_bridge_flavours; no obstacle entered; the swarm at the target; every vehicle in its hold
@@ -28,7 +28,8 @@ PLANE_LOITER_RADIUS_M = 30
 # On a loaded machine vehicle_sim stalls: one run's longest gap was 7.8 simulated s (0.4 s of wall time at 20×),
 # and the bridge, whose clock runs on at full scale while nothing is heard, took it for a lost link (5 s).
 LINK_TIMEOUT = ["--link-timeout", "10"]
-CASES = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]
+ALL = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]      # each case's seed and scheme: its place
+CASES = [("arducopter", "latency200-loss10"), ("arduplane", "loss30"), ("px4", "loss30")]   # each flavour once
 
 
 def last_line(log: str) -> str:
@@ -38,8 +39,8 @@ def last_line(log: str) -> str:
 @pytest.mark.slow
 @pytest.mark.parametrize("flavour,fault", CASES, ids=[f"{f}-{x}" for f, x in CASES])
 def test_whole_mission_over_a_faulty_link_from_the_first_packet(procs, tmp_path, flavour, fault):
-    k = CASES.index((flavour, fault))
-    seed = k + len(CASES) * int(os.environ.get("RUN_INDEX", "0"))
+    k = ALL.index((flavour, fault))
+    seed = k + len(ALL) * int(os.environ.get("RUN_INDEX", "0"))
     # the planes fly vehicle_sim's paper dynamics: this course is scenario 1's (d_safety 10 m, one 20 m obstacle),
     # far too small for ArduPlane's real 22 m/s cruise and 13 °/s turns (on it: 2.6 m apart, 18.8 m into the
     # obstacle); the firmware-like plane flies configs/fixed-wing.yaml (benchmarks/live_matrix.py)

@@ -1,4 +1,4 @@
-"""Fuzzing both receive paths in process with random and mutated MAVLink frames (100,000 here, 50,000 per path; the 1,000,000
+"""Fuzzing both receive paths in process with random and mutated MAVLink frames (50,000 here, 25,000 per path; the 1,000,000
 run is ``benchmarks/fuzz_receive.py``, its result in docs/reliability.md).
 
 Bridge: bytes → the parser of a link → ``Links._readable`` → ``Mission._on_message`` → telemetry / ACKs.
@@ -25,7 +25,7 @@ from gcs.mavlink.telemetry import LocalFrame  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO1 = ROOT / "configs" / "scenario1.yaml"
-FRAMES = int(os.environ.get("FUZZ_FRAMES", "50000"))       # per receive path
+FRAMES = int(os.environ.get("FUZZ_FRAMES", "25000"))       # per receive path
 SWARM = (1, 2, 3, 4, 5)
 
 

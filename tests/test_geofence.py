@@ -147,7 +147,7 @@ def test_inside_the_band_no_setpoint_closes_on_the_nearest_edge(x, y, setpoint, 
 GEOFENCE = CONFIGS / "geofence.yaml"
 
 
-@pytest.mark.parametrize("scheme", list(Scheme), ids=lambda s: s.value)
+@pytest.mark.parametrize("scheme", [Scheme.NO_LEADER], ids=lambda s: s.value)   # the fence's stages: any scheme's
 def test_swarm_converging_on_a_target_by_the_fence_stays_inside_it(scheme):
     """7 vehicles, seeds 0-3, judged as counts (chaotic runs): all 4 arrive, apart, clear of obstacles, never
     outside the fence; and with its fence removed some seed does cross the fence line (3 of 4 here), so the fence

@@ -23,26 +23,6 @@ def read_trajectory(path):
     return rows, t.reshape(-1, n)[:, 0], xy
 
 
-@pytest.mark.parametrize("scheme", [s.value for s in Scheme])
-@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_seven_vehicles_arrive_apart_and_outside_obstacles(tmp_path, path, scheme):
-    """Issue gate: each scenario × scheme, 7 vehicles, seed 0, judged from trajectory.csv."""
-    out = tmp_path / "run"
-    assert cli.main(["simulate", "--config", str(path), "--scheme", scheme, "--vehicles", "7", "--seed", "0",
-                     "--out", str(out), "--no-figure"]) == 0
-    s = scenario.load(out / "scenario.yaml")
-    metrics = json.loads((out / "metrics.json").read_text())
-    _, t, xy = read_trajectory(out / "trajectory.csv")
-    assert metrics["arrived"] and t[-1] <= s.arrival.time_limit_s
-    centroid = xy[-1].mean(axis=0)
-    assert np.linalg.norm(centroid - s.target.position_at(t[-1])) <= s.arrival.radius_m
-    d = np.linalg.norm(xy[:, :, None] - xy[:, None], axis=-1)
-    d[:, np.arange(7), np.arange(7)] = np.inf
-    assert d.min() > s.parameters.d_safety_m
-    for o in s.obstacles:
-        assert np.linalg.norm(xy - o.center_m, axis=-1).min() > o.radius_m
-
-
 def test_run_directory_contract_and_same_seed_same_files(tmp_path, scenario1_path):
     runs = []
     for name in ("a", "b"):

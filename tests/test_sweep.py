@@ -32,12 +32,12 @@ def test_resumed_sweep_redoes_nothing_and_reproduces_a_fresh_one_byte_for_byte(t
 
 @pytest.mark.slow
 def test_reduced_paper_sweep_keeps_every_requirement(tmp_path):
-    """Issue gate: 4 scenarios x 3 schemes x sizes 3 and 20 x 2 seeds, judged over summary.csv as counts (the runs
-    are chaotic: which seeds are late differs between CPUs, the safety filter's guarantees do not)."""
-    rows = report.load_summary(sweep(tmp_path, "--sizes", "3,20", "--seeds", "2"))
-    assert len(rows) == 48
-    assert sum(r["d_min"] <= 10.0 for r in rows) == 0                          # 0 of 48 closer than d_safety
-    assert sum(r["min_obstacle_clearance_m"] <= 0.0 for r in rows) == 0        # 0 of 48 inside an obstacle
+    """Issue gate: 4 scenarios x 3 schemes x sizes 3, 7 and 20 x 2 seeds, judged over summary.csv as counts (the
+    runs are chaotic: which seeds are late differs between CPUs, the safety filter's guarantees do not)."""
+    rows = report.load_summary(sweep(tmp_path, "--sizes", "3,7,20", "--seeds", "2"))
+    assert len(rows) == 72
+    assert sum(r["d_min"] <= 10.0 for r in rows) == 0                          # 0 of 72 closer than d_safety
+    assert sum(r["min_obstacle_clearance_m"] <= 0.0 for r in rows) == 0        # 0 of 72 inside an obstacle
     assert sum(r["filter_boxed_in_vehicle_steps"] for r in rows) == 0
     # docs/results.md, claim "arrival": a settled no-leader mesh flies at V_min (Eq. 9 has no target
     # term), slower than scenario 4's moving target; so it arrives only while still converging.
