@@ -226,6 +226,10 @@ class Agent(Mission):
         if starts and min(starts) < self.start_wall_s:     # an earlier start heard: every agent flies by it
             self.start_wall_s, self.t0 = min(starts), self._vehicle_of(min(starts))
         t = now - self.t0
+        if any(st.arrived for st in heard.values()):       # another agent saw the swarm arrive: so did we, and
+            self.t_arrival = t                              # this tick neither guides nor is recorded (its replay
+            self.arrival.set_result(t)                      # could not know what was heard)
+            return
         target = self._target(t)
         position, _, _ = self.others.arrays(self.ids)
         ours = self.sysid in self._commandable()
@@ -241,7 +245,7 @@ class Agent(Mission):
         self.last_tick = tick
         if tick.filtered is not None:
             self._note_held(t, [self.sysid], tick.filtered.held_still[self.me:self.me + 1])
-        if arrived or any(st.arrived for st in heard.values()):
+        if arrived:
             self.t_arrival = t
             self.arrival.set_result(t)
             return
