@@ -120,3 +120,33 @@ def test_a_multirotor_is_told_the_plans_velocity_a_step_on_and_never_a_non_finit
     for plan, course in (((0.5, 4.0), 0.5), (None, 2.0), ((math.nan, 4.0), 2.0)):
         ap.send_setpoint(2.0, 4.0, 0.0, 0.0, plan)
         assert (sent[-1].vx, sent[-1].vy, sent[-1].yaw) == pytest.approx(velocity_yaw(course, 4.0), rel=1e-6)
+
+
+def test_a_silent_plane_is_avoided_along_the_turn_and_speed_it_was_last_told():
+    """vehicle_sim's firmware plane (its physics) in a 15 m/s turn falls silent just after it was told a course
+    40° on at 20 m/s: it flies that on, and every place it is 5-60 s later lies d_safety inside the circles it is
+    avoided as (``flown_on``, on the fixed-wing scenario's envelope: 13-81 m to spare; 0.4-3.4 m without the
+    spread); along its last velocity it was outside them from 20 s on (by 130-575 m: the 13 m miss of a
+    field-fault flight)."""
+    from firmware_traces import plane_envelope, swarm_for
+    p = scenario.load(SCENARIO1.parent / "fixed-wing.yaml").parameters
+    p = p.within(p.envelope.tighter(plane_envelope()))
+    sim = swarm_for("arduplane")
+    sim.take_off(0, 50.0, 15.0)
+    for _ in range(300):                                        # 30 s: level at 15 m/s, then turning left
+        sim.fly_velocity(0, float(sim.heading_rad[0]) + (0.3 if _ >= 270 else 0.0), 15.0 / sim.loop.eas2tas)
+        sim.step(0.1)
+    last = State(sim.position_m.copy(), sim.heading_rad.copy(), sim.speed_m_s.copy())
+    told = (last.heading_rad + math.radians(40.0), np.full(1, 20.0))
+    sim.fly_velocity(0, float(told[0][0]), 20.0 / sim.loop.eas2tas)
+    t, d_safety = 0.0, p.d_safety_m
+    for age in (5.0, 10.0, 20.0, 40.0, 60.0):
+        while t < age - 1e-9:
+            sim.step(0.1)
+            t += 0.1
+        g = formation.flown_on(last, told, np.array([age]), np.array([d_safety]), 3.0, p)
+        kept = (np.linalg.norm(sim.position_m[0] - g.center_m[0], axis=-1) + d_safety - g.radius_m[0]).min()
+        assert kept <= 0.0, (age, kept)
+        straight = formation.ghosts(last, np.array([age]), d_safety, np.inf, 3.0)
+        missed = (np.linalg.norm(sim.position_m[0] - straight.center_m[0], axis=-1) - straight.radius_m[0]).min()
+        assert age < 20.0 or missed > -d_safety, (age, missed)        # not d_safety inside: its velocity's line

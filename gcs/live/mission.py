@@ -293,8 +293,13 @@ class Mission(Launch):
                                                         returning=[self.regain.returning(s, now) for s in self.members])
         fresh = tick.fresh
         hold_psi, hold_v = self._hold_setpoints(state)
-        gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, state.heading_rad)),
-                np.where(fresh, tick.speed_m_s, np.where(holding, hold_v, state.speed_m_s)))
+        # a silent plane flies on what it was last told: so it is given that, and avoided along it (its ghost)
+        last_psi, last_v = self.pending.given()
+        flies_on = np.array([self.telemetry.vehicles[s].flies_on for s in self.members]) & ~fresh & ~holding
+        gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, np.where(flies_on, last_psi,
+                                                                                       state.heading_rad))),
+                np.where(fresh, tick.speed_m_s, np.where(holding, hold_v, np.where(flies_on, last_v,
+                                                                                   state.speed_m_s))))
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target, self.telemetry.current(self.members, now, self.o.stale_s))

@@ -78,6 +78,8 @@ def initial_topology(s: Scenario, scheme: Scheme, position_m) -> FixedGraph | No
 
 
 GHOST_CIRCLES = 4                  # circles along a silent vehicle's possible path
+GHOST_SPREAD = 0.05                # a plane flying on: its place along and across its path, of its flight
+FLOWN_ON_STEP_S = 0.5              # ... its turn onto the setpoint it was last told, in steps this long
 GUID_TIMEOUT_DEFAULT_S = 3.0      # ArduCopter's: the last velocity setpoint is flown this long, then it brakes
 BRAKING_S = 2.0                   # ... to a hover (< 0.5 m/s about 2 s later: mavlink-notes §8)
 NOSE_S = GUID_TIMEOUT_DEFAULT_S + BRAKING_S   # a vehicle nobody guides is avoided this far along its nose at least
@@ -120,6 +122,44 @@ def ghosts(state: State, age_s, radius_m, horizon_s, lookahead_s: float = 0.0) -
     centre = state.position_m[:, None, :] + flown * middles[:, None]
     part = np.linalg.norm(flown[:, 0, :], axis=-1) / GHOST_CIRCLES                  # (N,)
     return Ghosts(centre, np.repeat((radius_m + part / 2)[:, None], GHOST_CIRCLES, axis=1))
+
+
+def flown_on(state: State, told, age_s, radius_m, lookahead_s: float, p) -> Ghosts:
+    """Circles covering where a silent vehicle that flies on (a plane: it never stops) may be until the guidance's
+    plans end: from its last known state, on the setpoint it was last told (ψ, V) (N,), as it flies it (Eq. 14–15
+    and Eq. 1 within p's envelope: the turn onto it in steps of FLOWN_ON_STEP_S, then straight on), from
+    (1 − GHOST_SPREAD)·age to (1 + GHOST_SPREAD)·(age + lookahead_s) s on and GHOST_SPREAD of the distance
+    flown to either side (its own speed, the wind, the model's turn), each kept radius_m (d_safety) away. Its
+    last velocity alone misses the turn and the speed it was told: a plane silenced in a 19° turn and told
+    20 m/s at 16.5 was 260 m from that line 42 s on, and came within 13 m of a neighbour. → (N, C) circles."""
+    env, n = p.envelope, len(age_s)
+    early = (1.0 - GHOST_SPREAD) * np.asarray(age_s, dtype=float)
+    late = (1.0 + GHOST_SPREAD) * (np.asarray(age_s, dtype=float) + lookahead_s)
+    turn_s = min(float(late.max()), math.pi / env.turn_rate_max_rad_s + 3.0 / p.k_psi_1_s)
+    flown, at = [state.position_m], state
+    for _ in range(max(1, math.ceil(turn_s / FLOWN_ON_STEP_S))):
+        at = model.track(at, told[0], told[1], FLOWN_ON_STEP_S, env, p.k_psi_1_s, p.k_v_1_s)
+        flown.append(at.position_m)
+    flown = np.stack(flown, axis=1)                                       # (N, K, 2) every FLOWN_ON_STEP_S
+    end = flown.shape[1] - 1
+    times = early[:, None] + (late - early)[:, None] * np.linspace(0.0, 1.0, GHOST_CIRCLES * 4 + 1)  # (N, M)
+    k = np.minimum(times / FLOWN_ON_STEP_S, end)
+    lo = np.floor(k).astype(int)
+    hi = np.minimum(lo + 1, end)
+    rows = np.arange(n)[:, None]
+    w = (k - lo)[..., None]
+    on = flown[rows, lo] * (1.0 - w) + flown[rows, hi] * w
+    on += (np.maximum(times - end * FLOWN_ON_STEP_S, 0.0)[..., None]
+           * guidance.velocity(at)[:, None, :])                            # straight on after the turn
+    groups = [np.r_[g, min(g[-1] + 1, on.shape[1] - 1)]             # each up to the next one's first sample
+              for g in np.array_split(np.arange(on.shape[1]), GHOST_CIRCLES)]
+    centre = np.stack([on[:, g].mean(axis=1) for g in groups], axis=1)  # (N, C, 2)
+    step = np.linalg.norm(np.diff(on, axis=1), axis=-1).max(axis=1)     # (N,) between samples
+    reach = np.stack([np.linalg.norm(on[:, g] - centre[:, c, None], axis=-1).max(axis=1)
+                      for c, g in enumerate(groups)], axis=1)            # (N, C)
+    distance = np.linalg.norm(on[:, -1] - state.position_m, axis=-1)
+    return Ghosts(centre, np.asarray(radius_m)[..., None] + reach + step[:, None] / 2
+                  + GHOST_SPREAD * distance[:, None])
 
 
 def predict(state: State, lead_s) -> State:
@@ -249,8 +289,14 @@ def from_telemetry(s: Scenario, scheme: Scheme, telemetry, sysids, now: float, t
                       p.vehicle_radius_m, p.d_safety_m)
     horizon = np.where(ours & ~np.array([v.flies_on for v in vs], dtype=bool), ghost_horizon_s, np.inf)
     rules = p.safety_rules
-    ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, NOSE_S)), radius, horizon,
-                   p.response_lag_s + (rules.hold_steps + rules.steps) * p.dt_s)
+    lookahead = p.response_lag_s + (rules.hold_steps + rules.steps) * p.dt_s
+    ghost = ghosts(ahead, np.where(ours, age, np.maximum(age, NOSE_S)), radius, horizon, lookahead)
+    told = (np.full(len(vs), np.nan),) * 2 if pending is None else pending.given()
+    on = ~fresh & ours & np.isinf(horizon) & np.isfinite(told[0]) & np.isfinite(told[1]) & np.isfinite(age)
+    if on.any():              # a silent plane: along what it was last told (the bridge keeps giving it that)
+        path = flown_on(State(*(a[on] for a in state)), (told[0][on], told[1][on]), age[on], radius[on],
+                        lookahead, p)
+        ghost.center_m[on], ghost.radius_m[on] = path.center_m, path.radius_m
     if loiters is not None:
         centre = np.where(~ours[:, None], np.asarray(loiters[0], dtype=float), np.nan)
         ghost = Ghosts(np.concatenate((ghost.center_m, centre[:, None]), axis=1),
