@@ -15,8 +15,8 @@ import time
 import numpy as np
 import pytest
 
-from bridge_harness import (assert_reproduced, assert_safe_and_complete, fly_faulted, read_tlog, stalls,
-                            vehicle_modes, wait_exit, wait_for_formation)
+from bridge_harness import (ROOT, assert_reproduced, assert_safe_and_complete, fly_faulted, free_port, read_tlog,
+                            start_sim, stalls, vehicle_modes, wait_exit, wait_for_formation)
 
 LOITER, GUIDED = 5, 4
 HOLD = {"arducopter": LOITER, "px4": (4 << 16) | (3 << 24)}      # LOITER, AUTO.LOITER
@@ -183,3 +183,23 @@ def test_a_deaf_vehicle_is_found_avoided_and_told_to_hold(procs, tmp_path):
     assert r["log"].count("vehicle 4: flies ") == 1 and "uncontrolled" in r["log"], r["log"][-3000:]
     spans = r["bridge"]["bridge"]["uncontrolled"]
     assert spans["4"][-1][1] is None and all(s[-1][1] is not None for k, s in spans.items() if k != "4"), spans
+
+
+@pytest.mark.slow
+def test_a_formation_tick_that_keeps_failing_holds_every_vehicle_and_stops(procs, tmp_path):
+    """A defect in the tick (tests/failing_tick.py: from_telemetry raises from its 60th call, in the formation):
+    its traceback logged once, and ten failures in a row stop the mission, every vehicle told to hold (LOITER),
+    exit 1 naming it; before, the bridge logged a traceback every tick for good while each vehicle flew its last
+    setpoint."""
+    port, short = free_port(), ROOT / "configs" / "short.yaml"
+    start_sim(procs, "arducopter", ["--connect", f"udpin:127.0.0.1:{port}"], 20, tmp_path / "truth.csv", vehicles=3,
+              config=short)
+    bridge = procs.start("gcs_swarm", ["tests.failing_tick", 60, "--connect", f"udpout:127.0.0.1:{port}",
+                                       "--config", short, "--scheme", "free-leader", "--vehicles", 3,
+                                       "--log", tmp_path / "run", "--time-scale", 20, "--plain", "--no-figure"])
+    code = wait_exit(bridge, 120)
+    log = bridge.log_path.read_text()
+    assert code == 1, log[-3000:]
+    assert "formation phase" in log and log.count("Traceback") == 1, log[-3000:]
+    assert "stopped: the formation tick failed 10 times in a row (ValueError: a defect)" in log, log[-3000:]
+    assert vehicle_modes(f"udpout:127.0.0.1:{port}", [1, 2, 3]) == {i: LOITER for i in (1, 2, 3)}

@@ -55,6 +55,7 @@ log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_RULE_BROKEN, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 TIMESYNC_PERIOD_S = 5.0           # a TIMESYNC request this often (its best round trip of the last 8 is the delay)
 ACTIONS = ("hold", "rtl", "land")
+FAILED_TICKS_MAX = 10              # ticks failing in a row (a defect, not a bad frame): every vehicle is held
 
 
 @dataclass(frozen=True)
@@ -239,7 +240,7 @@ class Mission(Launch):
     # --- the pump: heartbeat, setpoints, view, link watch ---
     async def _pump(self) -> None:
         due, next_heartbeat, next_timesync = self.clock.now(), -math.inf, -math.inf
-        vs = self.telemetry.vehicles
+        vs, failed = self.telemetry.vehicles, 0
         while True:
             self.clock.pace([(s, vs[s].time_boot_s, vs[s].position_at) for s in self.sysids])
             now = self.clock.now()
@@ -256,10 +257,15 @@ class Mission(Launch):
             started = time.perf_counter()
             try:
                 self._tick(now)
+                failed = 0
             except MissionError as e:
                 self._abort(str(e))
-            except Exception:                     # never let one bad tick end the loop
-                log.exception("formation tick failed")
+            except Exception as e:                # one bad tick does not end the loop; a run of them does
+                failed += 1
+                if failed == 1:
+                    log.exception("formation tick failed")
+                if failed >= FAILED_TICKS_MAX:
+                    self._abort(f"the formation tick failed {failed} times in a row ({type(e).__name__}: {e})")
             if self.stats is not None and self._latency is not None:
                 self.stats.tick(self.clock.wall(now - due), time.perf_counter() - started,
                                 self.clock.wall(self._latency), on_telemetry)
