@@ -22,6 +22,7 @@ TAKING_OFF_M = 0.5                         # above home and armed: a take-off is
 POLL_S = 0.1                               # how often a launch re-reads the vehicle's state while it waits
 GRAVITY_M_S2 = 9.80665
 BOOT_STREAM_HZ = 1.0                       # the slow streams while a vehicle boots and launches
+LOSSY_LINK_RETRIES = 8                     # a stream request unanswered while the vehicle answers: asked again
 FORMATION_STREAM_HZ = 0.2                  # and once the formation flies: a lost fix still shows within 5 s
 SETPOINTS_KEPT_S = 5.0                     # the setpoints sent this long back are kept (their gaps: gcs.live.regain)
 
@@ -198,9 +199,12 @@ class Autopilot:
                 self.sysid, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0))
         wanted = {mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1e6 / rate_hz,
                   **{m: 1e6 / BOOT_STREAM_HZ for m in self.slow_streams}, **{m: -1 for m in self.unused_streams}}
-        results = [await self.commands.send(self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us))
-                   for msg_id, interval_us in wanted.items()]
-        if results[0] == ACCEPTED:
+        asks = [self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us) for msg_id, us in wanted.items()]
+        results = [await self.commands.send(c) for c in asks]
+        if results[0] == ACCEPTED:        # it answers: a request lost both ways is asked again, as long again
+            for c, result in zip(asks, results):   # (at 30 % loss each way one of 5 planes lost its EKF stream
+                if result == NO_ACK:                # request in about one launch of three, and never flew)
+                    await self.commands.send(c, retries=LOSSY_LINK_RETRIES)
             return
         log.info("vehicle %d: SET_MESSAGE_INTERVAL %s, falling back to REQUEST_DATA_STREAM", self.sysid,
                  result_name(results[0]))
