@@ -1,6 +1,6 @@
 """A lossy link from the first packet (issue 14): whole missions, launch included, with vehicle_sim's faults
-from boot (not ``--faults-from-arming``), every flavour once: 30 % packet loss each way (ArduPlane, PX4); 200 ms
-latency each way with 10 % loss each way (ArduCopter; one flight for both, to keep the suite short). 5 vehicles on the short course
+from boot (not ``--faults-from-arming``), every flavour once: 30 % packet loss each way (ArduCopter, PX4); 200 ms
+latency each way with 10 % loss each way (ArduPlane; one flight for both, to keep the suite short). 5 vehicles on the short course
 (configs/short.yaml: one obstacle, a target 300 m away, 10 m altitude), 20× speed, the schemes taken in
 turn. Judged from vehicle_sim's ground truth over the whole flight (d_min > d_safety, for planes up to
 arrival as in test_bridge_flavours; no obstacle entered; the swarm at the target; every vehicle in its hold
@@ -29,7 +29,7 @@ PLANE_LOITER_RADIUS_M = 30
 # and the bridge, whose clock runs on at full scale while nothing is heard, took it for a lost link (5 s).
 LINK_TIMEOUT = ["--link-timeout", "10"]
 ALL = [(flavour, fault) for flavour in FLAVOURS for fault in FAULTS]      # each case's seed and scheme: its place
-CASES = [("arducopter", "latency200-loss10"), ("arduplane", "loss30"), ("px4", "loss30")]   # each flavour once
+CASES = [("arducopter", "loss30"), ("arduplane", "latency200-loss10"), ("px4", "loss30")]   # each flavour once
 
 
 def last_line(log: str) -> str:
