@@ -300,12 +300,10 @@ class Mission(Launch):
         fresh = tick.fresh
         hold_psi, hold_v = self._hold_setpoints(state)
         # a silent plane flies on what it was last told: so it is given that, and avoided along it (its ghost)
-        last_psi, last_v = self.pending.given()
-        flies_on = np.array([self.telemetry.vehicles[s].flies_on for s in self.members]) & ~fresh & ~holding
-        gave = (np.where(fresh, tick.heading_rad, np.where(holding, hold_psi, np.where(flies_on, last_psi,
-                                                                                       state.heading_rad))),
-                np.where(fresh, tick.speed_m_s, np.where(holding, hold_v, np.where(flies_on, last_v,
-                                                                                   state.speed_m_s))))
+        flies_on = np.array([self.telemetry.vehicles[s].flies_on for s in self.members])
+        gave = tuple(np.select([fresh, holding, flies_on], [told, held, last], seen)
+                     for told, held, last, seen in zip((tick.heading_rad, tick.speed_m_s), (hold_psi, hold_v),
+                                                       self.pending.given(), (state.heading_rad, state.speed_m_s)))
         self.pending.give(now, *gave)
         self.recorder.tick(now, t, self.telemetry, self.members, guided, self.topology, gave)
         self.record.add(t, state, tick, target, self.telemetry.current(self.members, now, self.o.stale_s))
